@@ -1,0 +1,1 @@
+"""G1 model loading, scene building and the Gymnasium environments."""

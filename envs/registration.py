@@ -1,0 +1,18 @@
+"""Gymnasium registration of the locoman envs (runs on ``import locoman``)."""
+
+from __future__ import annotations
+
+import gymnasium
+
+ENV_IDS = {
+    "G1BasketRetrieval-v0": "locoman.envs.basket_retrieval:G1BasketRetrievalEnv",
+    "G1Trolley-v0": "locoman.envs.trolley:G1TrolleyEnv",
+}
+MAX_EPISODE_STEPS = {"G1BasketRetrieval-v0": 3000, "G1Trolley-v0": 3000}  # 60 s at 50 Hz
+
+
+def register_envs() -> None:
+    """Register every env id once (idempotent)."""
+    for env_id, entry_point in ENV_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry_point, max_episode_steps=MAX_EPISODE_STEPS[env_id])

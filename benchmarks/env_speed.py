@@ -94,17 +94,31 @@ def main(argv: list[str] | None = None) -> dict:
             "env_id": env_id,
             "raw_steps_per_s": statistics.median(raw),
             "env_steps_per_s": statistics.median(stepped),
-            "render_track_rgb_fps": statistics.median(_render_rate(env, "track", "rgb_array", args.frames) for _ in range(3)),
-            "render_scene_rgb_fps": statistics.median(_render_rate(env, "scene", "rgb_array", args.frames) for _ in range(3)),
-            "render_scene_depth_fps": statistics.median(_render_rate(env, "scene", "depth_array", args.frames) for _ in range(3)),
+            "render_track_rgb_fps": statistics.median(
+                _render_rate(env, "track", "rgb_array", args.frames) for _ in range(3)
+            ),
+            "render_scene_rgb_fps": statistics.median(
+                _render_rate(env, "scene", "rgb_array", args.frames) for _ in range(3)
+            ),
+            "render_scene_depth_fps": statistics.median(
+                _render_rate(env, "scene", "depth_array", args.frames) for _ in range(3)
+            ),
         }
         row["ratio_env_over_raw"] = row["env_steps_per_s"] / row["raw_steps_per_s"]
         row["realtime_factor"] = row["env_steps_per_s"] * env.unwrapped.config.ctrl_dt
         rows.append(row)
         env.close()
 
-    cols = ["env_id", "raw_steps_per_s", "env_steps_per_s", "ratio_env_over_raw", "realtime_factor",
-            "render_track_rgb_fps", "render_scene_rgb_fps", "render_scene_depth_fps"]
+    cols = [
+        "env_id",
+        "raw_steps_per_s",
+        "env_steps_per_s",
+        "ratio_env_over_raw",
+        "realtime_factor",
+        "render_track_rgb_fps",
+        "render_scene_rgb_fps",
+        "render_scene_depth_fps",
+    ]
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:

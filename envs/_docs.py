@@ -7,10 +7,14 @@ COMMON_SECTIONS = """
 
     | mode | shape | meaning |
     |---|---|---|
-    | ``"position"`` (default) | (29,) in [-1, 1] | joint targets ``q_des = q_stand + 0.5 rad * a`` (clipped to the joint range), tracked by PD with the gains of ``envs.constants`` |
+    | ``"position"`` (default) | (29,) in [-1, 1] | targets ``q_des = q_stand + 0.5 rad * a``, PD-tracked |
     | ``"torque"`` | (29,) in [-1, 1] | joint torques ``tau = a * tau_max`` |
-    | ``"pd_ff"`` | (87,) physical units | ``[q_des (29) rad, qd_des (29) rad/s, tau_ff (29) N m]``; ``tau = kp (q_des - q) + kd (qd_des - qd) + tau_ff`` |
+    | ``"pd_ff"`` | (87,) physical | ``[q_des rad, qd_des rad/s, tau_ff N m]`` (29 each) |
 
+    Position targets are clipped to the joint range. PD+feedforward applies
+    ``tau = kp (q_des - q) + kd (qd_des - qd) + tau_ff`` with the gains of ``envs.constants``; position mode
+    is the same PD with ``qd_des = 0, tau_ff = 0``. Both are MuJoCo actuators (``force = kp ctrl - kp q - kd qd``
+    with ``ctrl = q_des + (kd qd_des + tau_ff) / kp``), integrated implicitly at every physics step.
     Joints are in ``envs.constants.JOINT_NAMES`` (actuator) order. In every mode the joint torque is clipped to
     the G1 motor limits. Actions outside the space are clipped; a wrong shape or a NaN raises ``ValueError``.
 

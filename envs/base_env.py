@@ -202,7 +202,9 @@ class G1LocoManipEnv(gymnasium.Env):
                 geom_entity[g] = ent_index[P.HANDS[c.HAND_GEOMS.index(name)]]
             elif body in robot_bodies:
                 bname = m.body(body).name
-                geom_entity[g] = ent_index[P.FEET[c.FOOT_BODIES.index(bname)]] if bname in c.FOOT_BODIES else ent_index["robot"]
+                geom_entity[g] = (
+                    ent_index[P.FEET[c.FOOT_BODIES.index(bname)]] if bname in c.FOOT_BODIES else ent_index["robot"]
+                )
             else:
                 root = body
                 while m.body_parentid[root] != 0:
@@ -285,15 +287,27 @@ class G1LocoManipEnv(gymnasium.Env):
             ("joint_pos", c.NUM_JOINTS, "joint positions in constants.JOINT_NAMES order [rad]"),
         ]
         for name in self._object_names:
-            rows += [(f"{name}_pos", 3, f"{name} body-frame origin, world [m]"), (f"{name}_quat", 4, f"{name} quaternion (w, x, y, z)")]
+            rows += [
+                (f"{name}_pos", 3, f"{name} body-frame origin, world [m]"),
+                (f"{name}_quat", 4, f"{name} quaternion (w, x, y, z)"),
+            ]
         rows += [
             ("base_linvel", 3, "pelvis linear velocity, world frame [m/s]"),
             ("base_angvel", 3, "pelvis angular velocity, pelvis frame [rad/s]"),
             ("joint_vel", c.NUM_JOINTS, "joint velocities [rad/s]"),
         ]
         for name in self._object_names:
-            rows += [(f"{name}_linvel", 3, f"{name} linear velocity, world [m/s]"), (f"{name}_angvel", 3, f"{name} angular velocity, body frame [rad/s]")]
-        rows.append(("progress", len(self.scenario.subtasks), f"latched subtask flags {list(self.scenario.subtask_names)} (0/1)"))
+            rows += [
+                (f"{name}_linvel", 3, f"{name} linear velocity, world [m/s]"),
+                (f"{name}_angvel", 3, f"{name} angular velocity, body frame [rad/s]"),
+            ]
+        rows.append(
+            (
+                "progress",
+                len(self.scenario.subtasks),
+                f"latched subtask flags {list(self.scenario.subtask_names)} (0/1)",
+            )
+        )
         out, start = [], 0
         for name, size, desc in rows:
             out.append((name, slice(start, start + size), desc))
@@ -399,7 +413,9 @@ class G1LocoManipEnv(gymnasium.Env):
     def _action_to_ctrl(self, action: np.ndarray) -> np.ndarray:
         n = c.NUM_JOINTS
         if self.control_mode == "position":
-            return np.clip(c.STAND_JOINT_POS + self.config.action_scale * action, self.joint_range[:, 0], self.joint_range[:, 1])
+            return np.clip(
+                c.STAND_JOINT_POS + self.config.action_scale * action, self.joint_range[:, 0], self.joint_range[:, 1]
+            )
         if self.control_mode == "torque":
             return action * self.torque_limit
         q_des, qd_des, tau_ff = action[:n], action[n : 2 * n], action[2 * n :]

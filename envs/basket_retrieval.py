@@ -28,12 +28,19 @@ class G1BasketRetrievalEnv(G1LocoManipEnv):
             place = math.exp(-_norm2(box[:2] - target[:2]) / 0.5)
         elif stage == 2:  # step on it
             top = box + np.array([0.0, 0.0, self.scenario.object("box").size[2]])
-            feet = np.exp(-np.sum(np.square(snap.foot_pos[:, :2] - top[:2])) / 0.1) + float(snap.foot_pos[:, 2].min() > top[2])
+            feet = np.exp(-np.sum(np.square(snap.foot_pos[:, :2] - top[:2])) / 0.1) + float(
+                snap.foot_pos[:, 2].min() > top[2]
+            )
         else:  # lift the basket while standing on the box
             reach = self._reach_term("basket")
             lift = _unit((basket[2] - snap.initial_object_pos["basket"][2]) / lift_h)
             feet = 1.0 if stage < 4 and snap.foot_pos[:, 2].min() > box[2] + 0.1 else float(stage == 4)
-        return {"reach": w.reach * reach, "lift": w.lift * float(lift), "place": w.place * float(place), "feet": w.place * feet}
+        return {
+            "reach": w.reach * reach,
+            "lift": w.lift * float(lift),
+            "place": w.place * float(place),
+            "feet": w.place * feet,
+        }
 
 
 G1BasketRetrievalEnv.__doc__ = (

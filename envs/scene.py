@@ -101,7 +101,15 @@ def _build_trolley(world, o: TrolleyObject) -> None:
     r = o.wheel_radius
     fr = [o.friction, 0.01, 1e-4]
     chassis_mass = o.mass - 4 * o.wheel_mass
-    _add_box(body, f"{o.name}_platform", (px, py, pz), (0, 0, o.platform_height - pz), o.rgba, mass=0.8 * chassis_mass, friction=fr)
+    _add_box(
+        body,
+        f"{o.name}_platform",
+        (px, py, pz),
+        (0, 0, o.platform_height - pz),
+        o.rgba,
+        mass=0.8 * chassis_mass,
+        friction=fr,
+    )
     # Handle: two posts from the rear edge up to the bar.
     hx = -px - o.handle_offset
     post_bottom = o.platform_height - 2 * pz
@@ -196,21 +204,38 @@ def build_scene_spec(scenario: Scenario, mjcf: str | os.PathLike | None = None) 
     spec.stat.center = [1.0, 0.0, 0.6]
 
     spec.add_texture(
-        name="skybox", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-        rgb1=[0.3, 0.5, 0.7], rgb2=[0, 0, 0], width=512, height=3072,
+        name="skybox",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.3, 0.5, 0.7],
+        rgb2=[0, 0, 0],
+        width=512,
+        height=3072,
     )
     spec.add_texture(
-        name="groundplane", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        rgb1=[0.2, 0.3, 0.4], rgb2=[0.1, 0.2, 0.3], mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=[0.8, 0.8, 0.8],
-        width=300, height=300,
+        name="groundplane",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.2, 0.3, 0.4],
+        rgb2=[0.1, 0.2, 0.3],
+        mark=mujoco.mjtMark.mjMARK_EDGE,
+        markrgb=[0.8, 0.8, 0.8],
+        width=300,
+        height=300,
     )
     mat = spec.add_material(name="groundplane", texrepeat=[5, 5], texuniform=True, reflectance=0.1)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "groundplane"
 
     world = spec.worldbody
     world.add_geom(name=c.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], material="groundplane")
-    world.add_light(name="sun", pos=[1, -1, 4], dir=[-0.2, 0.3, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                    diffuse=[0.6, 0.6, 0.6], castshadow=True)
+    world.add_light(
+        name="sun",
+        pos=[1, -1, 4],
+        dir=[-0.2, 0.3, -1],
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        diffuse=[0.6, 0.6, 0.6],
+        castshadow=True,
+    )
 
     for obj in scenario.objects:
         _BUILDERS[type(obj)](world, obj)
@@ -218,11 +243,15 @@ def build_scene_spec(scenario: Scenario, mjcf: str | os.PathLike | None = None) 
     pelvis = spec.body(c.PELVIS_BODY)
     track_offset = np.array([-1.6, -2.2, 0.6])
     pelvis.add_camera(
-        name=c.TRACK_CAMERA, pos=list(track_offset), xyaxes=list(look_at_xyaxes(track_offset, [0, 0, -0.1])),
-        mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, fovy=50.0,
+        name=c.TRACK_CAMERA,
+        pos=list(track_offset),
+        xyaxes=list(look_at_xyaxes(track_offset, [0, 0, -0.1])),
+        mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+        fovy=50.0,
     )
     world.add_camera(
-        name=c.SCENE_CAMERA, pos=list(scenario.scene_camera_pos),
+        name=c.SCENE_CAMERA,
+        pos=list(scenario.scene_camera_pos),
         xyaxes=list(look_at_xyaxes(scenario.scene_camera_pos, scenario.scene_camera_target)),
         fovy=scenario.scene_camera_fovy,
     )

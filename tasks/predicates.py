@@ -80,7 +80,16 @@ class GraspSurface:
     """What a hand grasps on an object, in the object frame: boxes (centres (K, 3), half extents (K, 3)) or a
     capsule (segment end points a, b (3,) and radius [m])."""
 
-    __slots__ = ("box_centres", "box_halves", "seg_a", "seg_ab", "seg_inv_len2", "radius", "bound_centre", "bound_radius")
+    __slots__ = (
+        "box_centres",
+        "box_halves",
+        "seg_a",
+        "seg_ab",
+        "seg_inv_len2",
+        "radius",
+        "bound_centre",
+        "bound_radius",
+    )
 
     def __init__(self, box_centres=None, box_halves=None, seg_a=None, seg_b=None, radius: float = 0.0):
         self.box_centres, self.box_halves, self.radius = box_centres, box_halves, float(radius)

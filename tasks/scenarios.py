@@ -50,9 +50,7 @@ BASKET_RETRIEVAL = Scenario(
     objects=(S1_SHELF, S1_BOX, S1_BASKET),
     subtasks=(
         Subtask("box_picked", "pick up the box from the floor", "box", ("left_hand", "right_hand")),
-        Subtask(
-            "box_placed", "place the box in front of the shelf", "box", ("left_hand", "right_hand"), S1_BOX_TARGET
-        ),
+        Subtask("box_placed", "place the box in front of the shelf", "box", ("left_hand", "right_hand"), S1_BOX_TARGET),
         Subtask("on_box", "step on the box", "box", ("left_foot", "right_foot")),
         Subtask(
             "basket_lifted",
@@ -86,9 +84,7 @@ S2_TROLLEY = TrolleyObject(
 
 TROLLEY_PUSHING = Scenario(
     name="trolley",
-    description=(
-        "S2: put a box from a table onto a trolley, grasp the trolley's handle and push the trolley forward."
-    ),
+    description=("S2: put a box from a table onto a trolley, grasp the trolley's handle and push the trolley forward."),
     objects=(S2_TABLE, S2_BOX, S2_TROLLEY),
     subtasks=(
         Subtask("box_picked", "pick up the box from the table", "box", ("left_hand", "right_hand")),

@@ -28,18 +28,12 @@ from locoman.tasks.spec import (
 # ------------------------------------------------------------------------------------------------------------
 # S1: basket retrieval. The shelf faces the robot (its open front points to -x in the world).
 # ------------------------------------------------------------------------------------------------------------
-S1_SHELF = ShelfObject(name="shelf", size=(0.35, 0.80, 1.45), pos=(2.40, 0.0), yaw=math.pi)
+S1_SHELF = ShelfObject(name="shelf", size=(0.30, 0.80, 1.45), pos=(2.40, 0.0), yaw=math.pi)
 S1_BOX = BoxObject(name="box", size=(0.36, 0.44, 0.22), mass=5.0, pos=(1.00, 0.80, 0.0), yaw=0.0)
-S1_BASKET = BasketObject(
-    name="basket",
-    size=(0.34, 0.48, 0.20),
-    mass=0.8,
-    # Front wall flush with the shelf's open front (shelf front at x = 2.40 - 0.175).
-    pos=(2.40 - 0.175 + 0.17 + 0.005, 0.0, 1.45),
-    yaw=math.pi,
-)
+# The basket fills the shelf's top board; its grasp points are the rim centres of its side (+-y) walls.
+S1_BASKET = BasketObject(name="basket", size=(0.30, 0.46, 0.18), mass=0.8, pos=(2.40, 0.0, 1.45), yaw=0.0)
 # The box ends up in front of the shelf, its far face 2 cm from the shelf front, long side across.
-S1_BOX_TARGET = Placement(object="box", pos=(2.40 - 0.175 - 0.02 - 0.18, 0.0, 0.0), yaw=math.pi)
+S1_BOX_TARGET = Placement(object="box", pos=(2.40 - 0.15 - 0.02 - 0.18, 0.0, 0.0), yaw=0.0)
 
 BASKET_RETRIEVAL = Scenario(
     name="basket_retrieval",

@@ -613,9 +613,8 @@ class G1LocoManipEnv(gymnasium.Env):
             r.disable_depth_rendering()
         return {"rgb_array": rgb, "depth_array": depth}.get(mode, (rgb, depth))
 
-    def segmentation(self, camera: str = c.SCENE_CAMERA) -> dict[str, np.ndarray]:
-        """Per-entity boolean masks (H, W) seen from ``camera``: every scenario object, ``'robot'`` and
-        ``'floor'``."""
+    def render_geom_ids(self, camera: str = c.SCENE_CAMERA) -> np.ndarray:
+        """Geom id seen at each pixel of ``camera``, (H, W) int32, -1 where no geom (sky)."""
         if camera not in c.CAMERAS:
             raise ValueError(f"unknown camera {camera!r}; valid: {list(c.CAMERAS)}")
         r = self._get_renderer()
@@ -623,13 +622,17 @@ class G1LocoManipEnv(gymnasium.Env):
         r.enable_segmentation_rendering()
         seg = r.render()
         r.disable_segmentation_rendering()
-        geom_ids, obj_types = seg[..., 0], seg[..., 1]
-        is_geom = (obj_types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)
-        ent = np.where(is_geom, self._geom_entity[np.clip(geom_ids, 0, None)], 0)
-        robot = np.isin(ent, [self.entities.index(e) for e in ("robot", *P.HANDS, *P.FEET)])
-        masks = {name: ent == self.entities.index(name) for name in self._all_object_names()}
-        masks["robot"] = robot & is_geom
-        masks["floor"] = ent == self.entities.index("floor")
+        is_geom = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (seg[..., 0] >= 0)
+        return np.where(is_geom, seg[..., 0], -1).astype(np.int32)
+
+    def segmentation(self, camera: str = c.SCENE_CAMERA) -> dict[str, np.ndarray]:
+        """Per-entity boolean masks (H, W) seen from ``camera``: every scenario object, ``'robot'`` and
+        ``'floor'``."""
+        geom_ids = self.render_geom_ids(camera)
+        ent = np.where(geom_ids >= 0, self._geom_entity[np.clip(geom_ids, 0, None)], 0)
+        masks = {name: ent == self._entity_index[name] for name in self._all_object_names()}
+        masks["robot"] = np.isin(ent, [self._entity_index[e] for e in ("robot", *P.HANDS, *P.FEET)])
+        masks["floor"] = ent == self._entity_index["floor"]
         return masks
 
     def camera_info(self, camera: str = c.SCENE_CAMERA) -> CameraInfo:

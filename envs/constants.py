@@ -15,9 +15,9 @@ follows:
   (measured). A passive stance needs each ankle above the inverted-pendulum bound ``m g l / 2`` = 33 kg *
   9.81 m/s^2 * 0.6 m / 2 ~ 100 N m/rad; with ankles at 120 the G1 still fell, at 150 it drifted 6.5 cm in
   5 s, and at 200 (hips 150, knees 200) it drifts 4 mm;
-* the damping gives a damping ratio ``zeta = kd / (2 sqrt(kp (M_jj + armature)))`` between about 0.3 and 1.5
-  at the stand pose, where ``M_jj`` is the joint-space inertia of the subtree the joint moves (``locoman envs
-  --gains`` prints the measured ratio per joint);
+* the damping gives a damping ratio ``zeta = kd / (2 sqrt(kp M_jj))`` between 0.3 and 1.4 at the stand pose,
+  where ``M_jj`` is the diagonal of the joint-space inertia (armature included; ``g1_model.damping_ratios``,
+  printed by ``locoman envs --gains``); Unitree's kd of 2 on the hips would give zeta = 0.09 here;
 * the result holds the stand pose for 5 s under zero action with pelvis motion < 1 cm (``tests/test_envs.py``).
 
 Torque limits are the ``actuatorfrcrange`` values of the MJCF (Unitree's motor peak torques).
@@ -87,11 +87,11 @@ STAND_JOINT_POS.setflags(write=False)
 # --------------------------------------------------------------------------------------------------------------
 GAINS_BY_GROUP: dict[str, tuple[float, float]] = {
     # group: (kp [N m/rad], kd [N m s/rad])
-    "hip": (150.0, 3.0),
+    "hip": (150.0, 7.0),
     "knee": (200.0, 5.0),
     "ankle": (200.0, 4.0),
-    "waist": (150.0, 4.0),
-    "shoulder": (40.0, 1.0),
+    "waist": (150.0, 7.0),
+    "shoulder": (40.0, 2.0),
     "elbow": (40.0, 1.0),
     "wrist_roll": (20.0, 0.5),
     "wrist_pitch": (10.0, 0.3),

@@ -89,3 +89,19 @@ def joint_qpos_indices(model: mujoco.MjModel) -> np.ndarray:
 def joint_dof_indices(model: mujoco.MjModel) -> np.ndarray:
     """qvel/dof addresses of the 29 G1 joints in :data:`constants.JOINT_NAMES` order, shape (29,)."""
     return np.array([model.jnt_dofadr[model.joint(j).id] for j in c.JOINT_NAMES])
+
+
+def damping_ratios(model: mujoco.MjModel, kp: np.ndarray = c.KP, kd: np.ndarray = c.KD) -> np.ndarray:
+    """Damping ratio ``zeta_j = kd_j / (2 sqrt(kp_j M_jj))`` of each joint's PD loop at the stand pose, shape (29,).
+
+    ``M_jj`` is the diagonal of MuJoCo's joint-space inertia (armature included) with the base floating, i.e.
+    the inertia the joint's motor sees when only that joint moves.
+    """
+    d = mujoco.MjData(model)
+    d.qpos[:7] = [0, 0, c.STAND_BASE_HEIGHT, 1, 0, 0, 0]
+    d.qpos[joint_qpos_indices(model)] = c.STAND_JOINT_POS
+    mujoco.mj_forward(model, d)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, d, full)
+    dofs = joint_dof_indices(model)
+    return kd / (2.0 * np.sqrt(kp * full[dofs, dofs]))

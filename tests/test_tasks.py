@@ -86,7 +86,12 @@ def test_s1_basket_needs_the_box():
     assert err < 0.01, f"basket not reachable from the box: palm error {err:.3f} m"
     # Both soles fit on the box top: the foot contact spheres of the stand pose lie inside its footprint.
     env.set_robot_configuration(q, {"box": object_pose((*target.pos[:2], 0.0), target.yaw)})
-    foot_geoms = [g for g in range(env.model.ngeom) if env.model.geom_bodyid[g] in [env.model.body(b).id for b in c.FOOT_BODIES] and env.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
+    foot_geoms = [
+        g
+        for g in range(env.model.ngeom)
+        if env.model.geom_bodyid[g] in [env.model.body(b).id for b in c.FOOT_BODIES]
+        and env.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+    ]
     box_body = env.model.body("box").id
     local = (env.data.geom_xpos[foot_geoms] - env.data.xpos[box_body]) @ env.data.xmat[box_body].reshape(3, 3)
     assert np.all(np.abs(local[:, :2]) < np.asarray(box.size[:2]) / 2)

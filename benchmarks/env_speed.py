@@ -29,9 +29,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from locoman.envs.registration import ENV_IDS  # noqa: E402
 
 import locoman  # noqa: E402
+from locoman.envs.registration import ENV_IDS  # noqa: E402
 
 
 def _raw_rate(env, steps: int) -> float:

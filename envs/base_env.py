@@ -15,6 +15,7 @@ import gymnasium
 import mujoco
 import numpy as np
 from gymnasium import spaces
+
 from locoman.envs import constants as c
 from locoman.envs.cameras import CameraInfo, camera_info
 from locoman.envs.g1_model import joint_dof_indices, joint_qpos_indices

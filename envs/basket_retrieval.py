@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from locoman.envs._docs import COMMON_SECTIONS
 from locoman.envs.base_env import G1LocoManipEnv, _norm2, _unit
 from locoman.tasks.predicates import SceneSnapshot

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+
 from locoman.envs import constants as c
 
 G1_MJCF_ENV_VAR = "LOCOMAN_G1_MJCF"

@@ -12,6 +12,7 @@ import os
 
 import mujoco
 import numpy as np
+
 from locoman.envs import constants as c
 from locoman.envs.g1_model import load_g1_spec
 from locoman.tasks.spec import BasketObject, BoxObject, Scenario, ShelfObject, TableObject, TrolleyObject

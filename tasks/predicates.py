@@ -13,6 +13,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
+
 from locoman.tasks.spec import BasketObject, BoxObject, Scenario, TrolleyObject
 
 HAND_REACH = 0.06  # a hand "holds" an object when its palm centre is within this distance of the surface [m]

@@ -6,8 +6,9 @@ import math
 
 import mujoco
 import numpy as np
-from locoman.envs import constants as c
 from scipy.optimize import least_squares
+
+from locoman.envs import constants as c
 
 ARM_JOINTS = [j for j in c.JOINT_NAMES if "shoulder" in j or "elbow" in j or "wrist" in j]
 

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+
 from locoman.envs import constants as c
 from locoman.envs.base_env import EnvConfig
 

@@ -8,10 +8,11 @@ import gymnasium
 import mujoco
 import numpy as np
 import pytest
-from helpers import object_pose, reach_hands, stand_qpos
 
 from locoman.envs import constants as c
 from locoman.tasks import BASKET_RETRIEVAL, TROLLEY_PUSHING, get_scenario
+
+from helpers import object_pose, reach_hands, stand_qpos
 
 # ---------------------------------------------------------------------------------------------------------------
 # Data.

@@ -118,8 +118,6 @@ class G1LocoManipEnv(gymnasium.Env):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {list(RENDER_MODES)} or None")
         if camera not in c.CAMERAS:
             raise ValueError(f"unknown camera {camera!r}; valid: {list(c.CAMERAS)}")
-        if render_quality not in RENDER_QUALITIES:
-            raise ValueError(f"unknown render_quality {render_quality!r}; valid: {list(RENDER_QUALITIES)}")
         self.config = config or EnvConfig()
         self.control_mode = control_mode
         self.render_mode = render_mode
@@ -132,7 +130,7 @@ class G1LocoManipEnv(gymnasium.Env):
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.ctrl_dt)}
-        self._set_render_quality(render_quality)
+        self.set_render_quality(render_quality)
         self._index_model()
         self._configure_actuators()
         self._build_spaces()
@@ -149,15 +147,20 @@ class G1LocoManipEnv(gymnasium.Env):
     # ----------------------------------------------------------------------------------------------------------
     # Model bookkeeping (done once).
     # ----------------------------------------------------------------------------------------------------------
-    def _set_render_quality(self, quality: str) -> None:
+    def set_render_quality(self, quality: str) -> None:
         """``"fast"``: no shadows, reflections or multisampling (~10x faster on a CPU renderer, and depth and
         segmentation without blended edge pixels); ``"high"``: shadows, floor reflections and 4x MSAA."""
+        if quality not in RENDER_QUALITIES:
+            raise ValueError(f"unknown render_quality {quality!r}; valid: {list(RENDER_QUALITIES)}")
         high = quality == "high"
         m = self.model
         m.light_castshadow[:] = high
         m.vis.quality.offsamples = 4 if high else 0
         floor_mat = m.geom_matid[m.geom(c.FLOOR_GEOM).id]
         m.mat_reflectance[floor_mat] = 0.15 if high else 0.0
+        if getattr(self, "_renderer", None) is not None:  # multisampling is fixed when the GL context is made
+            self._renderer.close()
+            self._renderer = None
 
     def _index_model(self) -> None:
         m = self.model
@@ -180,6 +183,7 @@ class G1LocoManipEnv(gymnasium.Env):
         self._obj_qadr = {n: q[0] for n, q in zip(self._object_names, obj_q, strict=True)}
         self._obs_q = np.concatenate([np.arange(c.NQ_ROBOT), *obj_q])
         self._obs_v = np.concatenate([np.arange(c.NV_ROBOT), *obj_v])
+        self._ee_sites = np.array([m.site(s).id for s in (*c.HAND_SITES, *c.FOOT_SITES)])
         self._hand_sites = np.array([m.site(s).id for s in c.HAND_SITES])
         self._foot_sites = np.array([m.site(s).id for s in c.FOOT_SITES])
         self._pelvis = m.body(c.PELVIS_BODY).id
@@ -256,6 +260,9 @@ class G1LocoManipEnv(gymnasium.Env):
         self.observation_layout = self._observation_layout()
         low, high = self._observation_bounds()
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        self._act_low = self.action_space.low.astype(np.float64)
+        self._act_high = self.action_space.high.astype(np.float64)
+        self._q_low, self._q_high = self.joint_range[:, 0].copy(), self.joint_range[:, 1].copy()
         self._obs = np.zeros(len(low), dtype=np.float64)
         self._obs_low, self._obs_high = low, high
 
@@ -385,10 +392,10 @@ class G1LocoManipEnv(gymnasium.Env):
                 f"action has shape {action.shape}; {self.control_mode!r} mode expects {self.action_space.shape} "
                 f"({self._action_description()})"
             )
-        if not np.all(np.isfinite(action)):
+        if not math.isfinite(action.sum()):
             bad = [c.JOINT_NAMES[i % c.NUM_JOINTS] for i in np.flatnonzero(~np.isfinite(action))[:5]]
             raise ValueError(f"action contains NaN or inf (entries for {bad}); actions must be finite")
-        action = np.clip(action, self.action_space.low, self.action_space.high)
+        action = np.minimum(np.maximum(action, self._act_low), self._act_high)  # np.clip, without its overhead
         self.data.ctrl[:] = self._action_to_ctrl(action)
         mujoco.mj_step(self.model, self.data, self._n_substeps)
 
@@ -414,9 +421,8 @@ class G1LocoManipEnv(gymnasium.Env):
     def _action_to_ctrl(self, action: np.ndarray) -> np.ndarray:
         n = c.NUM_JOINTS
         if self.control_mode == "position":
-            return np.clip(
-                c.STAND_JOINT_POS + self.config.action_scale * action, self.joint_range[:, 0], self.joint_range[:, 1]
-            )
+            q_des = c.STAND_JOINT_POS + self.config.action_scale * action
+            return np.minimum(np.maximum(q_des, self._q_low), self._q_high)
         if self.control_mode == "torque":
             return action * self.torque_limit
         q_des, qd_des, tau_ff = action[:n], action[n : 2 * n], action[2 * n :]
@@ -428,7 +434,9 @@ class G1LocoManipEnv(gymnasium.Env):
         np.take(d.qpos, self._obs_q, out=o[:nq])
         np.take(d.qvel, self._obs_v, out=o[nq : nq + nv])
         o[nq + nv :] = self._progress
-        return np.clip(o, self._obs_low, self._obs_high).astype(np.float32)
+        np.maximum(o, self._obs_low, out=o)
+        np.minimum(o, self._obs_high, out=o)
+        return o.astype(np.float32)
 
     # ----------------------------------------------------------------------------------------------------------
     # Predicates, falls, rewards, info.
@@ -442,13 +450,14 @@ class G1LocoManipEnv(gymnasium.Env):
             ent = self._geom_entity[d.contact.geom].tolist()  # [(entity, entity)] per contact
             codes = frozenset([a * k + b if a < b else b * k + a for a, b in ent])
         xpos, xmat = d.xpos, d.xmat
+        sites = d.site_xpos[self._ee_sites]  # (4, 3): left/right palm, left/right foot
         return P.SceneSnapshot(
             object_pos={n: xpos[b] for n, b in self._body_ids.items()},
             object_rot={n: xmat[b].reshape(3, 3) for n, b in self._body_ids.items()},
             initial_object_pos=self._initial_pos,
             initial_object_rot=self._initial_rot,
-            hand_pos=d.site_xpos[self._hand_sites],
-            foot_pos=d.site_xpos[self._foot_sites],
+            hand_pos=sites[:2],
+            foot_pos=sites[2:],
             contact_codes=codes,
             entity_index=self._entity_index,
         )
@@ -482,7 +491,7 @@ class G1LocoManipEnv(gymnasium.Env):
         terms = {
             "alive": w.alive * (0.0 if fallen else 1.0),
             "upright": w.upright * float(d.xmat[self._torso][8]),
-            "progress": w.progress * float(self._progress.sum()),
+            "progress": w.progress * self.stage,
             "success": w.success * float(success),
             "action_rate": -w.action_rate * float(np.dot(action - self._prev_action, action - self._prev_action)),
         }
@@ -524,7 +533,9 @@ class G1LocoManipEnv(gymnasium.Env):
         return self.data.xpos[b] + self._grasp_local[name] @ self.data.xmat[b].reshape(3, 3).T
 
     def _reach_term(self, name: str) -> float:
-        err = (self.data.site_xpos[self._hand_sites] - self.grasp_points_world(name)).ravel()
+        snap = self._snap
+        target = snap.object_pos[name] + self._grasp_local[name] @ snap.object_rot[name].T
+        err = (snap.hand_pos - target).ravel()
         return math.exp(-float(err @ err) / 0.1)
 
     # ----------------------------------------------------------------------------------------------------------

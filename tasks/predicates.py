@@ -9,12 +9,13 @@ Contact entities are the object names, ``"floor"``, ``"left_hand"``, ``"right_ha
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 
-from locoman.tasks.spec import BasketObject, BoxObject, Scenario, TrolleyObject
+from locoman.tasks.spec import BasketObject, BoxObject, Placement, Scenario, TrolleyObject
 
 HAND_REACH = 0.06  # a hand "holds" an object when its palm centre is within this distance of the surface [m]
 REST_HEIGHT_TOLERANCE = 0.02  # an object rests on a surface when within this height of its rest height [m]
@@ -105,13 +106,6 @@ class GraspSurface:
         self.bound_centre = corners.mean(axis=0)
         self.bound_radius = float(np.max(np.linalg.norm(corners - self.bound_centre, axis=1))) + self.radius
 
-    def within(self, points_local: np.ndarray, reach: float) -> np.ndarray:
-        """Whether each point (N, 3) in the object frame is within ``reach`` [m] of the surface, shape (N,)."""
-        rel = points_local - self.bound_centre
-        if np.sqrt(np.square(rel).sum(axis=-1)).min() > self.bound_radius + reach:
-            return np.zeros(len(points_local), dtype=bool)
-        return self.distance(points_local) <= reach
-
     def distance(self, points_local: np.ndarray) -> np.ndarray:
         """Distance of points (N, 3) in the object frame to the surface [m], shape (N,)."""
         if self.box_centres is not None:
@@ -141,7 +135,7 @@ def grasp_surface(obj) -> GraspSurface:
 
 def yaw_of(rot: np.ndarray) -> float:
     """Yaw of a rotation matrix about world z [rad]."""
-    return float(np.arctan2(rot[1, 0], rot[0, 0]))
+    return math.atan2(float(rot[1, 0]), float(rot[0, 0]))
 
 
 def wrap_angle(a: float, period: float = 2 * np.pi) -> float:
@@ -154,9 +148,15 @@ def wrap_angle(a: float, period: float = 2 * np.pi) -> float:
 # ------------------------------------------------------------------------------------------------------------
 def hands_on(scenario: Scenario, snap: SceneSnapshot, name: str) -> bool:
     """Both palms within :data:`HAND_REACH` of the object's grasp surface, or touching it."""
+    surface = _grasp_surface_cached(scenario, name)
     rot, pos = snap.object_rot[name], snap.object_pos[name]
-    local = (snap.hand_pos - pos) @ rot  # (2, 3) palm centres in the object frame
-    near = _grasp_surface_cached(scenario, name).within(local, HAND_REACH)
+    # Cheap rejection first: a palm outside the surface's bounding sphere (+ reach) is not holding it.
+    centre = (pos + rot @ surface.bound_centre).tolist()
+    reach = surface.bound_radius + HAND_REACH
+    for hand, hand_pos in zip(HANDS, snap.hand_pos.tolist(), strict=True):
+        if math.dist(hand_pos, centre) > reach and not snap.touching(hand, name):
+            return False
+    near = surface.distance((snap.hand_pos - pos) @ rot) <= HAND_REACH  # palm centres in the object frame
     return bool((near[0] or snap.touching(HANDS[0], name)) and (near[1] or snap.touching(HANDS[1], name)))
 
 
@@ -172,7 +172,7 @@ def _grasp_surface_cached(scenario: Scenario, name: str) -> GraspSurface:
 
 def lifted(scenario: Scenario, snap: SceneSnapshot, name: str, support: str) -> bool:
     """Raised by ``scenario.extras['lift_height']`` above its rest pose, clear of its support, held by hands."""
-    raised = snap.object_pos[name][2] - snap.initial_object_pos[name][2] >= scenario.extras["lift_height"]
+    raised = float(snap.object_pos[name][2] - snap.initial_object_pos[name][2]) >= scenario.extras["lift_height"]
     return raised and not snap.touching(name, support) and hands_on(scenario, snap, name)
 
 
@@ -185,15 +185,17 @@ def feet_on(snap: SceneSnapshot, name: str) -> bool:
     return all(snap.touching(f, name) for f in FEET) and not snap.touches_any("floor", FEET)
 
 
-def placed_at(scenario: Scenario, snap: SceneSnapshot, subtask_name: str, symmetric_yaw: bool = True) -> bool:
-    """The subtask's object is within the target's position and yaw tolerances (yaw modulo pi for a box)."""
-    target = next(s.target for s in scenario.subtasks if s.name == subtask_name)
+def placed_at(snap: SceneSnapshot, target: Placement, symmetric_yaw: bool = True) -> bool:
+    """The target's object is within its position and yaw tolerances (yaw modulo pi for a box)."""
     pos = snap.object_pos[target.object]
-    dxy = np.linalg.norm(pos[:2] - np.asarray(target.pos[:2]))
-    dz = abs(pos[2] - target.pos[2])
-    period = np.pi if symmetric_yaw else 2 * np.pi
+    x, y, z = pos.tolist()
+    if math.hypot(x - target.pos[0], y - target.pos[1]) > target.pos_tolerance:
+        return False
+    if abs(z - target.pos[2]) > REST_HEIGHT_TOLERANCE:
+        return False
+    period = math.pi if symmetric_yaw else 2 * math.pi
     dyaw = abs(wrap_angle(yaw_of(snap.object_rot[target.object]) - target.yaw, period))
-    return bool(dxy <= target.pos_tolerance and dz <= REST_HEIGHT_TOLERANCE and dyaw <= target.yaw_tolerance)
+    return dyaw <= target.yaw_tolerance
 
 
 def pushed_distance(snap: SceneSnapshot, name: str) -> float:
@@ -207,8 +209,8 @@ def on_platform(scenario: Scenario, snap: SceneSnapshot, name: str, trolley: str
     if not snap.touching(name, trolley) or snap.touching(name, "floor"):
         return False
     px, py = scenario.object(trolley).platform_size[:2]
-    local = (snap.object_pos[name] - snap.object_pos[trolley]) @ snap.object_rot[trolley]
-    return bool(abs(local[0]) <= px / 2 and abs(local[1]) <= py / 2)
+    lx, ly, _ = ((snap.object_pos[name] - snap.object_pos[trolley]) @ snap.object_rot[trolley]).tolist()
+    return abs(lx) <= px / 2 and abs(ly) <= py / 2
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -221,9 +223,10 @@ def subtask_predicates(scenario: Scenario) -> dict[str, Predicate]:
     """The predicates of ``scenario``'s subtasks, keyed by subtask name, in subtask order."""
     s = scenario
     if s.name == "basket_retrieval":
+        box_target = next(t.target for t in s.subtasks if t.name == "box_placed")
         return {
             "box_picked": lambda snap: float(lifted(s, snap, "box", "floor")),
-            "box_placed": lambda snap: float(placed_at(s, snap, "box_placed") and resting_on(snap, "box", "floor")),
+            "box_placed": lambda snap: float(resting_on(snap, "box", "floor") and placed_at(snap, box_target)),
             "on_box": lambda snap: float(feet_on(snap, "box")),
             "basket_lifted": lambda snap: float(lifted(s, snap, "basket", "shelf")),
         }

@@ -1,0 +1,158 @@
+"""The ``locoman`` command line.
+
+locoman envs [--gains] [--layout ENV_ID]     env ids, spaces, control modes, grids, PD gains
+locoman render --env G1Trolley-v0 --out scene.png [--camera scene] [--video rollout.mp4 --seconds 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # off-screen rendering without a display
+
+
+def _envs(args: argparse.Namespace) -> int:
+    import gymnasium
+
+    from locoman.envs import constants as c
+    from locoman.envs.base_env import CONTROL_MODES, RESET_OPTIONS
+    from locoman.envs.registration import ENV_IDS, MAX_EPISODE_STEPS
+
+    for env_id in ENV_IDS:
+        env = gymnasium.make(env_id)
+        u = env.unwrapped
+        sc = u.scenario
+        print(f"{env_id}  ({sc.name})")
+        print(f"  {sc.description}")
+        print(f"  observation: Box{u.observation_space.shape} float32; max_episode_steps {MAX_EPISODE_STEPS[env_id]}")
+        print(f"  control at {1 / u.config.ctrl_dt:.0f} Hz, physics at {1 / u.config.sim_dt:.0f} Hz")
+        for mode in CONTROL_MODES:
+            shape = gymnasium.make(env_id, control_mode=mode).action_space.shape
+            print(f"  action [{mode}]: Box{shape}")
+        print(f"  subtasks: {', '.join(f'{s.name} ({s.prompt!r})' for s in sc.subtasks)}")
+        print(f"  grid: box mass {list(sc.grid.box_masses)} kg x robot yaw {list(sc.grid.robot_yaws)} rad")
+        print(f"  reset options: {list(RESET_OPTIONS)}")
+        if args.layout in (env_id, "all"):
+            print("  observation layout:")
+            for name, sl, desc in u.observation_layout:
+                print(f"    {sl.start:3d}:{sl.stop:<3d} {name:18s} {desc}")
+        env.close()
+    if args.gains:
+        from locoman.envs.g1_model import damping_ratios, load_g1_spec
+
+        zeta = damping_ratios(load_g1_spec().compile())
+        print("\nPD gains (envs/constants.py)")
+        print(f"  {'joint':28s} {'kp N m/rad':>10s} {'kd N m s/rad':>12s} {'zeta':>6s} {'tau_max N m':>11s}")
+        model = load_g1_spec().compile()
+        for j, kp, kd, z in zip(c.JOINT_NAMES, c.KP, c.KD, zeta, strict=True):
+            tau = model.jnt_actfrcrange[model.joint(j).id, 1]
+            print(f"  {j:28s} {kp:10.0f} {kd:12.1f} {z:6.2f} {tau:11.0f}")
+    return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    import gymnasium
+    import imageio.v3 as iio
+    import numpy as np
+    from tqdm import tqdm
+
+    import locoman  # noqa: F401
+
+    env = gymnasium.make(
+        args.env,
+        render_mode="rgb_array",
+        camera=args.camera,
+        width=args.width,
+        height=args.height,
+        render_quality=args.quality or "high",
+    )
+    env.reset(seed=args.seed)
+    out = Path(args.out)
+    _atomic_write(out, lambda p: iio.imwrite(p, env.render(), extension=out.suffix or ".png"))
+    print(f"wrote {out}")
+    if args.video:
+        env.unwrapped.set_render_quality(args.quality or "fast")
+        rng = np.random.default_rng(args.seed)
+        frames = [env.render()]
+        steps = int(args.seconds / env.unwrapped.config.ctrl_dt)
+        for _ in tqdm(range(steps), desc=f"rollout ({args.policy} policy)", unit="step"):
+            action = np.zeros(env.action_space.shape, dtype=np.float32)
+            if args.policy == "random":
+                action = (0.15 * rng.uniform(-1, 1, env.action_space.shape)).astype(np.float32)
+            _, _, terminated, truncated, _ = env.step(action)
+            frames.append(env.render())
+            if terminated or truncated:
+                break
+        video = Path(args.video)
+        fps = env.metadata["render_fps"]
+        _atomic_write(video, lambda p: iio.imwrite(p, np.stack(frames), fps=fps, extension=video.suffix or ".mp4"))
+        print(f"wrote {video} ({len(frames)} frames at {fps} fps)")
+    env.close()
+    return 0
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Write through a temporary file in the same folder, then rename (no half-written outputs)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from locoman.envs import constants as c
+    from locoman.envs.registration import ENV_IDS
+
+    ap = argparse.ArgumentParser(
+        prog="locoman",
+        description="Long-horizon loco-manipulation for the Unitree G1: MuJoCo Gymnasium envs for the paper's "
+        "basket-retrieval (S1) and trolley-pushing (S2) scenarios.",
+        epilog="Rendering is off-screen (MUJOCO_GL=egl unless set). Docs: README.md.",
+    )
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("envs", help="list env ids, spaces, control modes, subtasks, grids (and PD gains)")
+    p.add_argument("--gains", action="store_true", help="also print kp, kd, damping ratio and torque limit per joint")
+    p.add_argument("--layout", metavar="ENV_ID", choices=[*ENV_IDS, "all"], help="print an env's observation layout")
+    p.set_defaults(func=_envs)
+
+    p = sub.add_parser("render", help="render a scene to an image (and optionally a short rollout video)")
+    p.add_argument("--env", required=True, choices=list(ENV_IDS), help="env id")
+    p.add_argument("--out", required=True, help="image file to write (.png, .jpg)")
+    p.add_argument("--camera", default=c.TRACK_CAMERA, choices=list(c.CAMERAS), help="camera (default: track)")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument(
+        "--quality",
+        choices=["fast", "high"],
+        help="high: shadows + antialiasing, ~10x slower on a CPU (default: high for the image, fast for the video)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="reset seed")
+    p.add_argument("--video", metavar="FILE", help="also write a rollout video (.mp4 or .gif)")
+    p.add_argument("--seconds", type=float, default=4.0, help="rollout length [s] (default 4)")
+    p.add_argument(
+        "--policy",
+        default="random",
+        choices=["random", "zero"],
+        help="rollout actions: small random joint-target offsets, or zero (stand)",
+    )
+    p.set_defaults(func=_render)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

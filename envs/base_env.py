@@ -597,6 +597,10 @@ class G1LocoManipEnv(gymnasium.Env):
     # ----------------------------------------------------------------------------------------------------------
     # Rendering and cameras.
     # ----------------------------------------------------------------------------------------------------------
+    def renderer(self) -> mujoco.Renderer:
+        """The env's off-screen renderer (made on first use, at the env's width x height)."""
+        return self._get_renderer()
+
     def _get_renderer(self) -> mujoco.Renderer:
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, self.height, self.width)
@@ -608,11 +612,15 @@ class G1LocoManipEnv(gymnasium.Env):
             return None
         return self.render_camera(self.camera, self.render_mode)
 
-    def render_camera(self, camera: str, mode: str = "rgb_array"):
-        """Render ``camera`` (``'track'`` or ``'scene'``) as ``mode``: rgb_array (H, W, 3) uint8, depth_array
-        (H, W) float32 z-depth [m], or rgbd_tuple (rgb, depth)."""
-        if camera not in c.CAMERAS:
-            raise ValueError(f"unknown camera {camera!r}; valid: {list(c.CAMERAS)}")
+    @staticmethod
+    def _check_camera(camera) -> None:
+        if not isinstance(camera, mujoco.MjvCamera) and camera not in c.CAMERAS:
+            raise ValueError(f"unknown camera {camera!r}; valid: {list(c.CAMERAS)} or a mujoco.MjvCamera")
+
+    def render_camera(self, camera: str | mujoco.MjvCamera, mode: str = "rgb_array"):
+        """Render ``camera`` (``'track'``, ``'scene'`` or a free ``mujoco.MjvCamera``) as ``mode``: rgb_array
+        (H, W, 3) uint8, depth_array (H, W) float32 z-depth [m], or rgbd_tuple (rgb, depth)."""
+        self._check_camera(camera)
         if mode not in RENDER_MODES:
             raise ValueError(f"unknown render mode {mode!r}; valid: {list(RENDER_MODES)}")
         r = self._get_renderer()
@@ -625,10 +633,9 @@ class G1LocoManipEnv(gymnasium.Env):
             r.disable_depth_rendering()
         return {"rgb_array": rgb, "depth_array": depth}.get(mode, (rgb, depth))
 
-    def render_geom_ids(self, camera: str = c.SCENE_CAMERA) -> np.ndarray:
+    def render_geom_ids(self, camera: str | mujoco.MjvCamera = c.SCENE_CAMERA) -> np.ndarray:
         """Geom id seen at each pixel of ``camera``, (H, W) int32, -1 where no geom (sky)."""
-        if camera not in c.CAMERAS:
-            raise ValueError(f"unknown camera {camera!r}; valid: {list(c.CAMERAS)}")
+        self._check_camera(camera)
         r = self._get_renderer()
         r.update_scene(self.data, camera)
         r.enable_segmentation_rendering()
@@ -637,10 +644,13 @@ class G1LocoManipEnv(gymnasium.Env):
         is_geom = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (seg[..., 0] >= 0)
         return np.where(is_geom, seg[..., 0], -1).astype(np.int32)
 
-    def segmentation(self, camera: str = c.SCENE_CAMERA) -> dict[str, np.ndarray]:
+    def segmentation(self, camera: str | mujoco.MjvCamera = c.SCENE_CAMERA) -> dict[str, np.ndarray]:
         """Per-entity boolean masks (H, W) seen from ``camera``: every scenario object, ``'robot'`` and
         ``'floor'``."""
-        geom_ids = self.render_geom_ids(camera)
+        return self.masks_from_geom_ids(self.render_geom_ids(camera))
+
+    def masks_from_geom_ids(self, geom_ids: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-entity boolean masks from a per-pixel geom-id image (-1: no geom)."""
         ent = np.where(geom_ids >= 0, self._geom_entity[np.clip(geom_ids, 0, None)], 0)
         masks = {name: ent == self._entity_index[name] for name in self._all_object_names()}
         masks["robot"] = np.isin(ent, [self._entity_index[e] for e in ("robot", *P.HANDS, *P.FEET)])

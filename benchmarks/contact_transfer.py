@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> dict:
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:
-        print("| " + " | ".join(f"{r[c]:.1f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
+        print("| " + " | ".join(f"{r[c]:.2f}" if c == "outlier_rate" else f"{r[c]:.1f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
     result = {"header": header, "rows": rows}
     with tempfile.NamedTemporaryFile("w", dir=args.out.parent, delete=False, suffix=".tmp") as f:
         json.dump(result, f, indent=2)

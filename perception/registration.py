@@ -15,7 +15,8 @@ Methods (``RegistrationConfig.method``):
   (semantic agreement), plus the geometric overlap. A left/right-flipped or symmetric pose overlaps the clouds
   as well as the true one, but only the flipped minority of matches agrees with it, so it is rejected. The best
   hypotheses are refit on their agreeing matches and refined with ICP; optionally a similarity (scale) fit
-  absorbs the global scale error of monocular depth.
+  absorbs the global scale error of monocular depth, and a search over focal-length corrections absorbs the
+  error of the heuristic intrinsics of generated images.
 """
 
 from __future__ import annotations
@@ -68,18 +69,22 @@ class RegistrationConfig:
     icp_distance: ICP correspondence distance; overlap_radius: a source point overlaps if a target point lies
     within it; consensus_radius: a query agrees if a candidate lies within it; with_scale: similarity instead
     of rigid fit in the consensus method; overlap_weight: weight of the overlap in the consensus score;
-    temperature: candidates are drawn from the pool with probabilities softmax(score / temperature).
+    temperature: candidates are drawn from the pool with probabilities softmax(score / temperature);
+    focal_corrections: consensus method: candidate ratios k = true focal / lifting focal; each k un-stretches
+    the generated cloud by 1/k in x and y (its camera frame) and the best-scoring k is kept, so the returned
+    transform is affine (rotation, scale and this stretch); ``(1.0,)`` disables the search.
     """
 
     method: Literal["paper", "consensus"] = "consensus"
     iterations: int = 10
-    hypotheses: int = 300
+    hypotheses: int = 150
     refine_top: int = 3
     icp_distance: float = 0.03
     overlap_radius: float = 0.015
     consensus_radius: float = 0.05
     with_scale: bool = True
     overlap_weight: float = 0.5
+    focal_corrections: tuple[float, ...] = (0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15)
     temperature: float = 0.1
     seed: int = 0
 
@@ -145,6 +150,18 @@ def _register_paper(source, target, tree, pool, cfg, rng) -> RegistrationResult:
 
 
 def _register_consensus(source, target, tree, pool, cfg, rng) -> RegistrationResult:
+    best = None
+    for k in cfg.focal_corrections:
+        # Undo a focal-length error of the lifting intrinsics: the generated cloud is stretched by k in x, y.
+        K = np.diag([1.0 / k, 1.0 / k, 1.0, 1.0])
+        pool_k = SemanticPool(G.transform(K, pool.query_xyz), pool.match_xyz, pool.scores, pool.valid)
+        res = _consensus_fixed_intrinsics(G.transform(K, source), target, tree, pool_k, cfg, rng)
+        if best is None or res.score > best.score:
+            best = res._replace(transform=res.transform @ K)
+    return best
+
+
+def _consensus_fixed_intrinsics(source, target, tree, pool, cfg, rng) -> RegistrationResult:
     q = len(pool.scores)
     hyps = []
     for _ in range(cfg.hypotheses):

@@ -38,8 +38,12 @@ import locoman  # noqa: E402
 from locoman.perception import evaluation as E  # noqa: E402
 from locoman.perception.synthetic import SyntheticConfig, make_trial  # noqa: E402
 
-OBJECTS = (("G1BasketRetrieval-v0", "box"), ("G1BasketRetrieval-v0", "basket"), ("G1Trolley-v0", "box"),
-           ("G1Trolley-v0", "trolley"))
+OBJECTS = (
+    ("G1BasketRetrieval-v0", "box"),
+    ("G1BasketRetrieval-v0", "basket"),
+    ("G1Trolley-v0", "box"),
+    ("G1Trolley-v0", "trolley"),
+)
 
 
 def _key(env_id, obj, rate, seed):
@@ -58,8 +62,12 @@ def main(argv: list[str] | None = None) -> dict:
 
     header = {
         "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
-        "python": sys.version.split()[0], "mujoco": mujoco.__version__, "open3d": open3d.__version__,
-        "numpy": np.__version__, "locoman": locoman.__version__, "trials": args.trials,
+        "python": sys.version.split()[0],
+        "mujoco": mujoco.__version__,
+        "open3d": open3d.__version__,
+        "numpy": np.__version__,
+        "locoman": locoman.__version__,
+        "trials": args.trials,
         "config": dataclasses.asdict(SyntheticConfig()),
     }
     partial = args.out.with_suffix(".partial.jsonl")
@@ -99,8 +107,16 @@ def main(argv: list[str] | None = None) -> dict:
             for method in E.METHODS:
                 for mode in E.MODES:
                     errs = np.concatenate([r["errors"][method][mode] for r in recs])
-                    rows.append({"scenario": env_id, "object": obj, "outlier_rate": rate, "method": method,
-                                 "mode": mode, **E.summarize(errs)})
+                    rows.append(
+                        {
+                            "scenario": env_id,
+                            "object": obj,
+                            "outlier_rate": rate,
+                            "method": method,
+                            "mode": mode,
+                            **E.summarize(errs),
+                        }
+                    )
     header["wall_s"] = time.perf_counter() - t0
 
     print("# contact_transfer  " + "  ".join(f"{k}={v}" for k, v in header.items() if k != "config"))
@@ -108,7 +124,14 @@ def main(argv: list[str] | None = None) -> dict:
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:
-        print("| " + " | ".join(f"{r[c]:.2f}" if c == "outlier_rate" else f"{r[c]:.1f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
+        print(
+            "| "
+            + " | ".join(
+                f"{r[c]:.2f}" if c == "outlier_rate" else f"{r[c]:.1f}" if isinstance(r[c], float) else str(r[c])
+                for c in cols
+            )
+            + " |"
+        )
     result = {"header": header, "rows": rows}
     with tempfile.NamedTemporaryFile("w", dir=args.out.parent, delete=False, suffix=".tmp") as f:
         json.dump(result, f, indent=2)
@@ -130,10 +153,21 @@ def _plot(rows, path: Path) -> None:
             ax = axes[i, j]
             for method in E.METHODS:
                 for mode, style in (("registration", "-"), ("end_to_end", "--")):
-                    sel = [r for r in rows if r["scenario"] == env_id and r["object"] == obj and r["method"] == method
-                           and r["mode"] == mode]
-                    ax.plot([r["outlier_rate"] for r in sel], [r[metric] for r in sel], style, marker="o",
-                            label=f"{method} ({mode})")
+                    sel = [
+                        r
+                        for r in rows
+                        if r["scenario"] == env_id
+                        and r["object"] == obj
+                        and r["method"] == method
+                        and r["mode"] == mode
+                    ]
+                    ax.plot(
+                        [r["outlier_rate"] for r in sel],
+                        [r[metric] for r in sel],
+                        style,
+                        marker="o",
+                        label=f"{method} ({mode})",
+                    )
             ax.set_title(f"{env_id.split('-')[0][2:]}: {obj}")
             ax.set_xlabel("outlier rate")
             ax.grid(alpha=0.3)

@@ -14,7 +14,10 @@ from locoman.perception.surfaces import ObjectSurface
 
 
 def transfer_contacts(
-    uv: np.ndarray, depth: np.ndarray, intrinsics: G.Intrinsics, world_T_generated: np.ndarray,
+    uv: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: G.Intrinsics,
+    world_T_generated: np.ndarray,
     surface: ObjectSurface | None = None,
 ) -> np.ndarray:
     """World contacts (K, 3) [m] from generated-view pixels (K, 2) with depths (K,) [m]."""
@@ -22,8 +25,13 @@ def transfer_contacts(
     return surface.closest(world)[0] if surface is not None else world
 
 
-def lift_scene_pixels(uv: np.ndarray, depth_image: np.ndarray, intrinsics: G.Intrinsics,
-                      world_T_camera: np.ndarray, surface: ObjectSurface | None = None) -> np.ndarray:
+def lift_scene_pixels(
+    uv: np.ndarray,
+    depth_image: np.ndarray,
+    intrinsics: G.Intrinsics,
+    world_T_camera: np.ndarray,
+    surface: ObjectSurface | None = None,
+) -> np.ndarray:
     """World points (K, 3) of scene-view pixels (K, 2), read from the scene depth image; optionally projected
     onto the object's surface. The geometry-unaware baseline maps contacts this way from their top-1 match."""
     h, w = depth_image.shape

@@ -23,8 +23,9 @@ def clouds(trial: Trial, voxel: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
     return src, tgt
 
 
-def contact_errors(trial: Trial, method: str, rng: np.random.Generator, cfg: SyntheticConfig,
-                   seed: int = 0) -> dict[str, np.ndarray]:
+def contact_errors(
+    trial: Trial, method: str, rng: np.random.Generator, cfg: SyntheticConfig, seed: int = 0
+) -> dict[str, np.ndarray]:
     """Per-contact transfer errors [m] of ``method`` for each mode (registration-only: exact keypoints;
     end-to-end: keypoints with ``cfg.keypoint_noise`` px of noise)."""
     if method not in METHODS:
@@ -50,5 +51,9 @@ def contact_errors(trial: Trial, method: str, rng: np.random.Generator, cfg: Syn
 def summarize(errors: np.ndarray) -> dict[str, float]:
     """median and p90 [m], and the share within 10 cm [%] of a set of errors."""
     e = np.asarray(errors, float)
-    return {"median_cm": 100 * float(np.median(e)), "p90_cm": 100 * float(np.percentile(e, 90)),
-            "within_10cm_pct": 100 * float(np.mean(e < 0.10)), "n": int(len(e))}
+    return {
+        "median_cm": 100 * float(np.median(e)),
+        "p90_cm": 100 * float(np.percentile(e, 90)),
+        "within_10cm_pct": 100 * float(np.mean(e < 0.10)),
+        "n": int(len(e)),
+    }

@@ -132,12 +132,17 @@ class IcpResult(NamedTuple):
     inlier_rmse: float  # [m]
 
 
-def icp(src: np.ndarray, dst: np.ndarray, init: np.ndarray, max_distance: float = 0.03, iterations: int = 30) -> IcpResult:
+def icp(
+    src: np.ndarray, dst: np.ndarray, init: np.ndarray, max_distance: float = 0.03, iterations: int = 30
+) -> IcpResult:
     """Point-to-point ICP (open3d) refining ``init`` (dst_T_src, rigid)."""
     o3d = _o3d()
     reg = o3d.pipelines.registration
     res = reg.registration_icp(
-        to_o3d(src), to_o3d(dst), max_distance, np.asarray(init, float),
+        to_o3d(src),
+        to_o3d(dst),
+        max_distance,
+        np.asarray(init, float),
         reg.TransformationEstimationPointToPoint(),
         reg.ICPConvergenceCriteria(max_iteration=iterations),
     )

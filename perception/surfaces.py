@@ -73,10 +73,15 @@ class ObjectSurface:
             raise KeyError(f"unknown body {body!r}; valid: {valid}")
         bodies = {b for b in range(model.nbody) if b == bid or _is_descendant(model, b, bid)}
         self.geoms = [
-            _Geom(int(model.geom_type[g]), data.geom_xpos[g].copy(), data.geom_xmat[g].reshape(3, 3).copy(),
-                  model.geom_size[g].copy())
+            _Geom(
+                int(model.geom_type[g]),
+                data.geom_xpos[g].copy(),
+                data.geom_xmat[g].reshape(3, 3).copy(),
+                model.geom_size[g].copy(),
+            )
             for g in range(model.ngeom)
-            if model.geom_bodyid[g] in bodies and int(model.geom_type[g]) in SUPPORTED
+            if model.geom_bodyid[g] in bodies
+            and int(model.geom_type[g]) in SUPPORTED
             and (model.geom_contype[g] or model.geom_conaffinity[g])
         ]
         if not self.geoms:

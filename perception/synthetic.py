@@ -51,8 +51,9 @@ class SyntheticConfig:
     @classmethod
     def exact(cls) -> SyntheticConfig:
         """No corruption: true focal length = heuristic, exact depth, exact matches, exact keypoints."""
-        return cls(focal_jitter=0.0, depth_scale=0.0, depth_noise=0.0, pixel_noise=0.0, outlier_rate=0.0,
-                   keypoint_noise=0.0)
+        return cls(
+            focal_jitter=0.0, depth_scale=0.0, depth_noise=0.0, pixel_noise=0.0, outlier_rate=0.0, keypoint_noise=0.0
+        )
 
 
 class View(NamedTuple):
@@ -85,7 +86,11 @@ def object_contacts(env, name: str) -> np.ndarray:
     box the subtask uses as a step, the two sole centres on its top face."""
     surface = ObjectSurface(env.model, env.data, name)
     points = [env.grasp_points_world(name)]
-    steps = [s for s in env.scenario.subtasks if s.obj == name and "left_foot" in s.contacts and "left_hand" not in s.contacts]
+    steps = [
+        s
+        for s in env.scenario.subtasks
+        if s.obj == name and "left_foot" in s.contacts and "left_hand" not in s.contacts
+    ]
     if steps:
         b = env.model.body(name).id
         top = env.scenario.object(name).size[2]
@@ -155,8 +160,9 @@ def make_trial(env, name: str, rng: np.random.Generator, cfg: SyntheticConfig = 
     scene_r = env.renderer()
     rgb_s, depth_s, gid_s = _render(m, d, scene_r, "scene")
     info = camera_info(m, d, "scene", env.width, env.height)
-    scene = View(rgb_s, depth_s, _object_mask(env, gid_s, name), G.Intrinsics.from_K(info.intrinsics),
-                 info.world_T_camera)
+    scene = View(
+        rgb_s, depth_s, _object_mask(env, gid_s, name), G.Intrinsics.from_K(info.intrinsics), info.world_T_camera
+    )
 
     # Generated view: a free camera around the object's centre, azimuth offset from the scene camera's.
     centre = np.mean([g.pos for g in surface.geoms], axis=0)
@@ -233,7 +239,9 @@ def make_trial(env, name: str, rng: np.random.Generator, cfg: SyntheticConfig = 
     cand[..., 1] = np.clip(cand[..., 1], 0, scene.mask.shape[0] - 1)
     ci, cj = np.round(cand[..., 1]).astype(int), np.round(cand[..., 0]).astype(int)
     valid = scene.mask[ci, cj]
-    match_world = G.transform(scene.world_T_camera, G.lift_pixels(cand.reshape(-1, 2), scene.depth[ci, cj].ravel(), scene.intrinsics)).reshape(cfg.n_queries, n, 3)
+    match_world = G.transform(
+        scene.world_T_camera, G.lift_pixels(cand.reshape(-1, 2), scene.depth[ci, cj].ravel(), scene.intrinsics)
+    ).reshape(cfg.n_queries, n, 3)
     # Scores as a matcher reports them: a confident top-1, then lower ranks.
     scores = np.concatenate(
         [rng.uniform(0.75, 0.95, (cfg.n_queries, 1)), np.sort(rng.uniform(0.3, 0.65, (cfg.n_queries, n - 1)))[:, ::-1]],
@@ -248,8 +256,9 @@ def make_trial(env, name: str, rng: np.random.Generator, cfg: SyntheticConfig = 
     contact_uv = G.project(cam_c, true_intr)
     cu = np.clip(np.round(contact_uv).astype(int), 0, cfg.size - 1)
     contact_depth = cam_c[:, 2] * field[cu[:, 1], cu[:, 0]]
-    return Trial(scene, gen, true_intr, depth_true, pool, query_uv, contacts, contact_uv, contact_depth, surface,
-                 mirror)
+    return Trial(
+        scene, gen, true_intr, depth_true, pool, query_uv, contacts, contact_uv, contact_depth, surface, mirror
+    )
 
 
 def semantic_top1(trial: Trial, uv_generated: np.ndarray, rng, cfg: SyntheticConfig) -> np.ndarray:

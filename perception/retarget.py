@@ -245,8 +245,9 @@ class Retargeter:
         posture.set_target(q_reg)
         tasks.append(posture)
         limits = [mink.ConfigurationLimit(m)]
-        it = 0
-        for it in range(1, cfg.iterations + 1):
+        iterations = 0
+        while iterations < cfg.iterations:
+            iterations += 1
             vel = mink.solve_ik(config, tasks, cfg.dt, cfg.solver, damping=1e-3, limits=limits)
             config.integrate_inplace(vel, cfg.dt)
             if np.linalg.norm(vel) < cfg.tolerance:
@@ -256,4 +257,4 @@ class Retargeter:
         d.qpos[:] = qpos
         mujoco.mj_kinematics(m, d)
         errors = {k: float(np.linalg.norm(d.site(site).xpos - goal)) for k, (site, goal) in named.items()}
-        return RetargetResult(qpos_to_q35(qpos), qpos, errors, it)
+        return RetargetResult(qpos_to_q35(qpos), qpos, errors, iterations)

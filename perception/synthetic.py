@@ -68,6 +68,8 @@ class View(NamedTuple):
 
 
 class Trial(NamedTuple):
+    """A synthetic problem and its ground truth (see :func:`make_trial`)."""
+
     scene: View
     generated: View
     true_generated_intrinsics: G.Intrinsics
@@ -77,6 +79,7 @@ class Trial(NamedTuple):
     contacts_world: np.ndarray  # (K, 3) true contacts on the surface [m]
     contact_uv: np.ndarray  # (K, 2) their pixels in the generated view, exact
     contact_depth: np.ndarray  # (K,) their measured depth in the generated view [m] (the corrupted true depth)
+    candidate_uv: np.ndarray  # (Q, N, 2) the pool's candidate pixels in the scene view
     surface: ObjectSurface
     mirror_world: np.ndarray  # (4, 4) the object's left/right mirror, world frame
 
@@ -149,8 +152,17 @@ def smooth_noise(rng, shape: tuple[int, int], cells: int, amplitude: float) -> n
     return cv2.resize(grid, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC).astype(np.float64)
 
 
-def make_trial(env, name: str, rng: np.random.Generator, cfg: SyntheticConfig = SyntheticConfig()) -> Trial:
-    """One synthetic contact-transfer problem for object ``name`` at the env's current state."""
+def make_trial(
+    env,
+    name: str,
+    rng: np.random.Generator,
+    cfg: SyntheticConfig = SyntheticConfig(),
+    generated_qpos: np.ndarray | None = None,
+) -> Trial:
+    """One synthetic contact-transfer problem for object ``name`` at the env's current state.
+
+    generated_qpos: robot qpos (36,) shown in the generated view only (a G1 standing in for the depicted
+    person); the scene view keeps the current robot state."""
     m, d = env.model, env.data
     mujoco.mj_forward(m, d)
     surface = ObjectSurface(m, d, name)
@@ -181,11 +193,18 @@ def make_trial(env, name: str, rng: np.random.Generator, cfg: SyntheticConfig = 
     old_fovy = m.vis.global_.fovy
     m.vis.global_.fovy = fovy
     gen_r = _generated_renderer(m, cfg.size)
+    saved_qpos = d.qpos[: len(generated_qpos)].copy() if generated_qpos is not None else None
     try:
+        if generated_qpos is not None:
+            d.qpos[: len(generated_qpos)] = generated_qpos
+            mujoco.mj_forward(m, d)
         rgb_g, depth_true, gid_g = _render(m, d, gen_r, cam)
         T_gen = _gl_camera_pose(gen_r)
     finally:
         m.vis.global_.fovy = old_fovy
+        if saved_qpos is not None:
+            d.qpos[: len(saved_qpos)] = saved_qpos
+            mujoco.mj_forward(m, d)
     true_intr = G.Intrinsics(f_true, f_true, (cfg.size - 1) / 2, (cfg.size - 1) / 2)
     scale = 1.0 + rng.uniform(-cfg.depth_scale, cfg.depth_scale)
     field = scale * (1.0 + smooth_noise(rng, depth_true.shape, cfg.depth_noise_cells, cfg.depth_noise))
@@ -257,7 +276,7 @@ def make_trial(env, name: str, rng: np.random.Generator, cfg: SyntheticConfig = 
     cu = np.clip(np.round(contact_uv).astype(int), 0, cfg.size - 1)
     contact_depth = cam_c[:, 2] * field[cu[:, 1], cu[:, 0]]
     return Trial(
-        scene, gen, true_intr, depth_true, pool, query_uv, contacts, contact_uv, contact_depth, surface, mirror
+        scene, gen, true_intr, depth_true, pool, query_uv, contacts, contact_uv, contact_depth, cand, surface, mirror
     )
 
 

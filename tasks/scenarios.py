@@ -82,7 +82,13 @@ TROLLEY_PUSHING = Scenario(
     objects=(S2_TABLE, S2_BOX, S2_TROLLEY),
     subtasks=(
         Subtask("box_picked", "pick up the box from the table", "box", ("left_hand", "right_hand")),
-        Subtask("box_on_trolley", "place the box on the trolley", "box", ("left_hand", "right_hand")),
+        Subtask(
+            "box_on_trolley",
+            "place the box on the trolley",
+            "box",
+            ("left_hand", "right_hand"),
+            Placement(object="box", pos=(S2_TROLLEY.pos[0], S2_TROLLEY.pos[1], S2_TROLLEY.platform_height), yaw=0.0),
+        ),
         Subtask("trolley_grasped", "grab the handle of the trolley", "trolley", ("left_hand", "right_hand")),
         Subtask("trolley_pushed", "push the trolley forward", "trolley", ("left_hand", "right_hand")),
     ),

@@ -1,0 +1,154 @@
+"""Write a folder of synthetic pipeline inputs (images + sidecars) with ground truth, from the MuJoCo scenes.
+
+For each subtask the G1 itself stands in for the depicted person: it is posed by IK doing the subtask (hands on
+the object's grasp points, feet on the floor or on the box), rendered from a "generated" viewpoint 15-45 deg
+away from the scene camera with an unknown focal length and corrupted depth (``synthetic.SyntheticConfig``);
+its keypoints play the human pose, a simulated semantic pool the matcher. ``truth.json`` records the contacts
+and configurations used. ``locoman perceive --images DIR`` then runs the real pipeline on it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from locoman.envs import constants as c
+from locoman.perception import geometry as G
+from locoman.perception.backends.base import HumanPose
+from locoman.perception.backends.sidecar import write_pose
+from locoman.perception.pipeline import (
+    PerceptionConfig,
+    _outward_normals,
+    _support_height,
+    _support_of,
+    make_scene_env,
+    prepare_scene,
+)
+from locoman.perception.retarget import HUMAN_KEYPOINTS, Retargeter, RetargetTargets
+from locoman.perception.surfaces import ObjectSurface
+from locoman.perception.synthetic import SyntheticConfig, make_trial
+
+# G1 points standing in for the human keypoints: a body origin, or a body/site and an offset in its frame [m].
+_G1_POINTS = {
+    "nose": ("torso_link", (0.06, 0.0, 0.42)), "left_hand": ("site:left_hand", None),
+    "right_hand": ("site:right_hand", None),
+    **{f"{s}_{k}": (f"{s}_{b}", off) for s in ("left", "right") for k, b, off in (
+        ("shoulder", "shoulder_yaw_link", None), ("elbow", "elbow_link", None), ("wrist", "wrist_roll_link", None),
+        ("hip", "hip_yaw_link", None), ("knee", "knee_link", None), ("ankle", "ankle_pitch_link", None),
+        ("heel", "ankle_roll_link", (-0.05, 0.0, -0.03)), ("foot_index", "ankle_roll_link", (0.12, 0.0, -0.03)))},
+}  # fmt: skip
+
+
+def g1_keypoints(model, qpos) -> dict[str, np.ndarray]:
+    """World positions of the G1 points standing in for :data:`HUMAN_KEYPOINTS` [m]."""
+    d = mujoco.MjData(model)
+    d.qpos[: c.NQ_ROBOT] = qpos
+    mujoco.mj_kinematics(model, d)
+    out = {}
+    for k, (frame, offset) in _G1_POINTS.items():
+        if frame.startswith("site:"):
+            pos, rot = d.site(frame[5:]).xpos, d.site(frame[5:]).xmat.reshape(3, 3)
+        else:
+            pos, rot = d.body(frame).xpos, d.body(frame).xmat.reshape(3, 3)
+        out[k] = pos + (rot @ np.asarray(offset) if offset is not None else 0.0)
+    return out
+
+
+def _pose_for(env, subtask, retargeter: Retargeter):
+    """IK targets and solution for the G1 doing ``subtask`` in the current scene state."""
+    name = subtask.obj
+    surface = ObjectSurface(env.model, env.data, name)
+    centre = np.mean([g.pos for g in surface.geoms], axis=0)
+    hands, feet = {}, {}
+    if "left_hand" in subtask.contacts:
+        palms = env.grasp_points_world(name)
+        pts = surface.closest(palms)[0]
+        for h, p in zip(("left_hand", "right_hand"), pts, strict=True):
+            hands[h] = (p, _outward_normals(surface, p[None], centre)[0])
+    support = _support_of(env, subtask)
+    support_h = _support_height(env, subtask)
+    if support != "floor":  # stand on the box, a little forward of its centre (towards the shelf)
+        b = env.model.body(support).id
+        R, p0 = env.data.xmat[b].reshape(3, 3), env.data.xpos[b]
+        top = env.scenario.object(support).size[2]
+        local = np.array([[0.05, 0.12, top], [0.05, -0.12, top]])
+        pts = p0 + local @ R.T
+        feet = {"left_foot": pts[0], "right_foot": pts[1]}
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        base_xy = pts[:, :2].mean(axis=0)
+    else:  # stand in front of the object, on the side the robot starts from
+        start = np.asarray(env.scenario.robot_start, float)
+        grasp_mid = env.grasp_points_world(name).mean(axis=0)[:2] if hands else centre[:2]
+        away = start - grasp_mid
+        away /= np.linalg.norm(away)
+        base_xy = grasp_mid + 0.32 * away
+        yaw = math.atan2(-away[1], -away[0])
+    lateral = np.array([-math.sin(yaw), math.cos(yaw)])
+    foot_xy = {"left_foot": base_xy + 0.12 * lateral, "right_foot": base_xy - 0.12 * lateral}
+    targets = RetargetTargets(hands, feet, foot_xy, {"left_foot": support_h, "right_foot": support_h}, yaw, {})
+    return targets, retargeter.solve(targets)
+
+
+def write_synthetic_inputs(
+    task: str,
+    folder: str | Path,
+    synth: SyntheticConfig = SyntheticConfig(),
+    cfg: PerceptionConfig = PerceptionConfig(),
+    seed: int = 0,
+) -> dict:
+    """Write ``<subtask>.png`` and its sidecars for every subtask of ``task`` into ``folder``; returns the truth
+    (also written to ``truth.json``)."""
+    import imageio.v3 as iio
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    env = make_scene_env(task, cfg)
+    retargeter = Retargeter()
+    rng = np.random.default_rng(seed)
+    truth = {"task": env.scenario.name, "config": synth.__dict__, "subtasks": {}}
+    for subtask in env.scenario.subtasks:
+        prepare_scene(env, subtask, cfg.seed)
+        targets, ik = _pose_for(env, subtask, retargeter)
+        trial = make_trial(env, subtask.obj, rng, synth, generated_qpos=ik.qpos)
+        gen = trial.generated
+        iio.imwrite(folder / f"{subtask.name}.png", gen.rgb)
+        iio.imwrite(folder / f"{subtask.name}.mask.png", (gen.mask * 255).astype(np.uint8))
+        np.save(folder / f"{subtask.name}.depth.npy", gen.depth.astype(np.float32))
+        np.savez(
+            folder / f"{subtask.name}.pool.npz",
+            query_uv=trial.query_uv,
+            candidate_uv=trial.candidate_uv,
+            scores=trial.pool.scores,
+        )
+        kp = g1_keypoints(env.model, ik.qpos)
+        cam = G.transform(G.invert(gen.world_T_camera), np.array([kp[k] for k in HUMAN_KEYPOINTS]))
+        write_pose(
+            folder,
+            subtask.name,
+            HumanPose(
+                HUMAN_KEYPOINTS, G.project(cam, trial.true_generated_intrinsics), cam, np.ones(len(HUMAN_KEYPOINTS))
+            ),
+        )
+        # Truth: where the posed G1's palms and soles actually are, on the object's surface.
+        surface = ObjectSurface(env.model, env.data, subtask.obj)
+        contacts = {h: surface.closest(kp[h][None])[0][0].tolist() for h in targets.hands}
+        sole = {"left_foot": "left_foot", "right_foot": "right_foot"}
+        d = mujoco.MjData(env.model)
+        d.qpos[: c.NQ_ROBOT] = ik.qpos
+        mujoco.mj_kinematics(env.model, d)
+        contacts.update(
+            {f: (d.site(sole[f]).xpos - [0, 0, c.SOLE_HEIGHT_BELOW_FOOT_SITE]).tolist() for f in targets.feet}
+        )
+        truth["subtasks"][subtask.name] = {
+            "object": subtask.obj,
+            "contacts": contacts,
+            "q35": ik.q35.tolist(),
+            "ik_errors_m": ik.errors,
+        }
+    env.close()
+    (folder / "truth.json").write_text(json.dumps(truth, indent=1))
+    return truth

@@ -1,0 +1,84 @@
+"""The perception pipeline end to end on synthetic inputs rendered from the scenes, and the keyframe files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from locoman.perception.keyframes import KeyframeError, KeyframeSet
+from locoman.perception.pipeline import load_observations, perceive
+from locoman.perception.synthetic_inputs import write_synthetic_inputs
+
+pytest.importorskip("mink")
+pytest.importorskip("open3d")
+
+
+@pytest.fixture(scope="module")
+def trolley_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("trolley_inputs")
+    truth = write_synthetic_inputs("trolley", folder)
+    keyframes = perceive("trolley", load_observations(folder, "trolley"), progress=False)
+    return folder, truth, keyframes
+
+
+def test_pipeline_recovers_contacts_and_configurations(trolley_run):
+    _, truth, ks = trolley_run
+    assert [k.subtask for k in ks.keyframes] == list(truth["subtasks"])
+    errors = []
+    for kf in ks.keyframes:
+        true = truth["subtasks"][kf.subtask]["contacts"]
+        for contact in kf.contacts:
+            errors.append(np.linalg.norm(np.asarray(contact.position) - np.asarray(true[contact.end_effector])))
+        assert {c.end_effector for c in kf.contacts} == set(true)
+    errors = np.asarray(errors)
+    assert np.median(errors) < 0.05 and np.mean(errors < 0.10) >= 0.75, errors
+    # The retargeted configurations reach the transferred contacts.
+    ik = [e for kf in ks.keyframes for e in kf.provenance["retarget_errors_m"].values()]
+    assert np.median(ik) < 0.01
+
+
+def test_keyframes_round_trip_and_validate(trolley_run, tmp_path):
+    _, _, ks = trolley_run
+    path = ks.save(tmp_path / "kf.json")
+    again = KeyframeSet.load(path)
+    assert again == ks
+    data = json.loads(path.read_text())
+    data["keyframes"][0]["robot_q"] = data["keyframes"][0]["robot_q"][:30]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(KeyframeError, match="35 finite numbers"):
+        KeyframeSet.load(bad)
+    data = json.loads(path.read_text())
+    data["keyframes"][0]["subtask"] = "fly_away"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(KeyframeError, match="unknown subtask.*box_picked"):
+        KeyframeSet.load(bad)
+    data = json.loads(path.read_text())
+    data["keyframes"][0]["robot_q"][6 + 3] = 5.0  # left knee far outside its range
+    bad.write_text(json.dumps(data))
+    with pytest.raises(KeyframeError, match="left_knee_joint"):
+        KeyframeSet.load(bad)
+    data = json.loads(path.read_text())
+    data["keyframes"][0]["contacts"][0]["end_effector"] = "tail"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(KeyframeError, match="unknown end effector"):
+        KeyframeSet.load(bad)
+    with pytest.raises(KeyframeError, match="does not exist"):
+        KeyframeSet.load(tmp_path / "missing.json")
+
+
+def test_missing_sidecars_are_named(trolley_run, tmp_path):
+    folder, _, _ = trolley_run
+    import shutil
+
+    copy = tmp_path / "inputs"
+    shutil.copytree(folder, copy)
+    (copy / "box_picked.depth.npy").unlink()
+    with pytest.raises(FileNotFoundError, match="box_picked.depth.npy"):
+        load_observations(copy, "trolley")
+    with pytest.raises(FileNotFoundError, match="no subtask images"):
+        load_observations(tmp_path, "trolley")
+    with pytest.raises(KeyError, match="valid"):
+        load_observations(copy, "kitchen")

@@ -95,6 +95,57 @@ def _render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _prompts(args: argparse.Namespace) -> int:
+    from locoman.perception.pipeline import resolve_task
+    from locoman.perception.prompts import scenario_prompts
+    from locoman.tasks import get_scenario
+
+    for name, prompt in scenario_prompts(get_scenario(resolve_task(args.task))).items():
+        print(f"{name}: {prompt}")
+    return 0
+
+
+def _perceive(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from locoman.perception.pipeline import PerceptionConfig, load_observations, perceive, resolve_task
+    from locoman.perception.registration import RegistrationConfig
+    from locoman.perception.synthetic import SyntheticConfig
+
+    task = resolve_task(args.task)
+    folder = Path(args.images)
+    if args.make_synthetic:
+        from locoman.perception.synthetic_inputs import write_synthetic_inputs
+
+        write_synthetic_inputs(task, folder, SyntheticConfig(outlier_rate=args.outliers), seed=args.seed)
+        print(f"wrote synthetic inputs and truth.json to {folder}")
+    cfg = PerceptionConfig(registration=RegistrationConfig(method=args.method, seed=args.seed))
+    keyframes = perceive(task, load_observations(folder, task), cfg)
+    out = keyframes.save(args.out)
+    truth_file = folder / "truth.json"
+    truth = json.loads(truth_file.read_text())["subtasks"] if truth_file.is_file() else {}
+    print(
+        f"{'subtask':16s} {'contacts':34s} {'agree':>7s} {'overlap':>7s} {'IK err cm':>9s}"
+        + ("  contact err cm (vs truth.json)" if truth else "")
+    )
+    for k in keyframes.keyframes:
+        reg = k.provenance["registration"]
+        ik = 100 * max(k.provenance["retarget_errors_m"].values())
+        line = (
+            f"{k.subtask:16s} {', '.join(c.end_effector for c in k.contacts):34s} "
+            f"{reg['agreeing']:>3d}/{reg['queries']:<3d} {reg['overlap']:7.2f} {ik:9.1f}"
+        )
+        if k.subtask in truth:
+            t = truth[k.subtask]["contacts"]
+            errs = [100 * np.linalg.norm(np.subtract(c.position, t[c.end_effector])) for c in k.contacts]
+            line += "  " + " ".join(f"{e:.1f}" for e in errs)
+        print(line)
+    print(f"wrote {out}")
+    return 0
+
+
 def _atomic_write(path: Path, write) -> None:
     """Write through a temporary file in the same folder, then rename (no half-written outputs)."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -146,6 +197,31 @@ def build_parser() -> argparse.ArgumentParser:
         help="rollout actions: small random joint-target offsets, or zero (stand)",
     )
     p.set_defaults(func=_render)
+
+    tasks = ["basket_retrieval", "trolley", "basket", "s1", "s2"]
+    p = sub.add_parser("prompts", help="print the image-generation prompts of a scenario's subtasks")
+    p.add_argument("--task", required=True, choices=tasks)
+    p.set_defaults(func=_prompts)
+
+    p = sub.add_parser(
+        "perceive",
+        help="extract keyframes (contacts + G1 configurations) from one image per subtask",
+        description="Keyframes from images (paper Sec. III-A). DIR holds <subtask>.png per subtask with sidecar "
+        "files: <subtask>.mask.png, .depth.npy, .pool.npz, .pose.json (see locoman.perception.backends.sidecar; "
+        "produce them with the model backends or --make-synthetic).",
+    )
+    p.add_argument("--task", required=True, choices=tasks)
+    p.add_argument("--images", required=True, metavar="DIR", help="folder with <subtask>.png and sidecars")
+    p.add_argument("--out", required=True, help="keyframes JSON to write (atomically)")
+    p.add_argument("--method", default="consensus", choices=["consensus", "paper"], help="registration method")
+    p.add_argument(
+        "--make-synthetic",
+        action="store_true",
+        help="first render synthetic inputs with ground truth (truth.json) into DIR from the scene",
+    )
+    p.add_argument("--outliers", type=float, default=0.35, help="synthetic inputs: semantic outlier rate")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_perceive)
     return ap
 
 

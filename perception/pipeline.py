@@ -76,7 +76,8 @@ def resolve_task(task: str) -> str:
         raise KeyError(f"unknown task {task!r}; valid: {sorted(TASK_ALIASES)}") from None
 
 
-def make_scene_env(task: str, cfg: PerceptionConfig = PerceptionConfig()):
+def make_scene_env(task: str, cfg: PerceptionConfig | None = None):
+    cfg = cfg or PerceptionConfig()
     import gymnasium
 
     import locoman  # noqa: F401
@@ -129,9 +130,10 @@ def _outward_normals(surface: ObjectSurface, points: np.ndarray, centre: np.ndar
 
 
 def perceive_subtask(
-    env, subtask: Subtask, obs: GeneratedObservation, retargeter: Retargeter, cfg: PerceptionConfig = PerceptionConfig()
+    env, subtask: Subtask, obs: GeneratedObservation, retargeter: Retargeter, cfg: PerceptionConfig | None = None
 ) -> Keyframe:
     """One keyframe from one generated image (see the module docstring for the steps)."""
+    cfg = cfg or PerceptionConfig()
     t0 = time.perf_counter()
     name = subtask.obj
     prepare_scene(env, subtask, cfg.seed)
@@ -283,10 +285,11 @@ def _support_height(env, subtask: Subtask) -> float:
 def perceive(
     task: str,
     observations: dict[str, GeneratedObservation],
-    cfg: PerceptionConfig = PerceptionConfig(),
+    cfg: PerceptionConfig | None = None,
     progress: bool = True,
 ) -> KeyframeSet:
     """Keyframes for every subtask with an observation (subtask name -> :class:`GeneratedObservation`)."""
+    cfg = cfg or PerceptionConfig()
     from tqdm import tqdm
 
     env = make_scene_env(task, cfg)

@@ -27,9 +27,10 @@ from locoman.envs import constants as c
 from locoman.envs.g1_model import load_g1_spec
 
 HUMAN_KEYPOINTS = (
-    "nose", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
-    "left_hand", "right_hand", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle", "left_heel", "right_heel",
-    "left_foot_index", "right_foot_index",
+    "nose",
+    "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
+    "left_hand", "right_hand", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+    "left_heel", "right_heel", "left_foot_index", "right_foot_index",
 )  # fmt: skip
 """Keypoints the pipeline uses; ``*_hand`` is the centre of the hand (palm), the hands' contact location."""
 

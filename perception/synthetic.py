@@ -156,13 +156,14 @@ def make_trial(
     env,
     name: str,
     rng: np.random.Generator,
-    cfg: SyntheticConfig = SyntheticConfig(),
+    cfg: SyntheticConfig | None = None,
     generated_qpos: np.ndarray | None = None,
 ) -> Trial:
     """One synthetic contact-transfer problem for object ``name`` at the env's current state.
 
     generated_qpos: robot qpos (36,) shown in the generated view only (a G1 standing in for the depicted
     person); the scene view keeps the current robot state."""
+    cfg = cfg or SyntheticConfig()
     m, d = env.model, env.data
     mujoco.mj_forward(m, d)
     surface = ObjectSurface(m, d, name)

@@ -96,12 +96,13 @@ def _pose_for(env, subtask, retargeter: Retargeter):
 def write_synthetic_inputs(
     task: str,
     folder: str | Path,
-    synth: SyntheticConfig = SyntheticConfig(),
-    cfg: PerceptionConfig = PerceptionConfig(),
+    synth: SyntheticConfig | None = None,
+    cfg: PerceptionConfig | None = None,
     seed: int = 0,
 ) -> dict:
     """Write ``<subtask>.png`` and its sidecars for every subtask of ``task`` into ``folder``; returns the truth
     (also written to ``truth.json``)."""
+    synth, cfg = synth or SyntheticConfig(), cfg or PerceptionConfig()
     import imageio.v3 as iio
 
     folder = Path(folder)

@@ -7,8 +7,8 @@ constructor fails early with :class:`BackendUnavailable` naming what is missing.
 |---|---|---|
 | :class:`FluxGenerator` | LDM image generation (FLUX) | ``LOCOMAN_FLUX_WEIGHTS``: a diffusers FluxPipeline folder |
 | :class:`Florence2Detector` | open-vocabulary detection | ``LOCOMAN_FLORENCE2_WEIGHTS``: a Florence-2 folder |
-| :class:`Sam2Segmenter` | box -> mask | ``LOCOMAN_SAM2_CHECKPOINT`` (+ ``config``, e.g. ``configs/sam2.1/sam2.1_hiera_l.yaml``) |
-| :class:`Metric3DDepth` | metric depth | ``LOCOMAN_METRIC3D_REPO`` (a clone with hubconf.py) + ``LOCOMAN_METRIC3D_CHECKPOINT`` |
+| :class:`Sam2Segmenter` | box -> mask | ``LOCOMAN_SAM2_CHECKPOINT`` (+ ``config``: a sam2 config name) |
+| :class:`Metric3DDepth` | metric depth | ``LOCOMAN_METRIC3D_REPO`` (clone) + ``LOCOMAN_METRIC3D_CHECKPOINT`` |
 | :class:`Dinov2Matcher` | semantic correspondences | ``LOCOMAN_DINOV2_WEIGHTS``: a transformers DINOv2 folder |
 | :class:`WhamPose` | 3D human pose | ``LOCOMAN_WHAM_ROOT``: a WHAM clone with its checkpoints and body models |
 """

@@ -1,0 +1,58 @@
+"""The ``locoman`` command line."""
+
+from __future__ import annotations
+
+import imageio.v3 as iio
+import pytest
+
+from locoman.cli import main
+from locoman.envs import constants as c
+
+
+def test_help_lists_commands(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    for cmd in ("envs", "render", "prompts", "perceive"):
+        assert cmd in out
+
+
+def test_envs_prints_spaces_and_gains(capsys):
+    assert main(["envs", "--gains", "--layout", "G1Trolley-v0"]) == 0
+    out = capsys.readouterr().out
+    assert "G1BasketRetrieval-v0" in out and "Box(87,)" in out and "trolley_pushed" in out
+    assert all(j in out for j in c.JOINT_NAMES)
+    assert "97:101 progress" in out
+
+
+def test_render_writes_image_and_video(tmp_path, capsys):
+    img, vid = tmp_path / "s.png", tmp_path / "r.mp4"
+    args = [
+        "render",
+        "--env",
+        "G1Trolley-v0",
+        "--out",
+        str(img),
+        "--width",
+        "96",
+        "--height",
+        "64",
+        "--quality",
+        "fast",
+        "--video",
+        str(vid),
+        "--seconds",
+        "0.2",
+    ]
+    assert main(args) == 0
+    assert iio.imread(img).shape == (64, 96, 3)
+    assert iio.imread(vid).shape[0] == 11  # first frame + 10 steps
+    with pytest.raises(SystemExit):
+        main(["render", "--env", "G1Kitchen-v0", "--out", str(img)])
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_prompts(capsys):
+    assert main(["prompts", "--task", "trolley"]) == 0
+    assert "pushing the trolley forward" in capsys.readouterr().out

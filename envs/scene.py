@@ -15,6 +15,7 @@ import numpy as np
 
 from locoman.envs import constants as c
 from locoman.envs.g1_model import load_g1_spec
+from locoman.envs.rotations import yaw_quat
 from locoman.tasks.spec import BasketObject, BoxObject, Scenario, ShelfObject, TableObject, TrolleyObject
 
 _BOX = mujoco.mjtGeom.mjGEOM_BOX
@@ -22,11 +23,6 @@ _CYL = mujoco.mjtGeom.mjGEOM_CYLINDER
 _CAP = mujoco.mjtGeom.mjGEOM_CAPSULE
 _SPHERE = mujoco.mjtGeom.mjGEOM_SPHERE
 _HINGE = mujoco.mjtJoint.mjJNT_HINGE
-
-
-def yaw_quat(yaw: float) -> np.ndarray:
-    """Quaternion (w, x, y, z) of a rotation by ``yaw`` [rad] about z."""
-    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
 
 
 def look_at_xyaxes(pos, target) -> np.ndarray:

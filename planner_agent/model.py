@@ -1,0 +1,167 @@
+"""Symbolic G1 model for trajectory optimization: kinematics, CoM and centroidal momentum as casadi functions.
+
+Built with adam-robotics (casadi backend) from the same MJCF the envs use (``envs.g1_model``), so there is no
+URDF to keep in sync. Coordinates follow the paper (Sec. IV): a floating base with **Euler angles**,
+
+    q = [p (3) world [m], Theta = (roll, pitch, yaw) (3) [rad], joints (29) [rad]]        (nq = 35)
+    v = dq/dt = [p_dot (3) world [m/s], Theta_dot (3) [rad/s], joint rates (29) [rad/s]]  (nv = 35)
+
+with ``R(Theta) = Rz(yaw) Ry(pitch) Rx(roll)`` (the keyframe convention), so that ``q+ = q- + v+ dt`` holds
+exactly. The centroidal momentum is ``h = A(q) v`` (linear momentum [kg m/s], then angular momentum about the
+CoM [kg m^2/s], world frame): adam's centroidal momentum matrix in the mixed velocity representation times the
+map from ``v`` to the mixed base twist (world angular velocity ``omega = E(Theta) Theta_dot``).
+
+Frames: every body of the MJCF, plus the contact frames of :data:`CONTACT_FRAMES` (sole patch centres on the
+sole plane, palm centres), given as offsets in a parent body frame.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import casadi as cs
+import mujoco
+import numpy as np
+
+from locoman.envs import constants as c
+from locoman.envs.g1_model import load_g1_spec
+from locoman.envs.rotations import quat_to_rpy
+
+NQ = 6 + c.NUM_JOINTS  # 35
+NV = NQ
+
+# Sole patch: the four Menagerie foot spheres (radius 5 mm, centres at z = -0.03 in the ankle-roll frame) span
+# x in [-0.05, 0.12], y in [-0.03, 0.03]; the patch lies on the plane the spheres touch, z = -0.035.
+SOLE_CENTRE = np.array([0.035, 0.0, -0.035])  # in the ankle-roll link frame [m]
+SOLE_HALF_SIZE = np.array([0.085, 0.03])  # patch half length (x) and half width (y) [m]
+
+
+@dataclass(frozen=True)
+class ContactFrame:
+    """A frame rigidly attached to ``body`` at ``offset`` (body frame) [m], with the body's orientation."""
+
+    body: str
+    offset: tuple[float, float, float]
+
+
+CONTACT_FRAMES: dict[str, ContactFrame] = {
+    "left_sole": ContactFrame(c.FOOT_BODIES[0], tuple(SOLE_CENTRE)),
+    "right_sole": ContactFrame(c.FOOT_BODIES[1], tuple(SOLE_CENTRE)),
+    "left_hand": ContactFrame(c.HAND_BODIES[0], tuple(c.HAND_SITE_OFFSET)),
+    "right_hand": ContactFrame(c.HAND_BODIES[1], tuple(c.HAND_SITE_OFFSET)),
+}
+
+
+def rpy_matrix(rpy):
+    """R = Rz(yaw) Ry(pitch) Rx(roll) for casadi or numpy inputs."""
+    r, p, y = rpy[0], rpy[1], rpy[2]
+    lib = cs if isinstance(rpy, cs.SX | cs.MX | cs.DM) else np
+    cr, sr, cp, sp, cy, sy = lib.cos(r), lib.sin(r), lib.cos(p), lib.sin(p), lib.cos(y), lib.sin(y)
+    rows = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr]]  # fmt: skip
+    if lib is np:
+        return np.array(rows, dtype=float)
+    return cs.vertcat(*[cs.horzcat(*row) for row in rows])
+
+
+def euler_rate_matrix(rpy):
+    """E(Theta) with world angular velocity omega = E(Theta) Theta_dot (ZYX convention above)."""
+    p, y = rpy[1], rpy[2]
+    lib = cs if isinstance(rpy, cs.SX | cs.MX | cs.DM) else np
+    cp, sp, cy, sy = lib.cos(p), lib.sin(p), lib.cos(y), lib.sin(y)
+    rows = [[cy * cp, -sy, 0.0], [sy * cp, cy, 0.0], [-sp, 0.0, 1.0]]
+    if lib is np:
+        return np.array(rows, dtype=float)
+    return cs.vertcat(*[cs.horzcat(*row) for row in rows])
+
+
+class G1Symbolic:
+    """casadi functions of the G1 (see the module docstring for coordinates and frames).
+
+    Attributes: ``mass`` [kg]; functions ``com(q)``, ``momentum(q, v)`` (6,), ``cmm(q)`` (6, 35),
+    ``frame_position(name)(q)`` (3,), ``frame_rotation(name)(q)`` (3, 3).
+    """
+
+    def __init__(self, mjcf=None):
+        from adam import Representations
+        from adam.casadi import KinDynComputations
+
+        self.mj_model = load_g1_spec(mjcf).compile()
+        with warnings.catch_warnings():  # adam reports a benign gimbal lock converting one inertial frame
+            warnings.simplefilter("ignore")
+            self.kd = KinDynComputations.from_mujoco_model(self.mj_model)
+        self.kd.set_frame_velocity_representation(Representations.MIXED_REPRESENTATION)
+        order = [self.mj_model.joint(j + 1).name for j in range(self.mj_model.njnt - 1)]
+        if order != list(c.JOINT_NAMES):
+            raise ValueError(f"joint order of the model {order} differs from constants.JOINT_NAMES")
+        self.mass = float(sum(self.mj_model.body_mass))
+        q = cs.SX.sym("q", NQ)
+        v = cs.SX.sym("v", NV)
+        H = self.base_transform(q)
+        joints = q[6:]
+        self._q, self._v = q, v
+        com = self.kd.CoM_position(H, joints)
+        A = self.kd.centroidal_momentum_matrix(H, joints)  # (6, 6 + 29), mixed representation
+        T = cs.SX.zeros(NV, NV)  # v (Euler rates) -> mixed velocity (base linear, world angular, joints)
+        T[:3, :3] = cs.SX.eye(3)
+        T[3:6, 3:6] = euler_rate_matrix(q[3:6])
+        T[6:, 6:] = cs.SX.eye(c.NUM_JOINTS)
+        cmm = A @ T
+        self.com = cs.Function("com", [q], [com], ["q"], ["com"])
+        self.cmm = cs.Function("cmm", [q], [cmm], ["q"], ["A"])
+        self.momentum = cs.Function("momentum", [q, v], [cmm @ v], ["q", "v"], ["h"])
+        self._frames: dict[str, tuple[cs.Function, cs.Function]] = {}
+
+    @staticmethod
+    def base_transform(q):
+        """4x4 world_T_pelvis from q (casadi)."""
+        H = cs.SX.eye(4)
+        H[:3, :3] = rpy_matrix(q[3:6])
+        H[:3, 3] = q[:3]
+        return H
+
+    def _frame(self, name: str) -> tuple[cs.Function, cs.Function]:
+        if name not in self._frames:
+            q = self._q
+            if name in CONTACT_FRAMES:
+                body, offset = CONTACT_FRAMES[name].body, np.asarray(CONTACT_FRAMES[name].offset)
+            else:
+                body, offset = name, np.zeros(3)
+            bodies = [self.mj_model.body(i).name for i in range(1, self.mj_model.nbody)]
+            if body not in bodies:
+                raise KeyError(f"unknown frame {name!r}; valid: {sorted(CONTACT_FRAMES)} or a body: {bodies}")
+            T = self.kd.forward_kinematics(body, self.base_transform(q), q[6:])
+            R, p = T[:3, :3], T[:3, 3] + T[:3, :3] @ offset
+            self._frames[name] = (
+                cs.Function(f"{name}_pos", [q], [p], ["q"], ["p"]),
+                cs.Function(f"{name}_rot", [q], [R], ["q"], ["R"]),
+            )
+        return self._frames[name]
+
+    def frame_position(self, name: str) -> cs.Function:
+        return self._frame(name)[0]
+
+    def frame_rotation(self, name: str) -> cs.Function:
+        return self._frame(name)[1]
+
+    # Conversions to and from MuJoCo's generalized coordinates. --------------------------------------------
+    @staticmethod
+    def to_mujoco(q: np.ndarray, v: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """(qpos (36,), qvel (35,)) for MuJoCo from (q, v); qvel's angular part is in the pelvis frame."""
+        q = np.asarray(q, float)
+        R = rpy_matrix(q[3:6])
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, R.ravel())
+        qpos = np.concatenate([q[:3], quat, q[6:]])
+        if v is None:
+            return qpos, None
+        v = np.asarray(v, float)
+        omega_local = R.T @ euler_rate_matrix(q[3:6]) @ v[3:6]
+        return qpos, np.concatenate([v[:3], omega_local, v[6:]])
+
+    @staticmethod
+    def from_mujoco(qpos: np.ndarray) -> np.ndarray:
+        """q (35,) from a MuJoCo qpos (36,)."""
+        return np.concatenate([qpos[:3], quat_to_rpy(np.asarray(qpos[3:7])), qpos[7 : c.NQ_ROBOT]])

@@ -220,6 +220,26 @@ class G1LocoManipEnv(gymnasium.Env):
         self._n_entities = len(self.entities)
         self._robot_geoms = np.isin(m.geom_bodyid, list(robot_bodies))
 
+    @property
+    def robot_geom_mask(self) -> np.ndarray:
+        """(ngeom,) bool: which geoms belong to the robot."""
+        return self._robot_geoms
+
+    @property
+    def geom_entity_names(self) -> list[str]:
+        """Per geom, its contact entity (object name, "floor", "robot", a hand or a foot; "none" for the rest)."""
+        return [self.entities[e] for e in self._geom_entity]
+
+    @property
+    def movable_object_names(self) -> tuple[str, ...]:
+        """Objects with a free joint, in observation order."""
+        return self._object_names
+
+    @property
+    def object_qpos_addresses(self) -> dict[str, int]:
+        """qpos address of each movable object's free joint (position, then quaternion w, x, y, z)."""
+        return dict(self._obj_qadr)
+
     def _all_object_names(self) -> tuple[str, ...]:
         return tuple(o.name for o in self.scenario.objects)
 

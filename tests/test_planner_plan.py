@@ -1,0 +1,79 @@
+"""Plans: file round trip, penetration in kinematic replay, inverse-dynamics torques."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+pytest.importorskip("adam")
+
+from locoman.envs import constants as c  # noqa: E402
+from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.plan import Plan, SolverStats  # noqa: E402
+
+G = 9.81
+
+
+def _standing_plan(n=5, x=0.0, y=0.0):
+    q = np.zeros((n, 35))
+    q[:, :3] = [x, y, c.STAND_BASE_HEIGHT]
+    q[:, 6:] = c.STAND_JOINT_POS
+    return Plan(
+        t=np.linspace(0, 1, n),
+        q=q,
+        v=np.zeros((n, 35)),
+        h=np.zeros((n, 6)),
+        scenario="basket_retrieval",
+        phases=[("stand", 0, n)],
+        solver=SolverStats("Solve_Succeeded", True, 12, 1.5, 0.1, 1e-9, 100, 80),
+    )
+
+
+def test_plan_round_trip(tmp_path):
+    plan = _standing_plan()
+    plan.forces["left_sole"] = np.ones((5, 3))
+    plan.objects["box"] = np.zeros((5, 6))
+    path = plan.save(tmp_path / "p.npz")
+    back = Plan.load(path)
+    np.testing.assert_array_equal(back.q, plan.q)
+    np.testing.assert_array_equal(back.forces["left_sole"], plan.forces["left_sole"])
+    assert back.solver == plan.solver and back.phases == plan.phases and back.scenario == "basket_retrieval"
+    with pytest.raises(ValueError, match=r"expected \(5, 35\)"):
+        Plan(t=np.zeros(5), q=np.zeros((5, 34)), v=np.zeros((5, 35)), h=np.zeros((5, 6)))
+
+
+def test_penetration_in_kinematic_replay():
+    env = gymnasium.make("G1BasketRetrieval-v0").unwrapped
+    env.reset(seed=0)
+    plan = _standing_plan()
+    box = env.scenario.object("box")
+    plan.objects["box"] = np.tile([1.0, 0.8, 0.0, 0, 0, 0], (5, 1))
+    plan.objects["basket"] = np.tile([*env.scenario.object("basket").pos, 0, 0, 0], (5, 1))
+    report = kinematic_replay(env, plan)
+    assert report.per_node["robot_environment"].max() == pytest.approx(0.0019, abs=5e-4)  # soles 2 mm in the floor
+    assert report.total["robot_object"] == 0.0 and report.total["self"] == 0.0
+    # Sink the box 3 cm into the robot's left palm sphere (from the outside, on the left) at the middle node.
+    hand = np.array(G1Symbolic().frame_position("left_hand")(plan.q[2])).ravel()
+    plan.objects["box"][2, :3] = [
+        hand[0],
+        hand[1] + box.size[1] / 2 + c.HAND_SPHERE_RADIUS - 0.03,
+        hand[2] - box.size[2] / 2,
+    ]
+    report = kinematic_replay(env, plan)
+    assert report.per_node["robot_object"][2] == pytest.approx(0.03, abs=0.003)
+    assert report.mean["robot_object"] == pytest.approx(report.total["robot_object"] / 5)
+
+
+def test_inverse_dynamics_of_a_supported_stand():
+    plan = _standing_plan()
+    mass = G1Symbolic().mass
+    hanging = inverse_dynamics(plan)
+    np.testing.assert_allclose(hanging.base_residual[:, 2], mass * G, rtol=1e-3)  # nothing holds it up
+    plan.forces["left_sole"] = np.tile([0, 0, mass * G / 2], (5, 1))
+    plan.forces["right_sole"] = np.tile([0, 0, mass * G / 2], (5, 1))
+    held = inverse_dynamics(plan)
+    np.testing.assert_allclose(held.base_residual[:, :3], 0.0, atol=0.05)
+    assert held.within_limits and held.limit_ratio.max() < 0.5

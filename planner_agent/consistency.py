@@ -34,6 +34,8 @@ class PenetrationReport(NamedTuple):
 
 
 class TorqueReport(NamedTuple):
+    """Row 0 (the initial state) has no dynamics step behind it; read the figures from node 1 on."""
+
     joint_torques: np.ndarray  # (N, 29) [N m]
     base_residual: np.ndarray  # (N, 6): force [N], moment [N m] the base would need
     limit_ratio: np.ndarray  # (N, 29) |tau| / tau_max
@@ -75,7 +77,7 @@ def kinematic_replay(env, plan: Plan) -> PenetrationReport:
 
 
 def inverse_dynamics(plan: Plan) -> TorqueReport:
-    """Joint torques and base residual along ``plan`` (finite-difference accelerations between nodes)."""
+    """Joint torques and base residual along ``plan`` (backward-difference accelerations)."""
     from locoman.envs.g1_model import load_g1_spec
 
     m = load_g1_spec().compile()  # the robot alone, without contact constraints: the plan supplies the wrenches
@@ -86,11 +88,11 @@ def inverse_dynamics(plan: Plan) -> TorqueReport:
     qvel = np.zeros((n, m.nv))
     for i in range(n):
         qpos[i], qvel[i] = G1Symbolic.to_mujoco(plan.q[i], plan.v[i])
-    dt = np.diff(plan.t) if n > 1 else np.ones(1)
+    # Backward differences: the plan's dynamics (eq. 1) apply the forces of node k+1 over the step k -> k+1.
     qacc = np.zeros_like(qvel)
     if n > 1:
-        qacc[:-1] = (qvel[1:] - qvel[:-1]) / dt[:, None]
-        qacc[-1] = qacc[-2]
+        qacc[1:] = (qvel[1:] - qvel[:-1]) / np.diff(plan.t)[:, None]
+        qacc[0] = 0.0  # node 0 is the given initial state: its forces enter no dynamics step
     tau = np.zeros((n, m.nv))
     jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     for i in range(n):
@@ -111,5 +113,6 @@ def inverse_dynamics(plan: Plan) -> TorqueReport:
                 ext += jacr.T @ mo[i]
         tau[i] = d.qfrc_inverse - ext
     limits = np.array([m.jnt_actfrcrange[m.joint(j).id, 1] for j in c.JOINT_NAMES])
+    tau[0] = np.nan  # the initial state: no dynamics step ends there
     ratio = np.abs(tau[:, 6:]) / limits
-    return TorqueReport(tau[:, 6:], tau[:, :6], ratio, bool(np.all(ratio <= 1.0 + 1e-9)))
+    return TorqueReport(tau[:, 6:], tau[:, :6], ratio, bool(np.all(ratio[1:] <= 1.0 + 1e-9)))

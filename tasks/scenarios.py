@@ -65,7 +65,8 @@ BASKET_RETRIEVAL = Scenario(
 # S2: trolley pushing. The trolley's handle is at its rear (-x); pushing moves it along +x.
 # ------------------------------------------------------------------------------------------------------------
 S2_TABLE = TableObject(name="table", top_size=(0.60, 0.80, 0.04), height=0.72, pos=(1.30, -0.90))
-S2_BOX = BoxObject(name="box", size=(0.30, 0.36, 0.24), mass=5.0, pos=(1.30, -0.90, 0.72), yaw=0.0)
+# The box stands at the table's front edge (x = 1.0), within the G1's reach from in front of the table.
+S2_BOX = BoxObject(name="box", size=(0.30, 0.36, 0.24), mass=5.0, pos=(1.15, -0.90, 0.72), yaw=0.0)
 S2_TROLLEY = TrolleyObject(
     name="trolley",
     platform_size=(0.70, 0.50, 0.03),

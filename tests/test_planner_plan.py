@@ -71,9 +71,10 @@ def test_inverse_dynamics_of_a_supported_stand():
     plan = _standing_plan()
     mass = G1Symbolic().mass
     hanging = inverse_dynamics(plan)
-    np.testing.assert_allclose(hanging.base_residual[:, 2], mass * G, rtol=1e-3)  # nothing holds it up
+    assert np.all(np.isnan(hanging.base_residual[0]))  # the initial state has no dynamics step behind it
+    np.testing.assert_allclose(hanging.base_residual[1:, 2], mass * G, rtol=1e-3)  # nothing holds it up
     plan.forces["left_sole"] = np.tile([0, 0, mass * G / 2], (5, 1))
     plan.forces["right_sole"] = np.tile([0, 0, mass * G / 2], (5, 1))
     held = inverse_dynamics(plan)
-    np.testing.assert_allclose(held.base_residual[:, :3], 0.0, atol=0.05)
-    assert held.within_limits and held.limit_ratio.max() < 0.5
+    np.testing.assert_allclose(held.base_residual[1:, :3], 0.0, atol=0.05)
+    assert held.within_limits and np.nanmax(held.limit_ratio) < 0.5

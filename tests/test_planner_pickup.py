@@ -1,0 +1,52 @@
+"""The pick-up primitive: IPOPT converges, eq. (1) holds, contacts respect their limits, the box is lifted."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+pytest.importorskip("adam")
+pytest.importorskip("mink")
+
+from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.pickup import (  # noqa: E402
+    PickupOptimizer,
+    contact_report,
+    dynamics_residual,
+    pickup_from_scenario,
+)
+
+
+@pytest.fixture(scope="module")
+def solved():
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    problem, q_grasp = pickup_from_scenario(env, n_reach=5, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2))
+    model = G1Symbolic()
+    plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp)
+    return env, problem, model, plan
+
+
+def test_pickup_converges_and_is_dynamically_consistent(solved):
+    env, problem, model, plan = solved
+    assert plan.solver.status == "Solve_Succeeded", plan.solver
+    assert dynamics_residual(plan, model) <= 1e-6
+    report = contact_report(plan, model, problem.mu)
+    assert report.sole_drift <= 0.003 and report.friction_use <= 1 + 1e-6 and report.cop_use <= 1 + 1e-6
+    box_z = plan.objects["box"][:, 2]
+    assert box_z[-1] - box_z[0] >= problem.lift - 1e-6  # lifted >= 0.2 m and held
+    lo, hi = (np.array([model.mj_model.jnt_range[j + 1][k] for j in range(29)]) for k in (0, 1))
+    assert np.all(plan.q[:, 6:] >= lo - 1e-6) and np.all(plan.q[:, 6:] <= hi + 1e-6)
+
+
+def test_pickup_plan_torques_and_penetration(solved, tmp_path):
+    env, problem, model, plan = solved
+    torques = inverse_dynamics(plan)
+    assert torques.joint_torques.shape == (plan.n_nodes, 29)
+    replay = kinematic_replay(env, plan)
+    assert max(replay.per_node["robot_object"].max(), replay.per_node["self"].max()) < 0.05
+    path = plan.save(tmp_path / "pickup.npz")
+    assert path.stat().st_size > 0

@@ -179,7 +179,7 @@ class PickupOptimizer:
         """Solve ``prob``; ``q_grasp`` (35,) is the grasp keyframe used as the initial guess after the reach
         phase (the stand pose otherwise). Returns the plan (the last iterate if IPOPT did not converge)."""
         t0 = time.perf_counter()
-        N, W, mdl = prob.n_nodes, prob.weights, self.model
+        N, W = prob.n_nodes, prob.weights
         F_dyn, F_mom, F_sole, F_cone = self._functions(prob)
         Q, V, H = cs.MX.sym("Q", NQ, N), cs.MX.sym("V", NV, N), cs.MX.sym("H", 6, N)
         FS, FH = cs.MX.sym("FS", 12, N), cs.MX.sym("FH", 12, N)

@@ -146,6 +146,50 @@ def _perceive(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plan(args: argparse.Namespace) -> int:
+    import gymnasium
+    import imageio.v3 as iio
+    import numpy as np
+
+    import locoman  # noqa: F401
+    from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay
+    from locoman.planner_agent.model import G1Symbolic
+    from locoman.planner_agent.pickup import PickupOptimizer, contact_report, dynamics_residual, pickup_from_scenario
+
+    env = gymnasium.make("G1Trolley-v0", width=640, height=480).unwrapped
+    env.reset(seed=args.seed, options={"randomize_poses": False, "box_mass": args.box_mass})
+    model = G1Symbolic()
+    print("building the NLP and solving with IPOPT (MUMPS) ...", flush=True)
+    problem, q_grasp = pickup_from_scenario(
+        env, avoid_collisions=args.avoid_collisions, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2)
+    )
+    plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp, verbose=args.verbose)
+    plan.scenario = env.scenario.name
+    s = plan.solver
+    print(
+        f"{s.status} after {s.iterations} iterations, {s.wall_s:.1f} s ({s.n_variables} variables, "
+        f"{s.n_constraints} constraints); constraint violation {s.constraint_violation:.1e}"
+    )
+    rep = contact_report(plan, model, problem.mu)
+    pen = kinematic_replay(env, plan)
+    tq = inverse_dynamics(plan)
+    print(
+        f"eq. (1) residual {dynamics_residual(plan, model):.1e}; sole drift {1000 * rep.sole_drift:.2f} mm; "
+        f"friction use {rep.friction_use:.2f}; CoP use {rep.cop_use:.2f}; torque use {np.nanmax(tq.limit_ratio):.2f}"
+    )
+    print("penetration max [mm]: " + ", ".join(f"{k} {1000 * v.max():.1f}" for k, v in pen.per_node.items()))
+    out = plan.save(args.out)
+    print(f"wrote {out}" + ("" if s.success else " (IPOPT did not converge: the last iterate is kept)"))
+    if args.video:
+        from locoman.planner_agent.replay import replay_frames
+
+        frames = replay_frames(env, plan, fps=25.0, camera=args.camera)
+        video = Path(args.video)
+        _atomic_write(video, lambda p: iio.imwrite(p, np.stack(frames), fps=25, extension=video.suffix or ".mp4"))
+        print(f"wrote {video} ({len(frames)} frames)")
+    return 0 if s.success else 1
+
+
 def _atomic_write(path: Path, write) -> None:
     """Write through a temporary file in the same folder, then rename (no half-written outputs)."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -222,6 +266,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--outliers", type=float, default=0.35, help="synthetic inputs: semantic outlier rate")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_perceive)
+
+    p = sub.add_parser("plan", help="solve a trajectory-optimization primitive and save the plan (.npz)")
+    p.add_argument(
+        "--primitive",
+        default="pickup",
+        choices=["pickup"],
+        help="pickup: lift the S2 box 0.2 m off the table in double support (walk and step-up: not yet)",
+    )
+    p.add_argument("--out", required=True, help="plan file to write (.npz + JSON header)")
+    p.add_argument("--box-mass", type=float, default=5.0, help="[kg]")
+    p.add_argument("--avoid-collisions", action="store_true", help="add the eq. (7) penalties (box, table top)")
+    p.add_argument("--video", metavar="FILE", help="render the kinematic replay (.mp4 or .gif)")
+    p.add_argument("--camera", default="track", choices=list(c.CAMERAS))
+    p.add_argument("--verbose", action="store_true", help="print IPOPT's iteration log")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_plan)
     return ap
 
 

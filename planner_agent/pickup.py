@@ -32,6 +32,7 @@ import numpy as np
 from locoman.envs import constants as c
 from locoman.planner_agent.model import NQ, NV, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.plan import Plan, SolverStats
+from locoman.tasks.spec import TableObject
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 SOLES = ("left_sole", "right_sole")
@@ -58,6 +59,39 @@ class PickupWeights:
     slack: float = 1e5
     box_height: float = 1e3
     hand_moment: float = 1e-2  # not in Table I: prefer grasp forces over wrist moments (5 N m wrists)
+    penetration: float = 1e3  # eq. (7) penalty weight
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A box-shaped body to keep the robot's collision spheres out of: ``centre`` (world) and ``half`` extents
+    [m], axis-aligned; ``moves_with_box``: the manipulated box itself (its centre follows the box's trajectory)."""
+
+    name: str
+    centre: tuple[float, float, float]
+    half: tuple[float, float, float]
+    moves_with_box: bool = False
+
+
+# Robot collision spheres: (body, offset in the body frame [m], radius [m]). The palms (hand spheres) are the
+# grasping contacts and are not listed.
+COLLISION_SPHERES = (
+    *((f"{s}_shoulder_yaw_link", (0.0, 0.0, -0.05), 0.045) for s in ("left", "right")),
+    *((f"{s}_elbow_link", (0.0, 0.0, 0.0), 0.045) for s in ("left", "right")),
+    *((f"{s}_elbow_link", (0.05, 0.0, -0.005), 0.04) for s in ("left", "right")),
+    *((f"{s}_wrist_roll_link", (0.0, 0.0, 0.0), 0.035) for s in ("left", "right")),
+    *((f"{s}_wrist_yaw_link", (0.0, 0.0, 0.0), 0.035) for s in ("left", "right")),
+    ("torso_link", (0.03, 0.0, 0.15), 0.12),
+    ("pelvis", (0.0, 0.0, -0.05), 0.11),
+)
+
+
+def scaled_penetration(point, centre, half, radius, order: int = 4):
+    """The paper's scaled penetration ``p = d^2 - 1`` (eq. 6) of a sphere into a box, with ``d`` the scaled
+    distance from the box centre for a superellipsoid of exponent ``order`` fitted to the box inflated by the
+    sphere radius (smooth, close to the box for large ``order``); ``p < 0`` means penetration."""
+    x = (point - centre) / (np.asarray(half) + radius)
+    return cs.power(cs.sum1(cs.power(x, order)), 2.0 / order) - 1.0
 
 
 @dataclass(frozen=True)
@@ -79,6 +113,9 @@ class PickupProblem:
     dt_bounds: tuple[float, float] = (0.04, 0.15)
     mu: float = 0.7
     base_height: float = 0.75
+    obstacles: tuple[Obstacle, ...] = ()
+    box_name: str = "box"
+    box_half_height: float = 0.0  # plan.objects stores the box's body origin: its centre minus this [m]
     weights: PickupWeights = field(default_factory=PickupWeights)
 
     @property
@@ -170,6 +207,13 @@ class PickupOptimizer:
         L += W.leg_vel * cs.sumsqr(v[LEG]) + W.arm_vel * cs.sumsqr(v[ARMS])
         L += W.arm_posture * 1e-2 * cs.sumsqr(q[ARMS] - arm_ref)
         L += W.base_height * cs.sumsqr(q[2] - prob.base_height)
+        for ob in prob.obstacles:
+            centre = pb if ob.moves_with_box else np.asarray(ob.centre)
+            for body, offset, radius in COLLISION_SPHERES:
+                T = mdl.kd.forward_kinematics(body, mdl.base_transform(q), q[6:])
+                point = T[:3, 3] + T[:3, :3] @ np.asarray(offset)
+                p = scaled_penetration(point, centre, ob.half, radius)
+                L += W.penetration * cs.fmin(p, 0.0) ** 2  # eq. (7): penalize only penetration
         return cs.Function("stage_cost", [q, v, fs, fh, pb, lifted, arm_ref], [L])
 
     # ---------------------------------------------------------------------------------------------------------
@@ -339,7 +383,7 @@ class PickupOptimizer:
             h=H.T,
             forces=forces,
             moments=moments,
-            objects={"box": np.concatenate([PB.T, np.zeros((N, 3))], axis=1)},
+            objects={prob.box_name: np.concatenate([PB.T - [0, 0, prob.box_half_height], np.zeros((N, 3))], 1)},
             phases=[(names[k], int(bounds[k]), int(bounds[k + 1])) for k in range(3)],
             parameters={
                 "box_mass": prob.box_mass,
@@ -372,10 +416,17 @@ def dynamics_residual(plan: Plan, model: G1Symbolic) -> float:
     return worst
 
 
-def pickup_from_scenario(env, box_mass: float | None = None, standoff: float = 0.35, **kw):
+def pickup_from_scenario(
+    env, box_mass: float | None = None, standoff: float = 0.35, avoid_collisions: bool = False, **kw
+):
     """The pick-up primitive in a scenario env (S2: the box on the table; S1: the box on the floor): the robot
     stands ``standoff`` [m] behind the box's grasp line, facing it along +x, palms on the box's side faces.
-    Returns ``(problem, q_grasp)``, the grasp keyframe from ``perception.retarget`` (the warm start)."""
+    Returns ``(problem, q_grasp)``, the grasp keyframe from ``perception.retarget`` (the warm start).
+
+    ``avoid_collisions`` adds the box and the table top as obstacles (eq. 7 penalties on the arm, torso and
+    pelvis spheres). Measured on S2 (15 nodes), the deepest replay penetration drops from 9.7 cm (robot-box)
+    and 5.7 cm (robot-table) to <= 7 mm on every node but the grasp transition (3.8 / 2.7 cm); IPOPT then
+    stops at its iteration limit (constraint violation 3e-3), so it is off by default."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
 
     model = G1Symbolic()
@@ -398,8 +449,22 @@ def pickup_from_scenario(env, box_mass: float | None = None, standoff: float = 0
     }
     targets = RetargetTargets(palms, soles, {k: v[:2] for k, v in soles.items()}, {k: 0.0 for k in soles}, 0.0, {})
     ik = Retargeter().solve(targets)
+    obstacles = [Obstacle(box.name, tuple(centre), tuple(np.asarray(box.size) / 2), moves_with_box=True)]
+    for obj in env.scenario.objects:
+        if isinstance(obj, TableObject):
+            t = obj.top_size
+            obstacles.append(Obstacle(obj.name, (*obj.pos, obj.height - t[2] / 2), (t[0] / 2, t[1] / 2, t[2] / 2)))
+    if avoid_collisions:
+        kw.setdefault("obstacles", tuple(obstacles))
     problem = PickupProblem(
-        q0=q0, box_pos=centre, box_mass=box_mass or box.mass, grasp_offsets=offsets, base_height=q0[2], **kw
+        q0=q0,
+        box_pos=centre,
+        box_mass=box_mass or box.mass,
+        grasp_offsets=offsets,
+        base_height=q0[2],
+        box_name=box.name,
+        box_half_height=box.size[2] / 2,
+        **kw,
     )
     return problem, G1Symbolic.from_mujoco(ik.qpos)
 

@@ -45,8 +45,11 @@ def test_pickup_converges_and_is_dynamically_consistent(solved):
 def test_pickup_plan_torques_and_penetration(solved, tmp_path):
     env, problem, model, plan = solved
     torques = inverse_dynamics(plan)
-    assert torques.joint_torques.shape == (plan.n_nodes, 29)
+    assert torques.within_limits  # the motors can produce the plan's joint torques
     replay = kinematic_replay(env, plan)
-    assert max(replay.per_node["robot_object"].max(), replay.per_node["self"].max()) < 0.05
-    path = plan.save(tmp_path / "pickup.npz")
-    assert path.stat().st_size > 0
+    assert replay.per_node["robot_environment"][0] < 0.005 and replay.per_node["robot_object"][0] == 0.0
+    # Without collision penalties the arms sweep through the box while reaching: the replay must see it.
+    assert replay.per_node["robot_object"][1 : problem.n_reach + 1].max() > 0.01
+    back = type(plan).load(plan.save(tmp_path / "pickup.npz"))
+    np.testing.assert_array_equal(back.q, plan.q)
+    assert back.solver.status == "Solve_Succeeded"

@@ -1,0 +1,131 @@
+"""Trajectory-optimization primitives: problem size, IPOPT iterations, wall time and consistency figures.
+
+Implemented so far: ``pickup`` (S2: lift the 5 kg box from the table by 0.2 m in double support), with and
+without the eq. (7) collision penalties. Walking and stepping up are not implemented yet (see the README).
+For each variant, the median over ``--repeats`` solves (each builds the NLP from scratch) of the wall time,
+then the figures of the last solve: variables, constraints, iterations, time per iteration, eq. (1) residual,
+stance-sole drift, friction and CoP use, joint-torque use, and the kinematic-replay penetration (max, sum and
+average over shooting nodes) per category. Writes JSON.
+
+    python benchmarks/to_primitives.py [--repeats 3] [--out benchmarks/results/to_primitives.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import casadi  # noqa: E402
+import gymnasium  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+import locoman  # noqa: E402
+from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.pickup import (  # noqa: E402
+    PickupOptimizer,
+    contact_report,
+    dynamics_residual,
+    pickup_from_scenario,
+)
+
+VARIANTS = {"pickup": {"avoid_collisions": False}, "pickup+collisions": {"avoid_collisions": True}}
+
+
+def run_variant(name: str, options: dict, repeats: int) -> dict:
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    model = G1Symbolic()
+    walls, plan, problem = [], None, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        problem, q_grasp = pickup_from_scenario(
+            env, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2), **options
+        )
+        plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp)
+        walls.append(time.perf_counter() - t0)
+    s = plan.solver
+    contacts = contact_report(plan, model, problem.mu)
+    torques = inverse_dynamics(plan)
+    pen = kinematic_replay(env, plan)
+    return {
+        "primitive": name,
+        "status": s.status,
+        "success": s.success,
+        "variables": s.n_variables,
+        "constraints": s.n_constraints,
+        "iterations": s.iterations,
+        "wall_s_median": statistics.median(walls),
+        "solve_s_last": s.wall_s,
+        "s_per_iteration": s.wall_s / max(s.iterations, 1),
+        "dynamics_residual": dynamics_residual(plan, model),
+        "sole_drift_m": contacts.sole_drift,
+        "friction_use": contacts.friction_use,
+        "cop_use": contacts.cop_use,
+        "torque_use_max": float(np.nanmax(torques.limit_ratio)),
+        "box_lift_m": float(plan.objects["box"][-1, 2] - plan.objects["box"][0, 2]),
+        **{f"penetration_max_{k}_m": float(v.max()) for k, v in pen.per_node.items()},
+        **{f"penetration_sum_{k}_m": v for k, v in pen.total.items()},
+        **{f"penetration_avg_{k}_m": v for k, v in pen.mean.items()},
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "to_primitives.json")
+    args = ap.parse_args(argv)
+    header = {
+        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
+        "python": sys.version.split()[0],
+        "casadi": casadi.__version__,
+        "mujoco": mujoco.__version__,
+        "locoman": locoman.__version__,
+        "repeats": args.repeats,
+        "linear_solver": "mumps",
+    }
+    print("# to_primitives  " + "  ".join(f"{k}={v}" for k, v in header.items()))
+    rows = [run_variant(v, VARIANTS[v], args.repeats) for v in args.variants]
+    cols = [
+        "primitive",
+        "status",
+        "variables",
+        "constraints",
+        "iterations",
+        "wall_s_median",
+        "s_per_iteration",
+        "dynamics_residual",
+        "sole_drift_m",
+        "friction_use",
+        "cop_use",
+        "torque_use_max",
+        "box_lift_m",
+        "penetration_max_robot_object_m",
+        "penetration_max_robot_environment_m",
+        "penetration_max_self_m",
+        "penetration_avg_robot_object_m",
+    ]
+    for r in rows:
+        print("\n".join(f"  {c:36s} {r[c]:.3g}" if isinstance(r[c], float) else f"  {c:36s} {r[c]}" for c in cols))
+        print()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile("w", dir=args.out.parent, delete=False, suffix=".tmp") as f:
+        json.dump({"header": header, "rows": rows}, f, indent=2)
+    os.replace(f.name, args.out)
+    print(f"wrote {args.out}")
+    return {"header": header, "rows": rows}
+
+
+if __name__ == "__main__":
+    main()

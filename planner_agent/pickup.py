@@ -292,7 +292,9 @@ class PickupOptimizer:
             "ipopt.nlp_scaling_method": "gradient-based",
         }
         solver = cs.nlpsol("pickup", "ipopt", nlp, opts)
+        t_solve = time.perf_counter()
         sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+        t_end = time.perf_counter()
         st = solver.stats()
         xs = np.array(sol["x"]).ravel()
         gv = np.array(sol["g"]).ravel()
@@ -302,11 +304,13 @@ class PickupOptimizer:
             st["return_status"],
             bool(st["success"]),
             int(st["iter_count"]),
-            time.perf_counter() - t0,
+            t_end - t0,
             float(sol["f"]),
             viol,
             int(x.shape[0]),
             int(len(gv)),
+            t_solve - t0,
+            t_end - t_solve,
         )
         return self._unpack(prob, xs, phase, stats)
 

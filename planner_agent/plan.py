@@ -32,6 +32,8 @@ class SolverStats:
     constraint_violation: float = float("nan")
     n_variables: int = 0
     n_constraints: int = 0
+    build_s: float = 0.0  # building the NLP and its derivatives [s]
+    solve_s: float = 0.0  # IPOPT itself [s]
 
 
 @dataclass

@@ -24,10 +24,6 @@ class CameraInfo(NamedTuple):
     intrinsics: np.ndarray
     world_T_camera: np.ndarray
 
-    @property
-    def fx(self) -> float:
-        return float(self.intrinsics[0, 0])
-
 
 def camera_info(model: mujoco.MjModel, data: mujoco.MjData, name: str, width: int, height: int) -> CameraInfo:
     """Intrinsics and current pose of camera ``name`` rendered at ``width`` x ``height`` (needs ``mj_forward``

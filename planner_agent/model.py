@@ -91,11 +91,8 @@ class G1Symbolic:
         self.mj_model = load_g1_spec(mjcf).compile()
         with warnings.catch_warnings():  # adam reports a benign gimbal lock converting one inertial frame
             warnings.simplefilter("ignore")
-            self.kd = KinDynComputations.from_mujoco_model(self.mj_model)
+            self.kd = KinDynComputations.from_mujoco_model(self.mj_model, joints_name_list=list(c.JOINT_NAMES))
         self.kd.set_frame_velocity_representation(Representations.MIXED_REPRESENTATION)
-        order = [self.mj_model.joint(j + 1).name for j in range(self.mj_model.njnt - 1)]
-        if order != list(c.JOINT_NAMES):
-            raise ValueError(f"joint order of the model {order} differs from constants.JOINT_NAMES")
         self.mass = float(sum(self.mj_model.body_mass))
         q = cs.SX.sym("q", NQ)
         v = cs.SX.sym("v", NV)

@@ -71,13 +71,6 @@ def box_surface_distance(points_local: np.ndarray, half_extents: np.ndarray) -> 
     return np.abs(outside + inside)
 
 
-def segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points (N, 3) to the segment a-b [m], shape (N,)."""
-    ab = b - a
-    t = np.clip((points - a) @ ab / (ab @ ab), 0.0, 1.0)
-    return np.linalg.norm(points - (a + t[:, None] * ab), axis=-1)
-
-
 class GraspSurface:
     """What a hand grasps on an object, in the object frame: boxes (centres (K, 3), half extents (K, 3)) or a
     capsule (segment end points a, b (3,) and radius [m])."""

@@ -23,7 +23,6 @@ import json
 import os
 import platform
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -35,6 +34,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import locoman  # noqa: E402
+from locoman.io import atomic_write  # noqa: E402
 from locoman.perception import evaluation as E  # noqa: E402
 from locoman.perception.synthetic import SyntheticConfig, make_trial  # noqa: E402
 
@@ -133,9 +133,7 @@ def main(argv: list[str] | None = None) -> dict:
             + " |"
         )
     result = {"header": header, "rows": rows}
-    with tempfile.NamedTemporaryFile("w", dir=args.out.parent, delete=False, suffix=".tmp") as f:
-        json.dump(result, f, indent=2)
-    os.replace(f.name, args.out)
+    atomic_write(args.out, lambda tmp: Path(tmp).write_text(json.dumps(result, indent=2)))
     _plot(rows, args.out.with_suffix(".png"))
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
     return result
@@ -177,9 +175,7 @@ def _plot(rows, path: Path) -> None:
     axes[1, 0].set_yscale("log")
     axes[0, -1].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110))
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ import os
 import platform
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -32,6 +31,7 @@ import numpy as np  # noqa: E402
 
 import locoman  # noqa: E402
 from locoman.envs.registration import ENV_IDS  # noqa: E402
+from locoman.io import atomic_write  # noqa: E402
 
 
 def _raw_rate(env, steps: int) -> float:
@@ -125,9 +125,7 @@ def main(argv: list[str] | None = None) -> dict:
         print("| " + " | ".join(f"{r[k]:.2f}" if isinstance(r[k], float) else str(r[k]) for k in cols) + " |")
     result = {"header": header, "rows": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile("w", dir=args.out.parent, delete=False, suffix=".tmp") as f:
-        json.dump(result, f, indent=2)
-    os.replace(f.name, args.out)
+    atomic_write(args.out, lambda tmp: Path(tmp).write_text(json.dumps(result, indent=2)))
     print(f"wrote {args.out}")
     return result
 

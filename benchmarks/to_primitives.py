@@ -18,7 +18,6 @@ import os
 import platform
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -30,6 +29,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import locoman  # noqa: E402
+from locoman.io import atomic_write  # noqa: E402
 from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.pickup import (  # noqa: E402
@@ -123,9 +123,7 @@ def main(argv: list[str] | None = None) -> dict:
         print("\n".join(f"  {c:36s} {r[c]:.3g}" if isinstance(r[c], float) else f"  {c:36s} {r[c]}" for c in cols))
         print()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile("w", dir=args.out.parent, delete=False, suffix=".tmp") as f:
-        json.dump({"header": header, "rows": rows}, f, indent=2)
-    os.replace(f.name, args.out)
+    atomic_write(args.out, lambda tmp: Path(tmp).write_text(json.dumps({"header": header, "rows": rows}, indent=2)))
     print(f"wrote {args.out}")
     return {"header": header, "rows": rows}
 

@@ -9,10 +9,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # off-screen rendering without a display
+
+from locoman.io import atomic_write  # noqa: E402
 
 
 def _envs(args: argparse.Namespace) -> int:
@@ -72,7 +73,7 @@ def _render(args: argparse.Namespace) -> int:
     )
     env.reset(seed=args.seed)
     out = Path(args.out)
-    _atomic_write(out, lambda p: iio.imwrite(p, env.render(), extension=out.suffix or ".png"))
+    atomic_write(out, lambda p: iio.imwrite(p, env.render(), extension=out.suffix or ".png"))
     print(f"wrote {out}")
     if args.video:
         env.unwrapped.set_render_quality(args.quality or "fast")
@@ -89,7 +90,7 @@ def _render(args: argparse.Namespace) -> int:
                 break
         video = Path(args.video)
         fps = env.metadata["render_fps"]
-        _atomic_write(video, lambda p: iio.imwrite(p, np.stack(frames), fps=fps, extension=video.suffix or ".mp4"))
+        atomic_write(video, lambda p: iio.imwrite(p, np.stack(frames), fps=fps, extension=video.suffix or ".mp4"))
         print(f"wrote {video} ({len(frames)} frames at {fps} fps)")
     env.close()
     return 0
@@ -185,22 +186,9 @@ def _plan(args: argparse.Namespace) -> int:
 
         frames = replay_frames(env, plan, fps=25.0, camera=args.camera)
         video = Path(args.video)
-        _atomic_write(video, lambda p: iio.imwrite(p, np.stack(frames), fps=25, extension=video.suffix or ".mp4"))
+        atomic_write(video, lambda p: iio.imwrite(p, np.stack(frames), fps=25, extension=video.suffix or ".mp4"))
         print(f"wrote {video} ({len(frames)} frames)")
     return 0 if s.success else 1
-
-
-def _atomic_write(path: Path, write) -> None:
-    """Write through a temporary file in the same folder, then rename (no half-written outputs)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -126,17 +125,13 @@ class KeyframeSet:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the set as JSON, atomically (a temporary file renamed into place)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
+        from locoman.io import atomic_write
+
+        def write(tmp: str) -> None:
+            with open(tmp, "w") as f:
                 json.dump(self.to_json(), f, indent=2)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-        return path
+
+        return atomic_write(path, write)
 
     @classmethod
     def from_json(cls, data: dict) -> KeyframeSet:

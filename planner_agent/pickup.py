@@ -218,10 +218,17 @@ class PickupOptimizer:
 
     # ---------------------------------------------------------------------------------------------------------
     def solve(
-        self, prob: PickupProblem, q_grasp: np.ndarray | None = None, max_iter: int = 300, verbose: bool = False
+        self,
+        prob: PickupProblem,
+        q_grasp: np.ndarray | None = None,
+        max_iter: int = 300,
+        verbose: bool = False,
+        warm_start: Plan | None = None,
     ) -> Plan:
         """Solve ``prob``; ``q_grasp`` (35,) is the grasp keyframe used as the initial guess after the reach
-        phase (the stand pose otherwise). Returns the plan (the last iterate if IPOPT did not converge)."""
+        phase (the stand pose otherwise); ``warm_start``: a plan of the same sizes whose trajectories are the
+        initial guess instead (e.g. the collision-free solution before adding collision penalties). Returns the
+        plan (the last iterate if IPOPT did not converge)."""
         t0 = time.perf_counter()
         N, W = prob.n_nodes, prob.weights
         F_dyn, F_mom, F_sole, F_cone = self._functions(prob)
@@ -279,6 +286,8 @@ class PickupOptimizer:
 
         x = cs.vertcat(*(cs.vec(a) for a in (Q, V, H, FS, FH, PB, VB, FB, S, DT)))
         lbx, ubx, x0 = self._bounds_and_guess(prob, q_grasp, grasp)
+        if warm_start is not None:
+            x0 = self._guess_from_plan(prob, warm_start, phase)
         nlp = {"x": x, "f": J, "g": cs.vertcat(*g)}
         opts = {
             "ipopt.max_iter": max_iter,
@@ -363,6 +372,24 @@ class PickupOptimizer:
         block(-0.05, 0.05, 0.0, (6, N))
         block(prob.dt_bounds[0], prob.dt_bounds[1], prob.dt, (3,))
         return np.concatenate(blocks_lo), np.concatenate(blocks_hi), np.concatenate(guess)
+
+    def _guess_from_plan(self, prob: PickupProblem, plan: Plan, phase: np.ndarray) -> np.ndarray:
+        """The decision vector of ``plan`` (same node count), in the order of ``solve``'s variables."""
+        N = prob.n_nodes
+        if plan.n_nodes != N:
+            raise ValueError(f"warm start has {plan.n_nodes} nodes; the problem has {N}")
+
+        def wrench(frames):  # (12, N): force and moment of each frame, stacked
+            return np.concatenate([np.concatenate([plan.forces[f], plan.moments[f]], axis=1) for f in frames], 1).T
+
+        pb = plan.objects[prob.box_name][:, :3].T + np.array([[0.0], [0.0], [prob.box_half_height]])
+        vb = np.asarray(plan.parameters.get("box_velocity", np.zeros((N, 3)))).T
+        fb = np.zeros((3, N))
+        fb[2, phase == 0] = prob.box_mass * 9.81
+        dts = np.diff(plan.t)
+        dt = np.array([dts[phase[1:] == k].mean() if np.any(phase[1:] == k) else prob.dt for k in range(3)])
+        parts = (plan.q.T, plan.v.T, plan.h.T, wrench(SOLES), wrench(HANDS), pb, vb, fb, np.zeros((6, N)), dt)
+        return np.concatenate([np.asarray(a).ravel(order="F") for a in parts])
 
     def _unpack(self, prob, xs, phase, stats) -> Plan:
         N = prob.n_nodes

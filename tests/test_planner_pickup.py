@@ -53,3 +53,11 @@ def test_pickup_plan_torques_and_penetration(solved, tmp_path):
     back = type(plan).load(plan.save(tmp_path / "pickup.npz"))
     np.testing.assert_array_equal(back.q, plan.q)
     assert back.solver.status == "Solve_Succeeded"
+
+
+def test_warm_start_from_a_solution_converges_quickly(solved):
+    env, problem, model, plan = solved
+    again = PickupOptimizer(model).solve(problem, warm_start=plan)
+    assert again.solver.status == "Solve_Succeeded"
+    assert again.solver.iterations < plan.solver.iterations / 2
+    np.testing.assert_allclose(again.objects["box"][-1, 2], plan.objects["box"][-1, 2], atol=1e-3)

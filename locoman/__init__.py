@@ -8,9 +8,14 @@ Sub-packages (one per concern, data flows one way): ``locoman.tasks`` (scenario 
 ``locoman.perception`` (keyframes from images).
 """
 
+import os
+
+# Headless rendering by default (EGL works on CPU-only machines with Mesa); set MUJOCO_GL yourself to override.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 __version__ = "0.1.0"
 
-from locoman.envs.registration import register_envs
+from locoman.envs.registration import register_envs  # noqa: E402
 
 register_envs()
 

@@ -1,0 +1,24 @@
+"""Plan the pick-up primitive (S2 box from the table), check it and save it.
+
+python examples/plan_pickup.py      # ~45 s on 2 cores
+"""
+
+import gymnasium
+import numpy as np
+
+import locoman  # noqa: F401
+from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay
+from locoman.planner_agent.model import G1Symbolic
+from locoman.planner_agent.pickup import PickupOptimizer, contact_report, dynamics_residual, pickup_from_scenario
+
+env = gymnasium.make("G1Trolley-v0").unwrapped
+env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+problem, q_grasp = pickup_from_scenario(env, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2))
+model = G1Symbolic()
+plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp)  # the grasp keyframe warm-starts the lift
+print(plan.solver)
+print("eq. (1) residual", dynamics_residual(plan, model))
+print(contact_report(plan, model, problem.mu))
+print("max torque use", np.nanmax(inverse_dynamics(plan).limit_ratio))
+print("penetration max [m]", {k: float(v.max()) for k, v in kinematic_replay(env, plan).per_node.items()})
+plan.save("pickup.npz")

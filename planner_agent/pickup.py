@@ -132,6 +132,7 @@ class PickupOptimizer:
 
     def __init__(self, model: G1Symbolic | None = None):
         self.model = model or G1Symbolic()
+        self._solvers: dict = {}  # problem structure -> (solver, lbg, ubg, sole function)
 
     # ---------------------------------------------------------------------------------------------------------
     def _functions(self, prob: PickupProblem):
@@ -183,30 +184,32 @@ class PickupOptimizer:
         """Per grasp node: hands at the box grasp points (with slack, eq. 4) and the box's angular balance."""
         mdl = self.model
         q, pb, s, fh = cs.SX.sym("q", NQ), cs.SX.sym("pb", 3), cs.SX.sym("s", 6), cs.SX.sym("fh", 12)
-        offs = np.asarray(prob.grasp_offsets, float)
+        offs = cs.SX.sym("offs", 6)  # palm grasp points relative to the box centre (a parameter)
         res, moment = [], cs.SX.zeros(3)
         for j, frame in enumerate(HANDS):
             r = mdl.frame_position(frame)(q)
-            res.append(r - (pb + offs[j]) + s[3 * j : 3 * j + 3])
+            res.append(r - (pb + offs[3 * j : 3 * j + 3]) + s[3 * j : 3 * j + 3])
             moment += cs.cross(r - pb, -fh[6 * j : 6 * j + 3]) - fh[6 * j + 3 : 6 * j + 6]  # third law on the box
-        return cs.Function("grasp", [q, pb, s, fh], [cs.vertcat(*res, moment)])
+        return cs.Function("grasp", [q, pb, s, fh, offs], [cs.vertcat(*res, moment)])
 
-    def _stage_cost(self, prob: PickupProblem, feet_mid: np.ndarray) -> cs.Function:
-        """Table I stance and regularization terms of one node."""
-        mdl, W, mb = self.model, prob.weights, prob.box_mass
+    def _stage_cost(self, prob: PickupProblem) -> cs.Function:
+        """Table I stance and regularization terms of one node; problem data (box mass, feet midpoint, base
+        height target, initial yaw) are inputs."""
+        mdl, W = self.model, prob.weights
         q, v, fs, fh = cs.SX.sym("q", NQ), cs.SX.sym("v", NV), cs.SX.sym("fs", 12), cs.SX.sym("fh", 12)
         pb, lifted, arm_ref = cs.SX.sym("pb", 3), cs.SX.sym("lifted"), cs.SX.sym("arm_ref", 14)
+        mb, feet_mid, base_height, yaw0 = cs.SX.sym("mb"), cs.SX.sym("feet_mid", 2), cs.SX.sym("zb"), cs.SX.sym("yaw0")
         com_all = (mdl.mass * mdl.com(q) + lifted * mb * pb) / (mdl.mass + lifted * mb)
         lp, rp = q[6:12], q[12:18]
         L = W.com_over_feet * cs.sumsqr(com_all[:2] - feet_mid)
         L += W.leg_symmetry * cs.sumsqr(cs.vertcat(lp[0] - rp[0], lp[1], rp[1], lp[2] + rp[2], lp[3] - rp[3]))
-        L += W.base_pose * cs.sumsqr(cs.vertcat(q[4], q[5] - prob.q0[5]))
+        L += W.base_pose * cs.sumsqr(cs.vertcat(q[4], q[5] - yaw0))
         L += W.force * (cs.sumsqr(fs) + cs.sumsqr(fh))
         L += W.hand_moment * (cs.sumsqr(fh[3:6]) + cs.sumsqr(fh[9:12]))
         L += W.base_lin_vel * cs.sumsqr(v[0:3]) + W.base_ang_vel * cs.sumsqr(v[3:6])
         L += W.leg_vel * cs.sumsqr(v[LEG]) + W.arm_vel * cs.sumsqr(v[ARMS])
         L += W.arm_posture * 1e-2 * cs.sumsqr(q[ARMS] - arm_ref)
-        L += W.base_height * cs.sumsqr(q[2] - prob.base_height)
+        L += W.base_height * cs.sumsqr(q[2] - base_height)
         for ob in prob.obstacles:
             centre = pb if ob.moves_with_box else np.asarray(ob.centre)
             for body, offset, radius in COLLISION_SPHERES:
@@ -214,7 +217,79 @@ class PickupOptimizer:
                 point = T[:3, 3] + T[:3, :3] @ np.asarray(offset)
                 p = scaled_penetration(point, centre, ob.half, radius)
                 L += W.penetration * cs.fmin(p, 0.0) ** 2  # eq. (7): penalize only penetration
-        return cs.Function("stage_cost", [q, v, fs, fh, pb, lifted, arm_ref], [L])
+        inputs = [q, v, fs, fh, pb, lifted, arm_ref, mb, feet_mid, base_height, yaw0]
+        return cs.Function("stage_cost", inputs, [L])
+
+    def _build(self, prob: PickupProblem, max_iter: int, verbose: bool):
+        """The IPOPT solver of a problem structure (node counts, friction, weights, obstacles). Problem data enter
+        as NLP parameters, so solves for other box masses, poses or lift heights reuse it (building the expanded
+        NLP and its exact Hessian is most of a first solve's time). Returns (solver, lbg, ubg, sole function)."""
+        N, W = prob.n_nodes, prob.weights
+        F_dyn, F_mom, F_sole, F_cone = self._functions(prob)
+        Q, V, H = cs.MX.sym("Q", NQ, N), cs.MX.sym("V", NV, N), cs.MX.sym("H", 6, N)
+        FS, FH = cs.MX.sym("FS", 12, N), cs.MX.sym("FH", 12, N)
+        PB, VB, FB = cs.MX.sym("PB", 3, N), cs.MX.sym("VB", 3, N), cs.MX.sym("FB", 3, N)  # box pos, vel, support
+        S = cs.MX.sym("S", 6, N)  # grasp slack
+        DT = cs.MX.sym("DT", 3)  # one time step per phase: reach, lift, hold
+        P = cs.MX.sym("P", 25 + 14 * N)
+        mb, sole0, offs, feet_mid = P[0], P[1:13], P[13:19], P[19:21]
+        base_height, yaw0, box_z_target, dt_nominal = P[21], P[22], P[23], P[24]
+        arm_ref = cs.reshape(P[25:], 14, N)
+        phase = np.array([0] * prob.n_reach + [1] * prob.n_lift + [2] * prob.n_hold)
+        dts = cs.horzcat(*[DT[int(p)] for p in phase[1:]])  # time step into node k+1
+        grasp = phase >= 1
+        g, lbg, ubg = [], [], []
+
+        def add(expr, lb: float, ub: float) -> None:
+            expr = cs.vec(expr)
+            g.append(expr)
+            lbg.append(np.full(expr.shape[0], lb))
+            ubg.append(np.full(expr.shape[0], ub))
+
+        # Robot dynamics (eq. 1) and momentum coupling.
+        add(
+            F_dyn.map(N - 1)(Q[:, :-1], V[:, :-1], H[:, :-1], Q[:, 1:], V[:, 1:], H[:, 1:], FS[:, 1:], FH[:, 1:], dts),
+            0.0,
+            0.0,
+        )
+        add(F_mom.map(N)(Q, V, H), 0.0, 0.0)
+        # Soles held at their initial pose; wrench cones.
+        add(F_sole.map(N)(Q) - cs.repmat(sole0, 1, N), 0.0, 0.0)
+        add(F_cone.map(N)(Q, FS), 0.0, np.inf)
+        # Box: dynamics, no rotation, Newton's third law with the hands; grasp with slack.
+        fh_lin = FH[[0, 1, 2], :] + FH[[6, 7, 8], :]
+        gravity = cs.repmat(cs.DM(GRAVITY), 1, N - 1)
+        add(mb * (VB[:, 1:] - VB[:, :-1]) - cs.repmat(dts, 3, 1) * (mb * gravity + FB[:, 1:] - fh_lin[:, 1:]), 0.0, 0.0)
+        add(PB[:, 1:] - PB[:, :-1] - cs.repmat(dts, 3, 1) * VB[:, 1:], 0.0, 0.0)
+        g0 = int(np.flatnonzero(grasp)[0])
+        n_g = N - g0
+        add(
+            self._grasp_fn(prob).map(n_g)(Q[:, g0:], PB[:, g0:], S[:, g0:], FH[:, g0:], cs.repmat(offs, 1, n_g)),
+            0.0,
+            0.0,
+        )
+        add(PB[2, -1] - box_z_target, 0.0, np.inf)  # final hold: lifted
+        # Costs (Table I), one mapped stage cost.
+        rep = lambda a: cs.repmat(a, 1, N)  # noqa: E731
+        L = self._stage_cost(prob).map(N)(
+            Q, V, FS, FH, PB, cs.DM(grasp.astype(float)).T, arm_ref, rep(mb), rep(feet_mid), rep(base_height), rep(yaw0)
+        )
+        J = cs.sum2(L) + W.timestep * cs.sumsqr(DT - dt_nominal) + W.slack * cs.sumsqr(S)
+        J += W.box_height * cs.sumsqr(PB[2, -prob.n_hold :] - box_z_target)
+        x = cs.vertcat(*(cs.vec(a) for a in (Q, V, H, FS, FH, PB, VB, FB, S, DT)))
+        nlp = {"x": x, "f": J, "g": cs.vertcat(*g), "p": P}
+        opts = {
+            "ipopt.max_iter": max_iter,
+            "ipopt.print_level": 5 if verbose else 0,
+            "print_time": False,
+            "expand": True,
+            "ipopt.tol": 1e-6,
+            "ipopt.constr_viol_tol": 1e-7,
+            "ipopt.mu_strategy": "adaptive",
+            "ipopt.linear_solver": "mumps",
+            "ipopt.nlp_scaling_method": "gradient-based",
+        }
+        return cs.nlpsol("pickup", "ipopt", nlp, opts), np.concatenate(lbg), np.concatenate(ubg), F_sole
 
     # ---------------------------------------------------------------------------------------------------------
     def solve(
@@ -230,85 +305,38 @@ class PickupOptimizer:
         initial guess instead (e.g. the collision-free solution before adding collision penalties). Returns the
         plan (the last iterate if IPOPT did not converge)."""
         t0 = time.perf_counter()
-        N, W = prob.n_nodes, prob.weights
-        F_dyn, F_mom, F_sole, F_cone = self._functions(prob)
-        Q, V, H = cs.MX.sym("Q", NQ, N), cs.MX.sym("V", NV, N), cs.MX.sym("H", 6, N)
-        FS, FH = cs.MX.sym("FS", 12, N), cs.MX.sym("FH", 12, N)
-        PB, VB, FB = cs.MX.sym("PB", 3, N), cs.MX.sym("VB", 3, N), cs.MX.sym("FB", 3, N)  # box pos, vel, support
-        S = cs.MX.sym("S", 6, N)  # grasp slack
-        DT = cs.MX.sym("DT", 3)  # one time step per phase: reach, lift, hold
         phase = np.array([0] * prob.n_reach + [1] * prob.n_lift + [2] * prob.n_hold)
-        dts = cs.horzcat(*[DT[int(p)] for p in phase[1:]])  # time step into node k+1
         grasp = phase >= 1
-
-        g, lbg, ubg = [], [], []
-
-        def add(expr, lb, ub):
-            expr = cs.vec(expr)
-            g.append(expr)
-            n = expr.shape[0]
-            lbg.append(np.broadcast_to(lb, (n,)).astype(float) if np.ndim(lb) else np.full(n, float(lb)))
-            ubg.append(np.broadcast_to(ub, (n,)).astype(float) if np.ndim(ub) else np.full(n, float(ub)))
-
-        # Robot dynamics (eq. 1) and momentum coupling.
-        add(
-            F_dyn.map(N - 1)(Q[:, :-1], V[:, :-1], H[:, :-1], Q[:, 1:], V[:, 1:], H[:, 1:], FS[:, 1:], FH[:, 1:], dts),
-            0,
-            0,
-        )
-        add(F_mom.map(N)(Q, V, H), 0, 0)
-        # Soles held at their initial pose; wrench cones.
+        key = (prob.n_reach, prob.n_lift, prob.n_hold, prob.mu, prob.weights, prob.obstacles, max_iter, verbose)
+        if key not in self._solvers:
+            self._solvers[key] = self._build(prob, max_iter, verbose)
+        solver, lbg, ubg, F_sole = self._solvers[key]
+        # Problem data, the NLP's parameters: box mass, sole targets, grasp offsets, feet midpoint, base height,
+        # initial yaw, box target height, nominal time step, arm posture reference per node.
         sole0 = np.array(F_sole(prob.q0)).ravel()
-        add(F_sole.map(N)(Q) - cs.repmat(cs.DM(sole0), 1, N), 0, 0)
-        add(F_cone.map(N)(Q, FS), 0, np.inf)
-        # Box: dynamics, no rotation, Newton's third law with the hands; grasp with slack.
-        mb = prob.box_mass
-        fh_lin = FH[[0, 1, 2], :] + FH[[6, 7, 8], :]
-        add(
-            mb * (VB[:, 1:] - VB[:, :-1])
-            - cs.repmat(dts, 3, 1) * (mb * cs.repmat(cs.DM(GRAVITY), 1, N - 1) + FB[:, 1:] - fh_lin[:, 1:]),
-            0,
-            0,
-        )
-        add(PB[:, 1:] - PB[:, :-1] - cs.repmat(dts, 3, 1) * VB[:, 1:], 0, 0)
-        g0 = int(np.flatnonzero(grasp)[0])
-        add(self._grasp_fn(prob).map(N - g0)(Q[:, g0:], PB[:, g0:], S[:, g0:], FH[:, g0:]), 0, 0)
-        # Final hold: box lifted and at rest.
-        add(PB[2, -1] - (prob.box_pos[2] + prob.lift), 0, np.inf)
-
-        # Costs (Table I), one mapped stage cost.
         q_after = q_grasp if q_grasp is not None else prob.q0
         arm_ref = np.where(grasp[None], q_after[ARMS, None], prob.q0[ARMS, None])  # (14, N)
-        feet_mid = 0.5 * (sole0[0:2] + sole0[6:8])
-        L = self._stage_cost(prob, feet_mid).map(N)(Q, V, FS, FH, PB, cs.DM(grasp.astype(float)).T, arm_ref)
-        J = cs.sum2(L) + W.timestep * cs.sumsqr(DT - prob.dt) + W.slack * cs.sumsqr(S)
-        J += W.box_height * cs.sumsqr(PB[2, -prob.n_hold :] - (prob.box_pos[2] + prob.lift))
-
-        x = cs.vertcat(*(cs.vec(a) for a in (Q, V, H, FS, FH, PB, VB, FB, S, DT)))
+        scalars = [prob.base_height, prob.q0[5], prob.box_pos[2] + prob.lift, prob.dt]
+        params = np.concatenate(
+            [
+                [prob.box_mass],
+                sole0,
+                np.asarray(prob.grasp_offsets, float).ravel(),
+                0.5 * (sole0[0:2] + sole0[6:8]),
+                scalars,
+                arm_ref.ravel(order="F"),
+            ]
+        )
         lbx, ubx, x0 = self._bounds_and_guess(prob, q_grasp, grasp)
         if warm_start is not None:
             x0 = self._guess_from_plan(prob, warm_start, phase)
-        nlp = {"x": x, "f": J, "g": cs.vertcat(*g)}
-        opts = {
-            "ipopt.max_iter": max_iter,
-            "ipopt.print_level": 5 if verbose else 0,
-            "print_time": False,
-            "expand": True,
-            "ipopt.tol": 1e-6,
-            "ipopt.constr_viol_tol": 1e-7,
-            "ipopt.mu_strategy": "adaptive",
-            "ipopt.linear_solver": "mumps",
-            "ipopt.nlp_scaling_method": "gradient-based",
-        }
-        solver = cs.nlpsol("pickup", "ipopt", nlp, opts)
         t_solve = time.perf_counter()
-        sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+        sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=params)
         t_end = time.perf_counter()
         st = solver.stats()
         xs = np.array(sol["x"]).ravel()
         gv = np.array(sol["g"]).ravel()
-        lb, ub = np.concatenate(lbg), np.concatenate(ubg)
-        viol = float(np.max(np.maximum(lb - gv, 0) + np.maximum(gv - ub, 0))) if len(gv) else 0.0
+        viol = float(np.max(np.maximum(lbg - gv, 0) + np.maximum(gv - ubg, 0))) if len(gv) else 0.0
         stats = SolverStats(
             st["return_status"],
             bool(st["success"]),
@@ -316,8 +344,8 @@ class PickupOptimizer:
             t_end - t0,
             float(sol["f"]),
             viol,
-            int(x.shape[0]),
-            int(len(gv)),
+            len(xs),
+            len(gv),
             t_solve - t0,
             t_end - t_solve,
         )
@@ -490,7 +518,7 @@ def pickup_from_scenario(
     problem = PickupProblem(
         q0=q0,
         box_pos=centre,
-        box_mass=box_mass or box.mass,
+        box_mass=box_mass or float(env.model.body_mass[b]),  # the env's current mass (the reset's box_mass)
         grasp_offsets=offsets,
         base_height=q0[2],
         box_name=box.name,

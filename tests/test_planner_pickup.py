@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium
 import numpy as np
 import pytest
@@ -26,12 +28,13 @@ def solved():
     env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
     problem, q_grasp = pickup_from_scenario(env, n_reach=5, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2))
     model = G1Symbolic()
-    plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp)
-    return env, problem, model, plan
+    optimizer = PickupOptimizer(model)
+    plan = optimizer.solve(problem, q_grasp=q_grasp)
+    return env, problem, model, plan, optimizer
 
 
 def test_pickup_converges_and_is_dynamically_consistent(solved):
-    env, problem, model, plan = solved
+    env, problem, model, plan, optimizer = solved
     assert plan.solver.status == "Solve_Succeeded", plan.solver
     assert dynamics_residual(plan, model) <= 1e-6
     report = contact_report(plan, model, problem.mu)
@@ -43,7 +46,7 @@ def test_pickup_converges_and_is_dynamically_consistent(solved):
 
 
 def test_pickup_plan_torques_and_penetration(solved, tmp_path):
-    env, problem, model, plan = solved
+    env, problem, model, plan, optimizer = solved
     torques = inverse_dynamics(plan)
     assert torques.within_limits  # the motors can produce the plan's joint torques
     replay = kinematic_replay(env, plan)
@@ -56,8 +59,28 @@ def test_pickup_plan_torques_and_penetration(solved, tmp_path):
 
 
 def test_warm_start_from_a_solution_converges_quickly(solved):
-    env, problem, model, plan = solved
-    again = PickupOptimizer(model).solve(problem, warm_start=plan)
+    env, problem, model, plan, optimizer = solved
+    again = optimizer.solve(problem, warm_start=plan)
     assert again.solver.status == "Solve_Succeeded"
     assert again.solver.iterations < plan.solver.iterations / 2
     np.testing.assert_allclose(again.objects["box"][-1, 2], plan.objects["box"][-1, 2], atol=1e-3)
+
+
+def _lift_impulse_balance(plan, problem):
+    """Box momentum over the grasp (at rest when grasped and at the end): the hands' vertical impulse on the box
+    equals the gravity impulse, sum dt (-f_hands_z) = m g sum dt (eq. 1 for the box + Newton's third law)."""
+    g0 = problem.n_reach
+    dt = np.diff(plan.t)[g0:]  # steps into nodes g0+1 .. N-1
+    f = plan.forces["left_hand"][g0 + 1 :, 2] + plan.forces["right_hand"][g0 + 1 :, 2]
+    return float(np.sum(-f * dt)), float(np.sum(dt)) * 9.81
+
+
+def test_other_box_masses_reuse_the_solver_and_the_hands_carry_the_box(solved):
+    env, problem, model, plan, optimizer = solved
+    impulse, per_kg = _lift_impulse_balance(plan, problem)
+    assert impulse == pytest.approx(problem.box_mass * per_kg, rel=1e-4)
+    light_problem = dataclasses.replace(problem, box_mass=2.5)
+    light = optimizer.solve(light_problem)
+    assert light.solver.status == "Solve_Succeeded" and len(optimizer._solvers) == 1  # same NLP, new parameters
+    impulse, per_kg = _lift_impulse_balance(light, light_problem)
+    assert impulse == pytest.approx(2.5 * per_kg, rel=1e-4)

@@ -1,7 +1,8 @@
 """Trajectory-optimization primitives: problem size, IPOPT iterations, wall time and consistency figures.
 
 Implemented so far: ``pickup`` (S2: lift the 5 kg box from the table by 0.2 m in double support), with and
-without the eq. (7) collision penalties. Walking and stepping up are not implemented yet (see the README).
+without the eq. (7) collision penalties, and the paper's S2 box-mass grid {2.5, 5.0, 7.5} kg solved with one
+built solver (problem data are NLP parameters). Walking and stepping up are not implemented yet (see the README).
 For each variant, the median over ``--repeats`` solves (each builds the NLP from scratch) of the wall time,
 then the figures of the last solve: variables, constraints, iterations, time per iteration, eq. (1) residual,
 stance-sole drift, friction and CoP use, joint-torque use, and the kinematic-replay penetration (max, sum and
@@ -81,6 +82,31 @@ def run_variant(name: str, options: dict, repeats: int) -> dict:
     }
 
 
+def run_mass_grid(masses=(2.5, 5.0, 7.5)) -> list[dict]:
+    """The paper's S2 box masses with one solver: the NLP is built once (problem data are parameters)."""
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    model = G1Symbolic()
+    optimizer = PickupOptimizer(model)
+    rows = []
+    for mass in masses:
+        env.reset(seed=0, options={"randomize_poses": False, "box_mass": mass})
+        problem, q_grasp = pickup_from_scenario(env, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2))
+        plan = optimizer.solve(problem, q_grasp=q_grasp)
+        s = plan.solver
+        rows.append(
+            {
+                "box_mass": mass,
+                "status": s.status,
+                "iterations": s.iterations,
+                "build_s": s.build_s,
+                "ipopt_s": s.solve_s,
+                "dynamics_residual": dynamics_residual(plan, model),
+                "torque_use_max": float(np.nanmax(inverse_dynamics(plan).limit_ratio)),
+            }
+        )
+    return rows
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=3)
@@ -122,10 +148,21 @@ def main(argv: list[str] | None = None) -> dict:
     for r in rows:
         print("\n".join(f"  {c:36s} {r[c]:.3g}" if isinstance(r[c], float) else f"  {c:36s} {r[c]}" for c in cols))
         print()
+    grid = run_mass_grid()
+    print("| box mass [kg] | status | iterations | build [s] | IPOPT [s] | eq. (1) residual | torque use |")
+    print("|---|---|---|---|---|---|---|")
+    for r in grid:
+        print(
+            f"| {r['box_mass']} | {r['status']} | {r['iterations']} | {r['build_s']:.1f} | {r['ipopt_s']:.1f} | "
+            f"{r['dynamics_residual']:.1e} | {r['torque_use_max']:.2f} |"
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(args.out, lambda tmp: Path(tmp).write_text(json.dumps({"header": header, "rows": rows}, indent=2)))
+    atomic_write(
+        args.out,
+        lambda tmp: Path(tmp).write_text(json.dumps({"header": header, "rows": rows, "mass_grid": grid}, indent=2)),
+    )
     print(f"wrote {args.out}")
-    return {"header": header, "rows": rows}
+    return {"header": header, "rows": rows, "mass_grid": grid}
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import os
 import platform
@@ -46,8 +47,14 @@ OBJECTS = (
 )
 
 
+_CONFIG_TAG = hashlib.sha1(
+    json.dumps([dataclasses.asdict(SyntheticConfig()), locoman.__version__], sort_keys=True).encode()
+).hexdigest()[:10]
+
+
 def _key(env_id, obj, rate, seed):
-    return f"{env_id}/{obj}/{rate:.2f}/{seed}"
+    """A trial's key; it includes a hash of the synthetic-data config so that a changed config never resumes."""
+    return f"{_CONFIG_TAG}/{env_id}/{obj}/{rate:.2f}/{seed}"
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -184,8 +184,6 @@ class G1LocoManipEnv(gymnasium.Env):
         self._obs_q = np.concatenate([np.arange(c.NQ_ROBOT), *obj_q])
         self._obs_v = np.concatenate([np.arange(c.NV_ROBOT), *obj_v])
         self._ee_sites = np.array([m.site(s).id for s in (*c.HAND_SITES, *c.FOOT_SITES)])
-        self._hand_sites = np.array([m.site(s).id for s in c.HAND_SITES])
-        self._foot_sites = np.array([m.site(s).id for s in c.FOOT_SITES])
         self._pelvis = m.body(c.PELVIS_BODY).id
         self._torso = m.body(c.TORSO_BODY).id
         self._box_body = m.body(self.scenario.manipulated_box).id

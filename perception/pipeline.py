@@ -121,7 +121,7 @@ def _pixels_depth(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return depth[v, u]
 
 
-def _outward_normals(surface: ObjectSurface, points: np.ndarray, centre: np.ndarray) -> np.ndarray:
+def outward_normals(surface: ObjectSurface, points: np.ndarray, centre: np.ndarray) -> np.ndarray:
     """Approximate outward normals at surface points: from a probe pushed out of the object's centre."""
     probe = points + 0.05 * (points - centre) / np.linalg.norm(points - centre, axis=1, keepdims=True)
     closest, _ = surface.closest(probe)
@@ -178,14 +178,14 @@ def perceive_subtask(
     for ee in subtask.contacts:
         point = world(ee) if ee.endswith("_hand") else foot_point(ee.split("_")[0])
         p = surface.closest(point[None])[0][0]
-        if ee.endswith("_foot") and name != _support_of(env, subtask):
+        if ee.endswith("_foot") and name != support_of(env, subtask):
             continue  # feet on the floor are not object contacts
         contacts.append(Contact(ee, tuple(map(float, p)), name))
         if ee.endswith("_hand"):
-            hands[ee] = (p, _outward_normals(surface, p[None], centre)[0])
+            hands[ee] = (p, outward_normals(surface, p[None], centre)[0])
         else:
             feet[ee] = p
-    support = _support_height(env, subtask)
+    support = support_height(env, subtask)
     foot_xy = {f"{s}_foot": foot_point(s)[:2] for s in ("left", "right")}
     hip_line = world("left_hip") - world("right_hip")
     yaw = math.atan2(hip_line[1], hip_line[0]) - math.pi / 2
@@ -263,7 +263,7 @@ def keypoints_in_camera(
     return dict(zip(pose.names, np.where(replace[:, None], skeleton, lifted), strict=True))
 
 
-def _support_of(env, subtask: Subtask) -> str:
+def support_of(env, subtask: Subtask) -> str:
     """The object the feet stand on in a subtask ("floor" unless the subtask steps on or stands on a box)."""
     stepping = [s for s in env.scenario.subtasks if "left_foot" in s.contacts]
     names = env.scenario.subtask_names
@@ -273,8 +273,8 @@ def _support_of(env, subtask: Subtask) -> str:
     return "floor"
 
 
-def _support_height(env, subtask: Subtask) -> float:
-    support = _support_of(env, subtask)
+def support_height(env, subtask: Subtask) -> float:
+    support = support_of(env, subtask)
     if support == "floor":
         return 0.0
     box = env.scenario.object(support)

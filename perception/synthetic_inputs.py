@@ -22,11 +22,11 @@ from locoman.perception.backends.base import HumanPose
 from locoman.perception.backends.sidecar import write_pose
 from locoman.perception.pipeline import (
     PerceptionConfig,
-    _outward_normals,
-    _support_height,
-    _support_of,
     make_scene_env,
+    outward_normals,
     prepare_scene,
+    support_height,
+    support_of,
 )
 from locoman.perception.retarget import HUMAN_KEYPOINTS, Retargeter, RetargetTargets
 from locoman.perception.surfaces import ObjectSurface
@@ -68,9 +68,9 @@ def _pose_for(env, subtask, retargeter: Retargeter):
         palms = env.grasp_points_world(name)
         pts = surface.closest(palms)[0]
         for h, p in zip(("left_hand", "right_hand"), pts, strict=True):
-            hands[h] = (p, _outward_normals(surface, p[None], centre)[0])
-    support = _support_of(env, subtask)
-    support_h = _support_height(env, subtask)
+            hands[h] = (p, outward_normals(surface, p[None], centre)[0])
+    support = support_of(env, subtask)
+    support_h = support_height(env, subtask)
     if support != "floor":  # stand on the box, a little forward of its centre (towards the shelf)
         b = env.model.body(support).id
         R, p0 = env.data.xmat[b].reshape(3, 3), env.data.xpos[b]

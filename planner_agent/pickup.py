@@ -123,10 +123,6 @@ class PickupProblem:
         return self.n_reach + self.n_lift + self.n_hold
 
 
-def _skew_cross(a, b):
-    return cs.cross(a, b)
-
-
 class PickupOptimizer:
     """Builds the NLP once for a problem's sizes and solves it with IPOPT (MUMPS)."""
 
@@ -147,10 +143,10 @@ class PickupOptimizer:
         moment = cs.SX.zeros(3)
         for k, frame in enumerate(SOLES):
             f, tau = fs[6 * k : 6 * k + 3], fs[6 * k + 3 : 6 * k + 6]
-            force, moment = force + f, moment + _skew_cross(pos[frame] - com_n, f) + tau
+            force, moment = force + f, moment + cs.cross(pos[frame] - com_n, f) + tau
         for k, frame in enumerate(HANDS):
             f, tau = fh[6 * k : 6 * k + 3], fh[6 * k + 3 : 6 * k + 6]
-            force, moment = force + f, moment + _skew_cross(pos[frame] - com_n, f) + tau
+            force, moment = force + f, moment + cs.cross(pos[frame] - com_n, f) + tau
         dyn = cs.vertcat(hn - h - dt * cs.vertcat(force, moment), qn - q - dt * vn)
         F_dyn = cs.Function("dyn", [q, v, h, qn, vn, hn, fs, fh, dt], [dyn])
         F_mom = cs.Function("mom", [q, v, h], [h - mdl.momentum(q, v)])

@@ -1,0 +1,127 @@
+"""A node-separable NLP for IPOPT, with derivatives built per node and mapped over the horizon.
+
+Multiple-shooting trajectory optimization has a structure casadi does not see on its own: every node ``k`` has
+its own decision vector ``w_k`` (state, contact wrenches, time step, slacks), the cost is a sum of node costs
+``l(w_k, p_k)`` and every constraint row of node ``k`` is nonlinear in ``w_k`` only and *linear* in the previous
+node ``w_{k-1}`` (``q_k - q_{k-1} - dt_k v_k``, ``h_k - h_{k-1} - dt_k (...)``). So
+
+* the constraint Jacobian is block bidiagonal: ``dg_k/dw_k`` from one SX function mapped over the nodes, plus
+  the (state-independent) ``dg_k/dw_{k-1}`` blocks;
+* the Hessian of the Lagrangian is block diagonal: ``d2/dw_k2 (sigma l_k + lam_k^T g_k)`` from one SX function.
+
+:class:`SeparableNLP` builds these derivative functions once for one node (about a second for the G1) and hands
+them to IPOPT through casadi's ``grad_f`` / ``jac_g`` / ``hess_lag`` oracles, so building a solver no longer
+grows with the horizon (expanding the whole NLP and differentiating it took ~2.3 s per node, 35 s for the
+15-node pick-up). Each node may use a subset of the stage rows (``rows``): contact rows only in contact, no
+dynamics rows at node 0. The linearity in ``w_{k-1}`` and the separability are checked when building.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import casadi as cs
+import numpy as np
+
+
+class NLPResult(NamedTuple):
+    """``W`` (nw, N): the last iterate per node; ``g`` the active constraint values; IPOPT ``stats``."""
+
+    W: np.ndarray
+    g: np.ndarray
+    f: float
+    stats: dict
+    violation: float
+
+
+class SeparableNLP:
+    """IPOPT solver for ``min sum_k l(w_k, p_k)`` s.t. ``lbg <= g(w_k, w_{k-1}, p_k)[rows_k] <= ubg``, bounds.
+
+    stage_cost: ``(w (nw,), p (np,)) -> scalar``; stage_constraints: ``(w, w_prev, p) -> (ng,)``, linear in
+    ``w_prev`` (node 0 gets ``w_prev = 0``); rows: per node, the indices of the stage rows that apply there.
+    """
+
+    def __init__(
+        self,
+        stage_cost: cs.Function,
+        stage_constraints: cs.Function,
+        rows: Sequence[np.ndarray],
+        options: dict | None = None,
+        name: str = "separable_nlp",
+        threads: int = 1,
+    ):
+        self.nw = stage_cost.size1_in(0)
+        self.np = stage_cost.size1_in(1)
+        self.ng = stage_constraints.size1_out(0)
+        self.N = len(rows)
+        N, nw, ng = self.N, self.nw, self.ng
+        self.active = np.concatenate([k * ng + np.asarray(r, dtype=int) for k, r in enumerate(rows)])
+        w, wp, p = cs.SX.sym("w", nw), cs.SX.sym("wp", nw), cs.SX.sym("p", self.np)
+        sigma, lam = cs.SX.sym("sigma"), cs.SX.sym("lam", ng)
+        l_expr, g_expr = stage_cost(w, p), stage_constraints(w, wp, p)
+        # The structure this class relies on: g linear in w_prev, no cross-node second derivatives.
+        lag = sigma * l_expr + cs.dot(lam, g_expr)
+        if cs.jacobian(cs.jacobian(g_expr, wp), cs.vertcat(w, wp)).nnz() != 0:
+            raise ValueError("stage constraints must be linear in w_prev (no products with node k's variables)")
+        grad_w = cs.gradient(lag, w)
+        hess = cs.triu(cs.jacobian(grad_w, w))
+        mode = ("thread", threads) if threads > 1 else ("serial",)
+        F_l = cs.Function("l", [w, p], [l_expr, cs.gradient(l_expr, w)]).map(N, *mode)
+        F_g = cs.Function("g", [w, wp, p], [g_expr, cs.jacobian(g_expr, w), cs.jacobian(g_expr, wp)]).map(N, *mode)
+        F_h = cs.Function("h", [w, wp, p, sigma, lam], [hess]).map(N, *mode)
+
+        x, P = cs.MX.sym("x", nw * N), cs.MX.sym("p", self.np * N)
+        W, Pm = cs.reshape(x, nw, N), cs.reshape(P, self.np, N)
+        W_prev = cs.horzcat(cs.MX.zeros(nw, 1), W[:, :-1])
+        L, dL = F_l(W, Pm)
+        G, Jw, Jp = F_g(W, W_prev, Pm)
+        f, grad_f = cs.sum2(L), cs.vec(dL)
+        g = cs.vec(G)[self.active]
+        J_self = cs.diagcat(*cs.horzsplit(Jw, nw))  # (ng N, nw N)
+        Jp_blocks = cs.horzsplit(Jp, nw)
+        J_prev = cs.vertcat(
+            cs.MX(ng, nw * N),
+            cs.horzcat(cs.diagcat(*Jp_blocks[1:]), cs.MX(ng * (N - 1), nw)),
+        )
+        J = (J_self + J_prev)[self.active, :]
+        sig, lam_g = cs.MX.sym("lam_f"), cs.MX.sym("lam_g", len(self.active))
+        scatter = cs.DM(
+            cs.Sparsity.triplet(ng * N, len(self.active), self.active.tolist(), list(range(len(self.active)))), 1.0
+        )
+        lam_full = cs.reshape(cs.mtimes(scatter, lam_g), ng, N)
+        Hb = F_h(W, W_prev, Pm, cs.repmat(sig, 1, N), lam_full)
+        H = cs.diagcat(*cs.horzsplit(Hb, nw))
+        oracles = {
+            "grad_f": cs.Function("grad_f", [x, P], [f, grad_f], ["x", "p"], ["f", "grad_f_x"]),
+            "jac_g": cs.Function("jac_g", [x, P], [g, J], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": cs.Function(
+                "hess_lag", [x, P, sig, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+            ),
+        }
+        opts = {"print_time": False, **(options or {}), **oracles}
+        self.solver = cs.nlpsol(name, "ipopt", {"x": x, "f": f, "g": g, "p": P}, opts)
+
+    def solve(
+        self,
+        W0: np.ndarray,
+        lbw: np.ndarray,
+        ubw: np.ndarray,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        P: np.ndarray,
+    ) -> NLPResult:
+        """Solve from the initial guess ``W0`` (nw, N) with bounds ``lbw``/``ubw`` (nw, N), active-row bounds
+        ``lbg``/``ubg`` and parameters ``P`` (np, N). IPOPT's last iterate is returned whatever its status."""
+        shape = (self.nw, self.N)
+        for name, a in (("W0", W0), ("lbw", lbw), ("ubw", ubw)):
+            if np.shape(a) != shape:
+                raise ValueError(f"{name} has shape {np.shape(a)}, expected {shape}")
+        if np.shape(P) != (self.np, self.N):
+            raise ValueError(f"P has shape {np.shape(P)}, expected {(self.np, self.N)}")
+        vec = lambda a: np.asarray(a, float).ravel(order="F")  # noqa: E731
+        sol = self.solver(x0=vec(W0), lbx=vec(lbw), ubx=vec(ubw), lbg=lbg, ubg=ubg, p=vec(P))
+        g = np.array(sol["g"]).ravel()
+        viol = float(np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0))) if len(g) else 0.0
+        W = np.array(sol["x"]).reshape(shape, order="F")
+        return NLPResult(W, g, float(sol["f"]), self.solver.stats(), viol)

@@ -30,6 +30,7 @@ import casadi as cs
 import numpy as np
 
 from locoman.envs import constants as c
+from locoman.planner_agent.collision import FOOT_SPHERES, Obstacle, scaled_penetration, self_collision_terms
 from locoman.planner_agent.model import NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.phases import FOOT_OF, Footstep, Schedule, double_support, walk
 from locoman.planner_agent.plan import Plan, SolverStats
@@ -72,7 +73,9 @@ NW, NPAR = sum(_W.values()), sum(_P.values())
 
 @dataclass(frozen=True)
 class LocomotionWeights:
-    """Table I weights (paper defaults) and the patch-contact stiffness; ``swing_path`` is locoman's."""
+    """Table I weights (paper defaults) and the patch-contact stiffness. Not in Table I (locoman's): the swing
+    foot's horizontal path and flatness, and the waist posture (Table I names no waist term; without one the
+    optimizer balances the step-down by rolling the torso ~0.5 rad into the arms)."""
 
     com_over_feet: float = 5e2
     leg_symmetry: float = 3e2
@@ -91,18 +94,27 @@ class LocomotionWeights:
     timestep: float = 1e2
     slack: float = 1e5
     swing_path: float = 1e2
-    contact_stiffness: float = 50.0  # k_z of eq. (2a) [1/s]
+    swing_flat: float = 1e2
+    waist_posture: float = 1e2
+    contact_stiffness: float = 500.0  # k_z of eq. (2a) [1/s]
 
 
 @dataclass(frozen=True)
 class LocomotionProblem:
     """A sole-contact schedule from the start configuration ``q0`` (35,) (at rest, its soles on the schedule's
-    first footsteps); friction ``mu``; time steps bounded to ``dt_scale`` times each phase's nominal step."""
+    first footsteps); friction ``mu``; time steps bounded to ``dt_scale`` times each phase's nominal step;
+    ``obstacles`` the swing feet keep out of (eq. 5 on the toe, heel and mid-sole spheres of
+    :data:`collision.FOOT_SPHERES`, superellipsoid order 8); eq. (2a) slack bounded by ``slack_bound`` [m]; the
+    arm joints kept within ``arm_range`` [rad] of ``q0``'s (arms swinging freely for balance hit the hips and
+    torso in replay: 5.5 cm deep on the step-down without this bound)."""
 
     schedule: Schedule
     q0: np.ndarray
     mu: float = 0.7
     dt_scale: tuple[float, float] = (0.5, 1.5)
+    obstacles: tuple[Obstacle, ...] = ()
+    slack_bound: float = 1e-3
+    arm_range: float = 0.25
     name: str = "locomotion"
     weights: LocomotionWeights = field(default_factory=LocomotionWeights)
 
@@ -129,9 +141,11 @@ class LocomotionOptimizer:
         self._stage: dict = {}
 
     # ---------------------------------------------------------------------------------------------------------
-    def stage_functions(self, weights: LocomotionWeights, mu: float) -> tuple[cs.Function, cs.Function, dict]:
+    def stage_functions(
+        self, weights: LocomotionWeights, mu: float, obstacles: tuple[Obstacle, ...] = ()
+    ) -> tuple[cs.Function, cs.Function, dict]:
         """(stage cost, stage constraints, row index groups) of one node."""
-        key = (weights, mu)
+        key = (weights, mu, obstacles)
         if key in self._stage:
             return self._stage[key]
         mdl, Wt = self.model, weights
@@ -187,6 +201,20 @@ class LocomotionOptimizer:
             ]
             add(f"cone_{f}", cs.vertcat(*cone), 0.0, np.inf)  # eq. (3)
             add(f"clearance_{f}", r[2] - ref[3], 0.0, np.inf)
+            origin = r - R @ SOLE_CENTRE  # ankle-roll body origin
+            keep_out = [
+                scaled_penetration(origin + R @ np.asarray(off), np.asarray(ob.centre), ob.half, rad, order=8)
+                for ob in obstacles
+                for off, rad in FOOT_SPHERES
+            ]
+            if keep_out:
+                add(f"obstacle_{f}", cs.vertcat(*keep_out), 0.0, np.inf)  # eq. (5)
+
+        def body_pose(name):
+            T = mdl.kd.forward_kinematics(name, mdl.base_transform(q), q[6:])
+            return T[:3, :3], T[:3, 3]
+
+        add("self_collision", cs.vertcat(*self_collision_terms(body_pose)), 0.0, np.inf)  # eq. (5), robot-robot
         g = cs.vertcat(*rows)
 
         # Costs (Table I).
@@ -204,11 +232,12 @@ class LocomotionOptimizer:
             ref = p[P_IDX[f"ref_{f}"]]
             L_wk += swing[k] * Wt.foot_clearance * (pos[f][2] - ref[2]) ** 2
             L_wk += swing[k] * Wt.swing_path * cs.sumsqr(pos[f][:2] - ref[:2])
+            L_wk += swing[k] * Wt.swing_flat * (rot[f][0, 2] ** 2 + rot[f][1, 2] ** 2)
         wrenches = cs.vertcat(*(w[W_IDX[f"w_{f}"]] for f in SOLES))
         L_reg = Wt.force * cs.sumsqr(wrenches)
         L_reg += Wt.base_lin_vel * cs.sumsqr(v[0:3]) + Wt.base_ang_vel * cs.sumsqr(v[3:6])
         L_reg += Wt.leg_vel * cs.sumsqr(v[LEG]) + Wt.arm_vel * (cs.sumsqr(v[ARMS]) + cs.sumsqr(v[WAIST]))
-        L_reg += Wt.arm_posture * (cs.sumsqr(q[ARMS] - p[P_IDX["arm_ref"]]) + cs.sumsqr(q[WAIST]))
+        L_reg += Wt.arm_posture * cs.sumsqr(q[ARMS] - p[P_IDX["arm_ref"]]) + Wt.waist_posture * cs.sumsqr(q[WAIST])
         L_reg += Wt.base_height * (q[2] - p[P_IDX["base_height_ref"]]) ** 2
         L_reg += Wt.timestep * (dt - p[P_IDX["dt_nominal"]]) ** 2
         L = stance * L_st + (1 - stance) * L_wk + L_reg + Wt.slack * cs.sumsqr(s)
@@ -231,7 +260,7 @@ class LocomotionOptimizer:
         """Solve ``prob``; returns the plan (IPOPT's last iterate, with its status, if it did not converge).
         ``warm_start``: a plan with the same node count whose trajectories are the initial guess."""
         t0 = time.perf_counter()
-        F_l, F_g, info = self.stage_functions(prob.weights, prob.mu)
+        F_l, F_g, info = self.stage_functions(prob.weights, prob.mu, prob.obstacles)
         node_rows, P, lbw, ubw = self._nodes(prob, info["rows"])
         opts = {
             "ipopt.max_iter": max_iter,
@@ -278,9 +307,12 @@ class LocomotionOptimizer:
         lbw[qi][3:6] = np.array([-np.pi / 2, -1.2, -4 * np.pi])[:, None]
         ubw[qi][3:6] = np.array([np.pi / 2, 1.2, 4 * np.pi])[:, None]
         lbw[qi][6:], ubw[qi][6:] = jr[:, :1], jr[:, 1:]
+        arms = np.asarray(prob.q0)[ARMS, None]
+        lbw[qi][ARMS] = np.maximum(lbw[qi][ARMS], arms - prob.arm_range)
+        ubw[qi][ARMS] = np.minimum(ubw[qi][ARMS], arms + prob.arm_range)
         v_lim = np.concatenate([[3.0] * 6, c.VELOCITY_LIMIT])[:, None]
         lbw[vi], ubw[vi] = -v_lim, v_lim
-        lbw[W_IDX["s"]], ubw[W_IDX["s"]] = -0.05, 0.05
+        lbw[W_IDX["s"]], ubw[W_IDX["s"]] = -prob.slack_bound, prob.slack_bound
         # Initial state given and at rest; final state at rest.
         lbw[qi, 0] = ubw[qi, 0] = prob.q0
         lbw[vi, 0] = ubw[vi, 0] = 0.0
@@ -294,7 +326,7 @@ class LocomotionOptimizer:
             first_of_phase = k == 0 or phase_of[k - 1] != phase_of[k]
             dt_nom = ph.duration / ph.n_nodes
             lbw[W_IDX["dt"], k], ubw[W_IDX["dt"], k] = dt_nom * prob.dt_scale[0], dt_nom * prob.dt_scale[1]
-            rows = [groups["momentum"]]
+            rows = [groups["momentum"], groups["self_collision"]]
             if k > 0:
                 rows.append(groups["dynamics"])
                 if not first_of_phase:
@@ -319,6 +351,8 @@ class LocomotionOptimizer:
                     P[P_IDX[f"ref_{f}"], k] = swing_reference(sw, (k - k0 + 1) / (ph.n_nodes + 1))
                     P[P_IDX["swing"].start + j, k] = 1.0
                     rows.append(groups[f"clearance_{f}"])
+                    if prob.obstacles:
+                        rows.append(groups[f"obstacle_{f}"])
             P[P_IDX["stance"], k] = float(len(support) == 2)
             yaws = [footsteps[f][k].yaw for f in SOLES]
             P[P_IDX["yaw_ref"], k] = float(np.mean(np.unwrap(yaws)))
@@ -497,13 +531,16 @@ def step_up_problem(
     step_duration: float = 0.9,
     nodes_per_step: int = 8,
     clearance: float = 0.08,
+    depth: float = 0.36,
+    start: tuple[float, float] = (0.0, 0.0),
     **kw,
 ) -> LocomotionProblem:
-    """Step up onto a box of ``height`` [m] whose near face is ``box_x`` [m] ahead of the soles' midpoint
-    (the S1 box: 0.22 m, its top 0.36 m deep), stand on it with both feet, and step back down."""
-    q0 = standing_q0(model)
+    """Step up onto a box of ``height`` [m] and ``depth`` [m] whose near face is ``box_x`` [m] ahead of the
+    soles' midpoint at ``start`` (x, y) [m], facing +x (the S1 box: 0.22 m high, 0.36 m deep), stand on it with
+    both feet, and step back down."""
+    q0 = standing_q0(model, *start)
     left, right = sole_footsteps(model, q0)
-    ahead = box_x + 0.18 - 0.035  # sole centres over the middle of the 0.36 m deep top (patch centre offset)
+    ahead = box_x + depth / 2  # sole centres over the middle of the top
     up = {s.side: Footstep(s.side, (s.pos[0] + ahead, s.pos[1], height), s.yaw) for s in (left, right)}
     down = {"left": left, "right": right}
     from locoman.planner_agent.phases import ContactSpec, Phase, Swing
@@ -527,3 +564,16 @@ def step_up_problem(
     sched = sched + step("down_right", "right", up["right"], down["right"], down["left"])
     sched = sched + double_support(0.5, 4, down["left"], down["right"], name="stop")
     return LocomotionProblem(sched, q0, name="step_up", **kw)
+
+
+def step_up_from_scenario(env, model: G1Symbolic, gap: float = 0.12, **kw) -> LocomotionProblem:
+    """The step-up primitive on a scenario's box (S1) where the env placed it: the robot starts ``gap`` [m]
+    (toes to box face) in front of its -x face, facing +x (the box must be axis-aligned)."""
+    box = env.scenario.object(env.scenario.manipulated_box)
+    pos = env.data.xpos[env.model.body(box.name).id]
+    toe = SOLE_CENTRE[0] + SOLE_HALF_SIZE[0] - SOLE_CENTRE[0]  # sole centre to toe [m]
+    box_x = gap + toe
+    start = (float(pos[0] - box.size[0] / 2 - box_x), float(pos[1]))
+    half = np.asarray(box.size, float) / 2
+    kw.setdefault("obstacles", (Obstacle(box.name, (float(pos[0]), float(pos[1]), float(half[2])), tuple(half)),))
+    return step_up_problem(model, height=box.size[2], box_x=box_x, depth=box.size[0], start=start, **kw)

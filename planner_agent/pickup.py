@@ -30,6 +30,7 @@ import casadi as cs
 import numpy as np
 
 from locoman.envs import constants as c
+from locoman.planner_agent.collision import COLLISION_SPHERES, Obstacle, scaled_penetration
 from locoman.planner_agent.model import NQ, NV, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.tasks.spec import TableObject
@@ -60,38 +61,6 @@ class PickupWeights:
     box_height: float = 1e3
     hand_moment: float = 1e-2  # not in Table I: prefer grasp forces over wrist moments (5 N m wrists)
     penetration: float = 1e3  # eq. (7) penalty weight
-
-
-@dataclass(frozen=True)
-class Obstacle:
-    """A box-shaped body to keep the robot's collision spheres out of: ``centre`` (world) and ``half`` extents
-    [m], axis-aligned; ``moves_with_box``: the manipulated box itself (its centre follows the box's trajectory)."""
-
-    name: str
-    centre: tuple[float, float, float]
-    half: tuple[float, float, float]
-    moves_with_box: bool = False
-
-
-# Robot collision spheres: (body, offset in the body frame [m], radius [m]). The palms (hand spheres) are the
-# grasping contacts and are not listed.
-COLLISION_SPHERES = (
-    *((f"{s}_shoulder_yaw_link", (0.0, 0.0, -0.05), 0.045) for s in ("left", "right")),
-    *((f"{s}_elbow_link", (0.0, 0.0, 0.0), 0.045) for s in ("left", "right")),
-    *((f"{s}_elbow_link", (0.05, 0.0, -0.005), 0.04) for s in ("left", "right")),
-    *((f"{s}_wrist_roll_link", (0.0, 0.0, 0.0), 0.035) for s in ("left", "right")),
-    *((f"{s}_wrist_yaw_link", (0.0, 0.0, 0.0), 0.035) for s in ("left", "right")),
-    ("torso_link", (0.03, 0.0, 0.15), 0.12),
-    ("pelvis", (0.0, 0.0, -0.05), 0.11),
-)
-
-
-def scaled_penetration(point, centre, half, radius, order: int = 4):
-    """The paper's scaled penetration ``p = d^2 - 1`` (eq. 6) of a sphere into a box, with ``d`` the scaled
-    distance from the box centre for a superellipsoid of exponent ``order`` fitted to the box inflated by the
-    sphere radius (smooth, close to the box for large ``order``); ``p < 0`` means penetration."""
-    x = (point - centre) / (np.asarray(half) + radius)
-    return cs.power(cs.sum1(cs.power(x, order)), 2.0 / order) - 1.0
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,99 @@
+"""Collision geometry for the trajectory optimization (paper Sec. IV-D, eqs. 5-7).
+
+Obstacles are boxes (axis-aligned, world frame); robot parts are spheres on bodies. The *scaled penetration*
+``p = d^2 - 1`` (eq. 6) of a sphere centre into an obstacle uses a superellipsoid of exponent ``order`` fitted
+to the box inflated by the sphere radius: smooth, and close to the box for a large ``order`` (at order 8 the
+box's edges are inside it; at order 4 its corners are cut by ~16 %). ``p < 0`` means penetration; eq. (5) is
+``p >= 0`` as a hard constraint, eq. (7) the penalty ``w min(p, 0)^2``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as cs
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A box-shaped body to keep the robot's collision spheres out of: ``centre`` (world) and ``half`` extents
+    [m], axis-aligned; ``moves_with_box``: the manipulated box itself (its centre follows the box's trajectory)."""
+
+    name: str
+    centre: tuple[float, float, float]
+    half: tuple[float, float, float]
+    moves_with_box: bool = False
+
+
+# Robot collision spheres: (body, offset in the body frame [m], radius [m]). The palms (hand spheres) are the
+# grasping contacts and are not listed.
+COLLISION_SPHERES = (
+    *((f"{s}_shoulder_yaw_link", (0.0, 0.0, -0.05), 0.045) for s in ("left", "right")),
+    *((f"{s}_elbow_link", (0.0, 0.0, 0.0), 0.045) for s in ("left", "right")),
+    *((f"{s}_elbow_link", (0.05, 0.0, -0.005), 0.04) for s in ("left", "right")),
+    *((f"{s}_wrist_roll_link", (0.0, 0.0, 0.0), 0.035) for s in ("left", "right")),
+    *((f"{s}_wrist_yaw_link", (0.0, 0.0, 0.0), 0.035) for s in ("left", "right")),
+    ("torso_link", (0.03, 0.0, 0.15), 0.12),
+    ("pelvis", (0.0, 0.0, -0.05), 0.11),
+)
+
+
+def scaled_penetration(point, centre, half, radius, order: int = 4):
+    """Scaled penetration ``p = d^2 - 1`` (eq. 6) of a sphere (centre ``point``, ``radius`` [m]) into the box
+    (``centre``, ``half`` extents [m]); casadi or numpy inputs."""
+    x = (point - centre) / (np.asarray(half) + radius)
+    return cs.power(cs.sum1(cs.power(x, order)), 2.0 / order) - 1.0
+
+
+# Sole points for the swing foot: (offset in the ankle-roll frame [m], radius [m]) covering toe and heel spheres
+# (x 0.12 / -0.05, y +-0.03, sole plane z = -0.035).
+FOOT_SPHERES = (((0.12, 0.0, -0.015), 0.02), ((-0.05, 0.0, -0.015), 0.02), ((0.035, 0.0, -0.015), 0.02))
+
+
+# Self-collision proxies, from the G1 collision meshes' bounding boxes (body frame [m]): pairs of spheres that must
+# stay apart (hands and wrists vs hips, eq. 5 as ``|p_a - p_b|^2 / (r_a + r_b)^2 - 1 >= 0``), and arm spheres
+# that must stay out of the torso box (the torso mesh's bounding box in the torso frame).
+def _side(s: str, y: float) -> float:
+    return y if s == "left" else -y
+
+
+SELF_SPHERE_PAIRS = tuple(
+    (a, b)
+    for s in ("left", "right")
+    for a in (
+        (f"{s}_wrist_yaw_link", (0.10, 0.0, 0.0), 0.04),
+        (f"{s}_wrist_pitch_link", (0.023, 0.0, 0.0), 0.035),
+    )
+    for b in (
+        (f"{s}_hip_roll_link", (0.036, 0.0, -0.02), 0.055),
+        (f"{s}_hip_roll_link", (0.036, 0.0, -0.11), 0.055),
+        (f"{s}_hip_pitch_link", (0.0, _side(s, 0.047), -0.026), 0.05),
+    )
+)
+TORSO_BOX = ("torso_link", (0.005, 0.0, 0.148), (0.078, 0.11, 0.164))
+TORSO_KEEP_OUT = tuple(
+    (f"{s}_{body}", offset, radius)
+    for s in ("left", "right")
+    for body, offset, radius in (
+        ("shoulder_yaw_link", (0.008, 0.0, -0.06), 0.035),
+        ("elbow_link", (0.05, 0.0, 0.0), 0.035),
+    )
+)
+
+
+def self_collision_terms(body_pose) -> list:
+    """Scaled separations (>= 0 when apart) of :data:`SELF_SPHERE_PAIRS` and of :data:`TORSO_KEEP_OUT` from the
+    torso box (order-8 superellipsoid in the torso frame); ``body_pose(name) -> (R, p)`` gives world poses."""
+    out = []
+    for (ba, oa, ra), (bb, ob, rb) in SELF_SPHERE_PAIRS:
+        Ra, pa = body_pose(ba)
+        Rb, pb = body_pose(bb)
+        d = (pa + Ra @ np.asarray(oa)) - (pb + Rb @ np.asarray(ob))
+        out.append(cs.sumsqr(d) / (ra + rb) ** 2 - 1.0)
+    Rt, pt = body_pose(TORSO_BOX[0])
+    for body, offset, radius in TORSO_KEEP_OUT:
+        R, p = body_pose(body)
+        local = Rt.T @ (p + R @ np.asarray(offset) - pt)
+        out.append(scaled_penetration(local, np.asarray(TORSO_BOX[1]), TORSO_BOX[2], radius, order=8))
+    return out

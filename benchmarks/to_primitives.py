@@ -1,12 +1,14 @@
 """Trajectory-optimization primitives: problem size, IPOPT iterations, wall time and consistency figures.
 
-Implemented so far: ``pickup`` (S2: lift the 5 kg box from the table by 0.2 m in double support), with and
-without the eq. (7) collision penalties, and the paper's S2 box-mass grid {2.5, 5.0, 7.5} kg solved with one
-built solver (problem data are NLP parameters). Walking and stepping up are not implemented yet (see the README).
-For each variant, the median over ``--repeats`` solves (each builds the NLP from scratch) of the wall time,
-then the figures of the last solve: variables, constraints, iterations, time per iteration, eq. (1) residual,
-stance-sole drift, friction and CoP use, joint-torque use, and the kinematic-replay penetration (max, sum and
-average over shooting nodes) per category. Writes JSON.
+Primitives: ``walk`` (1.5 m forward with a 0.6 rad turn on planned footsteps), ``step_up`` (onto the S1 box and
+back down), ``pickup`` (S2: lift the 5 kg box from the table by 0.2 m in double support) with and without the
+eq. (7) collision penalties, and the paper's S2 box-mass grid {2.5, 5.0, 7.5} kg solved with one built solver
+(problem data are NLP parameters). For each variant, the median over ``--repeats`` solves (each builds the NLP
+from scratch) of the wall time, then the figures of the last solve: variables, constraints, iterations, time per
+iteration, eq. (1) residual, stance-sole drift, friction and CoP use, swing clearance, joint-torque use, the
+kinematic-replay penetration (max, sum and average over shooting nodes) per category, and the physics
+execution: open loop (``execution.execute``) and with the tracking QP (``tracking.track``), the time of the
+fall (None: no fall) and the largest pelvis error before it. Writes JSON.
 
     python benchmarks/to_primitives.py [--repeats 3] [--out benchmarks/results/to_primitives.json]
 """
@@ -31,29 +33,63 @@ import numpy as np  # noqa: E402
 
 import locoman  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
-from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay  # noqa: E402
-from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.pickup import (  # noqa: E402
-    PickupOptimizer,
+from locoman.planner_agent.consistency import (  # noqa: E402
     contact_report,
     dynamics_residual,
-    pickup_from_scenario,
+    inverse_dynamics,
+    kinematic_replay,
 )
+from locoman.planner_agent.execution import execute  # noqa: E402
+from locoman.planner_agent.locomotion import LocomotionOptimizer, step_up_from_scenario, walk_problem  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.pickup import PickupOptimizer, pickup_from_scenario  # noqa: E402
+from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
 
-VARIANTS = {"pickup": {"avoid_collisions": False}, "pickup+collisions": {"avoid_collisions": True}}
+VARIANTS = {
+    "walk": {},
+    "step_up": {},
+    "pickup": {"avoid_collisions": False},
+    "pickup+collisions": {"avoid_collisions": True},
+}
+ENV_OF = {"walk": "G1BasketRetrieval-v0", "step_up": "G1BasketRetrieval-v0"}
+
+
+def _solve(name: str, env, model, options: dict):
+    if name == "walk":
+        problem = walk_problem(model, distance=1.5, turn=0.6)
+        return problem, LocomotionOptimizer(model).solve(problem)
+    if name == "step_up":
+        problem = step_up_from_scenario(env, model, nodes_per_step=6)
+        return problem, LocomotionOptimizer(model).solve(problem)
+    problem, q_grasp = pickup_from_scenario(
+        env, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2), **options
+    )
+    return problem, PickupOptimizer(model).solve(problem, q_grasp=q_grasp)
+
+
+def _execution(env_id: str, plan, reset: dict) -> dict:
+    out = {}
+    env = gymnasium.make(env_id, control_mode="pd_ff").unwrapped
+    env.reset(seed=0, options=reset)
+    r = execute(env, plan)
+    out["open_loop_fall_s"], out["open_loop_base_error_max_m"] = r.fall_time, float(r.base_error.max())
+    env = tracking_env(env_id)
+    env.reset(seed=0, options=reset)
+    r = track(env, plan)
+    out["tracked_fall_s"], out["tracked_base_error_max_m"] = r.fall_time, float(r.base_error.max())
+    return out
 
 
 def run_variant(name: str, options: dict, repeats: int) -> dict:
-    env = gymnasium.make("G1Trolley-v0").unwrapped
-    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    env_id = ENV_OF.get(name, "G1Trolley-v0")
+    reset = {"randomize_poses": False} if name in ENV_OF else {"randomize_poses": False, "box_mass": 5.0}
+    env = gymnasium.make(env_id).unwrapped
+    env.reset(seed=0, options=reset)
     model = G1Symbolic()
     walls, plan, problem = [], None, None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        problem, q_grasp = pickup_from_scenario(
-            env, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2), **options
-        )
-        plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp)
+        problem, plan = _solve(name, env, model, options)
         walls.append(time.perf_counter() - t0)
     s = plan.solver
     contacts = contact_report(plan, model, problem.mu)
@@ -74,8 +110,11 @@ def run_variant(name: str, options: dict, repeats: int) -> dict:
         "sole_drift_m": contacts.sole_drift,
         "friction_use": contacts.friction_use,
         "cop_use": contacts.cop_use,
+        "swing_clearance_m": contacts.swing_clearance,
         "torque_use_max": float(np.nanmax(torques.limit_ratio)),
-        "box_lift_m": float(plan.objects["box"][-1, 2] - plan.objects["box"][0, 2]),
+        "box_lift_m": float(plan.objects["box"][-1, 2] - plan.objects["box"][0, 2]) if plan.objects else 0.0,
+        "duration_s": float(plan.t[-1]),
+        **_execution(env_id, plan, reset),
         **{f"penetration_max_{k}_m": float(v.max()) for k, v in pen.per_node.items()},
         **{f"penetration_sum_{k}_m": v for k, v in pen.total.items()},
         **{f"penetration_avg_{k}_m": v for k, v in pen.mean.items()},
@@ -138,15 +177,20 @@ def main(argv: list[str] | None = None) -> dict:
         "sole_drift_m",
         "friction_use",
         "cop_use",
+        "swing_clearance_m",
         "torque_use_max",
         "box_lift_m",
         "penetration_max_robot_object_m",
         "penetration_max_robot_environment_m",
         "penetration_max_self_m",
         "penetration_avg_robot_object_m",
+        "duration_s",
+        "open_loop_fall_s",
+        "tracked_fall_s",
     ]
     for r in rows:
         print("\n".join(f"  {c:36s} {r[c]:.3g}" if isinstance(r[c], float) else f"  {c:36s} {r[c]}" for c in cols))
+        print(flush=True)
         print()
     grid = run_mass_grid()
     print("| box mass [kg] | status | iterations | build [s] | IPOPT [s] | eq. (1) residual | torque use |")

@@ -153,18 +153,30 @@ def _plan(args: argparse.Namespace) -> int:
     import numpy as np
 
     import locoman  # noqa: F401
-    from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay
+    from locoman.planner_agent.consistency import contact_report, dynamics_residual, inverse_dynamics, kinematic_replay
     from locoman.planner_agent.model import G1Symbolic
-    from locoman.planner_agent.pickup import PickupOptimizer, contact_report, dynamics_residual, pickup_from_scenario
 
-    env = gymnasium.make("G1Trolley-v0", width=640, height=480).unwrapped
-    env.reset(seed=args.seed, options={"randomize_poses": False, "box_mass": args.box_mass})
     model = G1Symbolic()
-    print("building the NLP and solving with IPOPT (MUMPS) ...", flush=True)
-    problem, q_grasp = pickup_from_scenario(
-        env, avoid_collisions=args.avoid_collisions, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2)
-    )
-    plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp, verbose=args.verbose)
+    print(f"building the {args.primitive} NLP and solving with IPOPT (MUMPS) ...", flush=True)
+    if args.primitive == "pickup":
+        from locoman.planner_agent.pickup import PickupOptimizer, pickup_from_scenario
+
+        env = gymnasium.make("G1Trolley-v0", width=640, height=480).unwrapped
+        env.reset(seed=args.seed, options={"randomize_poses": False, "box_mass": args.box_mass})
+        problem, q_grasp = pickup_from_scenario(
+            env, avoid_collisions=args.avoid_collisions, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2)
+        )
+        plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp, verbose=args.verbose)
+    else:
+        from locoman.planner_agent.locomotion import LocomotionOptimizer, step_up_from_scenario, walk_problem
+
+        env = gymnasium.make("G1BasketRetrieval-v0", width=640, height=480).unwrapped
+        env.reset(seed=args.seed, options={"randomize_poses": False})
+        if args.primitive == "walk":
+            problem = walk_problem(model, distance=args.distance, turn=args.turn)
+        else:
+            problem = step_up_from_scenario(env, model, nodes_per_step=6)
+        plan = LocomotionOptimizer(model).solve(problem, verbose=args.verbose)
     plan.scenario = env.scenario.name
     s = plan.solver
     print(
@@ -177,6 +189,7 @@ def _plan(args: argparse.Namespace) -> int:
     print(
         f"eq. (1) residual {dynamics_residual(plan, model):.1e}; sole drift {1000 * rep.sole_drift:.2f} mm; "
         f"friction use {rep.friction_use:.2f}; CoP use {rep.cop_use:.2f}; torque use {np.nanmax(tq.limit_ratio):.2f}"
+        + ("" if np.isnan(rep.swing_clearance) else f"; swing clearance {100 * rep.swing_clearance:.1f} cm")
     )
     print("penetration max [mm]: " + ", ".join(f"{k} {1000 * v.max():.1f}" for k, v in pen.per_node.items()))
     out = plan.save(args.out)
@@ -259,12 +272,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--primitive",
         default="pickup",
-        choices=["pickup"],
-        help="pickup: lift the S2 box 0.2 m off the table in double support (walk and step-up: not yet)",
+        choices=["pickup", "walk", "step_up"],
+        help="pickup: lift the S2 box 0.2 m off the table in double support (~45 s); walk: --distance forward "
+        "with a --turn on planned footsteps (~20 s); step_up: onto the S1 box and back down (~40 s)",
     )
+    p.add_argument("--distance", type=float, default=1.5, help="walk: forward distance [m]")
+    p.add_argument("--turn", type=float, default=0.6, help="walk: heading change [rad]")
     p.add_argument("--out", required=True, help="plan file to write (.npz + JSON header)")
-    p.add_argument("--box-mass", type=float, default=5.0, help="[kg]")
-    p.add_argument("--avoid-collisions", action="store_true", help="add the eq. (7) penalties (box, table top)")
+    p.add_argument("--box-mass", type=float, default=5.0, help="pickup: box mass [kg]")
+    p.add_argument("--avoid-collisions", action="store_true", help="pickup: add the eq. (7) penalties (box, table top)")
     p.add_argument("--video", metavar="FILE", help="render the kinematic replay (.mp4 or .gif)")
     p.add_argument("--camera", default="track", choices=list(c.CAMERAS))
     p.add_argument("--verbose", action="store_true", help="print IPOPT's iteration log")

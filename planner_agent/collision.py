@@ -63,6 +63,7 @@ SELF_SPHERE_PAIRS = tuple(
     for s in ("left", "right")
     for a in (
         (f"{s}_wrist_yaw_link", (0.10, 0.0, 0.0), 0.04),
+        (f"{s}_wrist_yaw_link", (0.021, 0.0, 0.0), 0.04),
         (f"{s}_wrist_pitch_link", (0.023, 0.0, 0.0), 0.035),
     )
     for b in (
@@ -82,6 +83,9 @@ TORSO_KEEP_OUT = tuple(
 )
 
 
+SELF_MARGIN = 0.015  # added to each sphere pair's contact distance: the spheres only approximate the meshes [m]
+
+
 def self_collision_terms(body_pose) -> list:
     """Scaled separations (>= 0 when apart) of :data:`SELF_SPHERE_PAIRS` and of :data:`TORSO_KEEP_OUT` from the
     torso box (order-8 superellipsoid in the torso frame); ``body_pose(name) -> (R, p)`` gives world poses."""
@@ -90,7 +94,7 @@ def self_collision_terms(body_pose) -> list:
         Ra, pa = body_pose(ba)
         Rb, pb = body_pose(bb)
         d = (pa + Ra @ np.asarray(oa)) - (pb + Rb @ np.asarray(ob))
-        out.append(cs.sumsqr(d) / (ra + rb) ** 2 - 1.0)
+        out.append(cs.sumsqr(d) / (ra + rb + SELF_MARGIN) ** 2 - 1.0)
     Rt, pt = body_pose(TORSO_BOX[0])
     for body, offset, radius in TORSO_KEEP_OUT:
         R, p = body_pose(body)

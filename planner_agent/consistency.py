@@ -116,3 +116,71 @@ def inverse_dynamics(plan: Plan) -> TorqueReport:
     tau[0] = np.nan  # the initial state: no dynamics step ends there
     ratio = np.abs(tau[:, 6:]) / limits
     return TorqueReport(tau[:, 6:], tau[:, :6], ratio, bool(np.all(ratio[1:] <= 1.0 + 1e-9)))
+
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+def dynamics_residual(plan: Plan, model) -> float:
+    """Largest violation of eq. (1) and of h = A(q) v along ``plan`` (recomputed from the stored arrays with the
+    symbolic model ``model``: a ``G1Symbolic``)."""
+    worst = 0.0
+    for k in range(plan.n_nodes):
+        worst = max(worst, float(np.abs(plan.h[k] - np.array(model.momentum(plan.q[k], plan.v[k])).ravel()).max()))
+    for k in range(plan.n_nodes - 1):
+        dt = plan.t[k + 1] - plan.t[k]
+        qn = plan.q[k + 1]
+        com = np.array(model.com(qn)).ravel()
+        force, moment = GRAVITY * model.mass, np.zeros(3)
+        for frame, f in plan.forces.items():
+            r = np.array(model.frame_position(frame)(qn)).ravel()
+            tau = plan.moments.get(frame, np.zeros_like(f))[k + 1]
+            force, moment = force + f[k + 1], moment + np.cross(r - com, f[k + 1]) + tau
+        worst = max(worst, float(np.abs(plan.h[k + 1] - plan.h[k] - dt * np.concatenate([force, moment])).max()))
+        worst = max(worst, float(np.abs(qn - plan.q[k] - dt * plan.v[k + 1]).max()))
+    return worst
+
+
+class ContactReport(NamedTuple):
+    """Contact figures of a plan: stance-sole drift [m] (largest displacement within a stance), friction use
+    max(|f_t| / (mu f_n)) and CoP use max(|CoP| / half patch size), both <= 1 when eq. (3) holds; swing clearance
+    [m]: the lowest, over the swings, of the sole's peak height above the higher of its two footsteps (nan
+    without swings)."""
+
+    sole_drift: float
+    friction_use: float
+    cop_use: float
+    swing_clearance: float
+
+
+SOLE_FRAMES = ("left_sole", "right_sole")
+
+
+def sole_contacts(plan: Plan) -> dict[str, np.ndarray]:
+    """(N,) bool per sole: in contact at each node (``plan.parameters['in_contact']`` when the planner stored
+    it, else every node)."""
+    stored = plan.parameters.get("in_contact", {})
+    return {f: np.asarray(stored.get(f, np.ones(plan.n_nodes)), bool) for f in SOLE_FRAMES}
+
+
+def contact_report(plan: Plan, model, mu: float) -> ContactReport:
+    from locoman.planner_agent.model import SOLE_HALF_SIZE
+
+    drift, fric, cop, clearance = 0.0, 0.0, 0.0, np.inf
+    X, Y = SOLE_HALF_SIZE
+    for frame, active in sole_contacts(plan).items():
+        p = np.array([np.array(model.frame_position(frame)(q)).ravel() for q in plan.q])
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(int), [0]])))
+        for start, stop in zip(edges[::2], edges[1::2], strict=True):  # stance runs [start, stop)
+            drift = max(drift, float(np.linalg.norm(p[start:stop] - p[start], axis=1).max()))
+        for start, stop in zip(edges[1::2][:-1], edges[2::2], strict=True):  # swings between stance runs
+            ground = max(p[start - 1, 2], p[stop, 2])
+            clearance = min(clearance, float(p[start:stop, 2].max() - ground))
+        for k, q in enumerate(plan.q):
+            R = np.array(model.frame_rotation(frame)(q))
+            f, tau = R.T @ plan.forces[frame][k], R.T @ plan.moments[frame][k]
+            if not active[k] or f[2] <= 1e-6:
+                continue
+            fric = max(fric, abs(f[0]) / (mu * f[2]), abs(f[1]) / (mu * f[2]))
+            cop = max(cop, abs(tau[1]) / (X * f[2]), abs(tau[0]) / (Y * f[2]))
+    return ContactReport(drift, fric, cop, clearance if np.isfinite(clearance) else float("nan"))

@@ -74,8 +74,10 @@ NW, NPAR = sum(_W.values()), sum(_P.values())
 @dataclass(frozen=True)
 class LocomotionWeights:
     """Table I weights (paper defaults) and the patch-contact stiffness. Not in Table I (locoman's): the swing
-    foot's horizontal path and flatness, and the waist posture (Table I names no waist term; without one the
-    optimizer balances the step-down by rolling the torso ~0.5 rad into the arms)."""
+    foot's horizontal path and flatness, the waist posture (Table I names no waist term; without one the
+    optimizer balances the step-down by rolling the torso ~0.5 rad into the arms) and the centroidal angular
+    momentum (without it the plans start single support with the CoM 4 cm outside the stance sole, carried by
+    4 kg m^2/s of angular momentum that a tracking controller cannot reproduce)."""
 
     com_over_feet: float = 5e2
     leg_symmetry: float = 3e2
@@ -96,7 +98,8 @@ class LocomotionWeights:
     swing_path: float = 1e2
     swing_flat: float = 1e2
     waist_posture: float = 1e2
-    contact_stiffness: float = 500.0  # k_z of eq. (2a) [1/s]
+    angular_momentum: float = 1e2
+    contact_stiffness: float = 1000.0  # k_z of eq. (2a) [1/s]
 
 
 @dataclass(frozen=True)
@@ -113,7 +116,7 @@ class LocomotionProblem:
     mu: float = 0.7
     dt_scale: tuple[float, float] = (0.5, 1.5)
     obstacles: tuple[Obstacle, ...] = ()
-    slack_bound: float = 1e-3
+    slack_bound: float = 5e-4
     arm_range: float = 0.25
     name: str = "locomotion"
     weights: LocomotionWeights = field(default_factory=LocomotionWeights)
@@ -239,6 +242,7 @@ class LocomotionOptimizer:
         L_reg += Wt.leg_vel * cs.sumsqr(v[LEG]) + Wt.arm_vel * (cs.sumsqr(v[ARMS]) + cs.sumsqr(v[WAIST]))
         L_reg += Wt.arm_posture * cs.sumsqr(q[ARMS] - p[P_IDX["arm_ref"]]) + Wt.waist_posture * cs.sumsqr(q[WAIST])
         L_reg += Wt.base_height * (q[2] - p[P_IDX["base_height_ref"]]) ** 2
+        L_reg += Wt.angular_momentum * cs.sumsqr(h[3:])
         L_reg += Wt.timestep * (dt - p[P_IDX["dt_nominal"]]) ** 2
         L = stance * L_st + (1 - stance) * L_wk + L_reg + Wt.slack * cs.sumsqr(s)
         F_l = cs.Function("locomotion_cost", [w, p], [L])
@@ -440,6 +444,7 @@ class LocomotionOptimizer:
             phases=[(p.name, int(bounds[i]), int(bounds[i + 1])) for i, p in enumerate(sched.phases)],
             parameters={
                 "primitive": prob.name,
+                "in_contact": {f: sched.active(f).tolist() for f in SOLES},
                 "mu": prob.mu,
                 "slack_max": float(np.abs(W[W_IDX["s"]]).max()),
                 "footsteps": [[cs_.frame, list(cs_.pos), cs_.yaw] for ph in sched.phases for cs_ in ph.contacts],

@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import casadi as cs
 import numpy as np
 
 from locoman.envs import constants as c
 from locoman.planner_agent.collision import COLLISION_SPHERES, Obstacle, scaled_penetration
+from locoman.planner_agent.consistency import ContactReport, contact_report, dynamics_residual  # noqa: F401
 from locoman.planner_agent.model import NQ, NV, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.tasks.spec import TableObject
@@ -421,25 +421,6 @@ class PickupOptimizer:
         return plan
 
 
-def dynamics_residual(plan: Plan, model: G1Symbolic) -> float:
-    """Largest violation of eq. (1) and of h = A(q) v along ``plan`` (recomputed from the stored arrays)."""
-    worst = 0.0
-    for k in range(plan.n_nodes):
-        worst = max(worst, float(np.abs(plan.h[k] - np.array(model.momentum(plan.q[k], plan.v[k])).ravel()).max()))
-    for k in range(plan.n_nodes - 1):
-        dt = plan.t[k + 1] - plan.t[k]
-        qn = plan.q[k + 1]
-        com = np.array(model.com(qn)).ravel()
-        force, moment = GRAVITY * model.mass, np.zeros(3)
-        for frame, f in plan.forces.items():
-            r = np.array(model.frame_position(frame)(qn)).ravel()
-            tau = plan.moments.get(frame, np.zeros_like(f))[k + 1]
-            force, moment = force + f[k + 1], moment + np.cross(r - com, f[k + 1]) + tau
-        worst = max(worst, float(np.abs(plan.h[k + 1] - plan.h[k] - dt * np.concatenate([force, moment])).max()))
-        worst = max(worst, float(np.abs(qn - plan.q[k] - dt * plan.v[k + 1]).max()))
-    return worst
-
-
 def pickup_from_scenario(
     env, box_mass: float | None = None, standoff: float = 0.35, avoid_collisions: bool = False, **kw
 ):
@@ -491,28 +472,3 @@ def pickup_from_scenario(
         **kw,
     )
     return problem, G1Symbolic.from_mujoco(ik.qpos)
-
-
-class ContactReport(NamedTuple):
-    """Contact figures of a plan: stance-sole drift [m], friction use max(|f_t| / (mu f_n)), and CoP use
-    max(|CoP| / half patch size), both <= 1 when the cone and CoP limits hold."""
-
-    sole_drift: float
-    friction_use: float
-    cop_use: float
-
-
-def contact_report(plan: Plan, model: G1Symbolic, mu: float) -> ContactReport:
-    drift, fric, cop = 0.0, 0.0, 0.0
-    X, Y = SOLE_HALF_SIZE
-    for frame in SOLES:
-        p = np.array([np.array(model.frame_position(frame)(q)).ravel() for q in plan.q])
-        drift = max(drift, float(np.linalg.norm(p - p[0], axis=1).max()))
-        for k, q in enumerate(plan.q):
-            R = np.array(model.frame_rotation(frame)(q))
-            f, tau = R.T @ plan.forces[frame][k], R.T @ plan.moments[frame][k]
-            if f[2] <= 1e-6:
-                continue
-            fric = max(fric, abs(f[0]) / (mu * f[2]), abs(f[1]) / (mu * f[2]))
-            cop = max(cop, abs(tau[1]) / (X * f[2]), abs(tau[0]) / (Y * f[2]))
-    return ContactReport(drift, fric, cop)

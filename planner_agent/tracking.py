@@ -1,0 +1,358 @@
+"""Closed-loop execution of plans: a whole-body inverse-dynamics QP that tracks the plan in the physics env.
+
+Open loop (``execution.execute``) the G1 falls within ~1.5 s of any plan: nothing corrects the floating base.
+:class:`PlanTracker` closes the loop at every control step from the measured MuJoCo state (the env in
+``control_mode="torque"`` at ``ctrl_dt = sim_dt``, 500 Hz, see :func:`tracking_env`). It solves, with DAQP,
+
+    min_{qdd, w}   sum_i W_i |J_i qdd + Jdot_i qd - a_i*|^2 + W_w |w - w_plan|^2 + W_reg |qdd|^2
+    s.t.           M_base qdd + b_base = J_c,base^T w + J_h,base^T f_h        (floating-base rows of the dynamics)
+                   J_c qdd + Jdot_c qd = -K_c J_c qd                          (stance soles do not accelerate)
+                   friction pyramid, CoP and torsional limits of eq. (3) on each stance sole, f_z >= f_min
+
+over the joint accelerations ``qdd`` (35) and the stance-sole wrenches ``w`` (6 each, at the sole patch centres,
+world frame), with task accelerations ``a_i* = a_i,plan + Kp e_i + Kd e_i_dot`` for the CoM, the pelvis
+orientation, the swing soles (position + orientation), the hands (position) and the joint posture. The joint
+torques follow from the actuated rows, ``tau = M_j qdd + b_j - J_c,j^T w - J_h,j^T f_h``, clipped to the G1
+limits. ``f_h`` are the plan's hand forces (the object's reaction), plus an internal squeeze along the line
+between the palms while grasping (``squeeze`` [N]), which presses the palm spheres into the box so friction can
+carry it. Stance and swing come from the plan's sole forces (in contact where the planned normal force exceeds
+``contact_force`` [N]).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from locoman.envs import constants as c
+from locoman.envs.g1_model import load_g1_spec
+from locoman.envs.rotations import rpy_to_quat
+from locoman.planner_agent.model import CONTACT_FRAMES, SOLE_HALF_SIZE, G1Symbolic
+from locoman.planner_agent.plan import Plan
+
+NV_ROBOT = 6 + c.NUM_JOINTS
+SOLES = ("left_sole", "right_sole")
+HANDS = ("left_hand", "right_hand")
+
+
+@dataclass(frozen=True)
+class TrackingGains:
+    """Task gains (``kp`` [1/s^2], ``kd`` [1/s]) and weights of the tracking QP; see the module docstring."""
+
+    com_kp: float = 100.0
+    com_kd: float = 20.0
+    base_kp: float = 200.0
+    base_kd: float = 28.0
+    swing_kp: float = 400.0
+    swing_kd: float = 40.0
+    hand_kp: float = 200.0
+    hand_kd: float = 28.0
+    posture_kp: float = 100.0
+    posture_kd: float = 20.0
+    contact_kd: float = 20.0
+    w_com: float = 1000.0
+    w_base: float = 50.0
+    w_swing: float = 100.0
+    w_hand: float = 30.0
+    w_posture: float = 0.3  # legs and arms
+    w_posture_waist: float = 30.0  # the waist carries the torso: track it stiffly
+    w_wrench: float = 1e-4
+    w_reg: float = 1e-4
+    mu: float = 0.6
+    f_min: float = 5.0  # [N]
+    cop_margin: float = 0.6  # CoP limits as this fraction of the patch (the physical foot is four spheres)
+    contact_force: float = 1.0  # planned normal force above which a sole is in stance [N]
+    squeeze: float = 40.0  # internal grasp force per hand while the plan carries an object [N]
+    grasp_depth: float = 0.01  # hand targets this far into the object along the palm line [m]
+
+
+class TrackingRollout(NamedTuple):
+    t: np.ndarray  # (T,) [s]
+    base_error: np.ndarray  # (T,) pelvis position error against the plan [m]
+    com_error: np.ndarray  # (T,) CoM position error [m]
+    fell: bool
+    fall_time: float | None  # [s]
+    object_positions: dict[str, np.ndarray]  # name -> (T, 3) body origins [m]
+    qp_failures: int  # control steps where the QP had no solution (the previous torques were held)
+
+
+def tracking_env(env_id: str, **kwargs):
+    """A locoman env for :func:`track`: torque control at the physics rate (``ctrl_dt = sim_dt``)."""
+    import gymnasium
+
+    from locoman.envs.base_env import EnvConfig
+
+    cfg = kwargs.pop("config", None) or EnvConfig()
+    cfg = dataclasses.replace(cfg, ctrl_dt=cfg.sim_dt)
+    return gymnasium.make(env_id, control_mode="torque", config=cfg, **kwargs).unwrapped
+
+
+class _Reference:
+    """The plan as functions of time: robot state, joint accelerations and per-node task targets."""
+
+    def __init__(self, plan: Plan):
+        self.plan = plan
+        m = load_g1_spec().compile()
+        d = mujoco.MjData(m)
+        n = plan.n_nodes
+        self.qpos = np.zeros((n, m.nq))
+        self.qvel = np.zeros((n, m.nv))
+        self.com = np.zeros((n, 3))
+        self.frames = {f: np.zeros((n, 3)) for f in CONTACT_FRAMES}
+        self.rot = {f: np.zeros((n, 3, 3)) for f in (*CONTACT_FRAMES, "pelvis")}
+        for i in range(n):
+            self.qpos[i], self.qvel[i] = G1Symbolic.to_mujoco(plan.q[i], plan.v[i])
+            d.qpos[:], d.qvel[:] = self.qpos[i], self.qvel[i]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            self.com[i] = d.subtree_com[1]
+            for f, spec in CONTACT_FRAMES.items():
+                b = m.body(spec.body).id
+                R = d.xmat[b].reshape(3, 3)
+                self.frames[f][i] = d.xpos[b] + R @ np.asarray(spec.offset)
+                self.rot[f][i] = R
+            self.rot["pelvis"][i] = d.xmat[1].reshape(3, 3)
+        self.mass = float(m.body_subtreemass[1])
+
+    def node(self, t: float) -> tuple[int, float]:
+        """(interval k, fraction in [0, 1]) with t in [t_k, t_{k+1}]."""
+        ts = self.plan.t
+        k = int(np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 2))
+        return k, float(np.clip((t - ts[k]) / max(ts[k + 1] - ts[k], 1e-9), 0.0, 1.0))
+
+    def lerp(self, a: np.ndarray, t: float) -> np.ndarray:
+        k, s = self.node(t)
+        return (1 - s) * a[k] + s * a[k + 1]
+
+    def rate(self, a: np.ndarray, t: float) -> np.ndarray:
+        k, _ = self.node(t)
+        return (a[k + 1] - a[k]) / max(self.plan.t[k + 1] - self.plan.t[k], 1e-9)
+
+
+def _rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector taking R to R_ref [rad]."""
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, (R_ref @ R.T).ravel())
+    err = np.zeros(3)
+    mujoco.mju_quat2Vel(err, quat, 1.0)
+    return err
+
+
+class PlanTracker:
+    """Torques for the env's current state that track ``plan`` at time ``t`` (see the module docstring)."""
+
+    def __init__(self, env, plan: Plan, gains: TrackingGains | None = None):
+        self.env, self.plan, self.g = env, plan, gains or TrackingGains()
+        self.ref = _Reference(plan)
+        m = env.model
+        self.body = {f: m.body(spec.body).id for f, spec in CONTACT_FRAMES.items()}
+        self.offset = {f: np.asarray(spec.offset) for f, spec in CONTACT_FRAMES.items()}
+        self.torque_limit = env.torque_limit
+        self.nv = m.nv
+        self._M = np.zeros((m.nv, m.nv))
+        self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        self._tau = np.zeros(c.NUM_JOINTS)
+        self.failures = 0
+        self._carrying = any(np.abs(plan.forces.get(h, np.zeros((1, 3)))).max() > 1e-3 for h in HANDS)
+
+    def _jac(self, frame_or_body, point=None, dot=False) -> tuple[np.ndarray, np.ndarray]:
+        m, d = self.env.model, self.env.data
+        if isinstance(frame_or_body, str):
+            b = self.body[frame_or_body]
+            point = d.xpos[b] + d.xmat[b].reshape(3, 3) @ self.offset[frame_or_body]
+        else:
+            b = frame_or_body
+        (mujoco.mj_jacDot if dot else mujoco.mj_jac)(m, d, self._jp, self._jr, point, b)
+        return self._jp[:, :NV_ROBOT].copy(), self._jr[:, :NV_ROBOT].copy()
+
+    def torques(self, t: float) -> np.ndarray:
+        import qpsolvers
+
+        g, ref, env = self.g, self.ref, self.env
+        m, d = env.model, env.data
+        mujoco.mj_forward(m, d)
+        qd = d.qvel[:NV_ROBOT]
+        mujoco.mj_fullM(m, d, self._M)
+        M = self._M[:NV_ROBOT, :NV_ROBOT]
+        b = d.qfrc_bias[:NV_ROBOT] - d.qfrc_passive[:NV_ROBOT]
+        k, _ = ref.node(t)
+        kn = k + 1  # the plan's forces of node k+1 act over [t_k, t_k+1]
+        stance = [f for f in SOLES if self.plan.forces[f][kn] @ np.array([0, 0, 1.0]) > g.contact_force]
+        rows_A, rows_a, weights = [], [], []
+
+        def task(J, a, w):
+            rows_A.append(J)
+            rows_a.append(a)
+            weights.append(np.full(len(a), w))
+
+        # CoM: planned acceleration from the plan's net force, plus feedback.
+        Jc = np.zeros((3, self.nv))
+        mujoco.mj_jacSubtreeCom(m, d, Jc, 1)
+        Jc = Jc[:, :NV_ROBOT]
+        com, com_v = d.subtree_com[1], Jc @ qd
+        f_net = sum(self.plan.forces[f][kn] for f in self.plan.forces) + ref.mass * np.array([0, 0, -9.81])
+        com_ref, com_v_ref = ref.lerp(ref.com, t), ref.rate(ref.com, t)
+        a_com = f_net / ref.mass + g.com_kp * (com_ref - com) + g.com_kd * (com_v_ref - com_v)
+        task(Jc, a_com, g.w_com)
+        # Pelvis orientation.
+        _, Jr = self._jac(1, d.xpos[1])
+        R_ref = ref.rot["pelvis"][k if ref.node(t)[1] < 0.5 else k + 1]
+        omega = Jr @ qd
+        task(Jr, g.base_kp * _rotation_error(R_ref, d.xmat[1].reshape(3, 3)) - g.base_kd * omega, g.w_base)
+        # Swing soles and hands.
+        for f in SOLES:
+            if f in stance:
+                continue
+            Jp, Jr = self._jac(f)
+            bid = self.body[f]
+            p = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self.offset[f]
+            a = g.swing_kp * (ref.lerp(ref.frames[f], t) - p) + g.swing_kd * (ref.rate(ref.frames[f], t) - Jp @ qd)
+            R_ref = ref.rot[f][k + 1]
+            ar = g.swing_kp * _rotation_error(R_ref, d.xmat[bid].reshape(3, 3)) - g.swing_kd * (Jr @ qd)
+            task(np.vstack([Jp, Jr]), np.concatenate([a, ar]), g.w_swing)
+        hand_force = {}
+        grasping = self._carrying and all(np.abs(self.plan.forces[h][kn]).max() > 1e-3 for h in HANDS)
+        palms = {h: d.xpos[self.body[h]] + d.xmat[self.body[h]].reshape(3, 3) @ self.offset[h] for h in HANDS}
+        for h in HANDS:
+            if h not in self.plan.forces:
+                continue
+            Jp, _ = self._jac(h)
+            target = ref.lerp(ref.frames[h], t)
+            inward = np.zeros(3)
+            if grasping:
+                other = HANDS[1 - HANDS.index(h)]
+                inward = palms[other] - palms[h]
+                inward /= max(np.linalg.norm(inward), 1e-9)
+                target = target + g.grasp_depth * inward
+            a = g.hand_kp * (target - palms[h]) + g.hand_kd * (ref.rate(ref.frames[h], t) - Jp @ qd)
+            task(Jp, a, g.w_hand)
+            hand_force[h] = (Jp, self.plan.forces[h][kn] - g.squeeze * inward * grasping)
+        # Posture.
+        q_ref = G1Symbolic.to_mujoco(ref.lerp(self.plan.q, t))[0]
+        qj, qdj = d.qpos[7 : c.NQ_ROBOT], qd[6:]
+        vj_ref = ref.lerp(ref.qvel, t)[6:]
+        a_post = ref.rate(ref.qvel, t)[6:] + g.posture_kp * (q_ref[7:] - qj) + g.posture_kd * (vj_ref - qdj)
+        rows_A.append(np.hstack([np.zeros((c.NUM_JOINTS, 6)), np.eye(c.NUM_JOINTS)]))
+        rows_a.append(a_post)
+        w_post = np.full(c.NUM_JOINTS, g.w_posture)
+        w_post[12:15] = g.w_posture_waist
+        weights.append(w_post)
+
+        # QP over x = [qdd (35), w (6 per stance sole)].
+        ns = len(stance)
+        nx = NV_ROBOT + 6 * ns
+        A = np.vstack(rows_A)
+        a = np.concatenate(rows_a)
+        W = np.concatenate(weights)
+        H = np.zeros((nx, nx))
+        r = np.zeros(nx)
+        H[:NV_ROBOT, :NV_ROBOT] = A.T @ (W[:, None] * A) + g.w_reg * np.eye(NV_ROBOT)
+        r[:NV_ROBOT] = -A.T @ (W * a)
+        Jcs = []
+        eq_A, eq_b = [], []
+        ineq_G, ineq_h = [], []
+        X, Y = g.cop_margin * SOLE_HALF_SIZE
+        for i, f in enumerate(stance):
+            Jp, Jr = self._jac(f)
+            Jdp, Jdr = self._jac(f, dot=True)
+            Jf = np.vstack([Jp, Jr])
+            Jcs.append(Jf)
+            row = np.zeros((6, nx))
+            row[:, :NV_ROBOT] = Jf
+            eq_A.append(row)
+            eq_b.append(-np.vstack([Jdp, Jdr]) @ qd - g.contact_kd * (Jf @ qd))
+            sl = slice(NV_ROBOT + 6 * i, NV_ROBOT + 6 * i + 6)
+            w_plan = np.concatenate([self.plan.forces[f][kn], self.plan.moments[f][kn]])
+            H[sl, sl] += g.w_wrench * np.eye(6)
+            r[sl] -= g.w_wrench * w_plan
+            R = d.xmat[self.body[f]].reshape(3, 3)
+            # Local wrench = blockdiag(R^T, R^T) w; cone rows C (local) <= 0.
+            C = np.array(
+                [
+                    [0, 0, -1, 0, 0, 0],
+                    [1, 0, -g.mu, 0, 0, 0],
+                    [-1, 0, -g.mu, 0, 0, 0],
+                    [0, 1, -g.mu, 0, 0, 0],
+                    [0, -1, -g.mu, 0, 0, 0],
+                    [0, 0, -X, 0, 1, 0],
+                    [0, 0, -X, 0, -1, 0],
+                    [0, 0, -Y, 1, 0, 0],
+                    [0, 0, -Y, -1, 0, 0],
+                    [0, 0, -g.mu * max(X, Y), 0, 0, 1],
+                    [0, 0, -g.mu * max(X, Y), 0, 0, -1],
+                ]
+            )
+            T = np.zeros((6, 6))
+            T[:3, :3], T[3:, 3:] = R.T, R.T
+            Gi = np.zeros((11, nx))
+            Gi[:, sl] = C @ T
+            hi = np.zeros(11)
+            hi[0] = -g.f_min
+            ineq_G.append(Gi)
+            ineq_h.append(hi)
+        ext = np.zeros(NV_ROBOT)
+        for Jp, f in hand_force.values():
+            ext += Jp.T @ f
+        base = np.zeros((6, nx))
+        base[:, :NV_ROBOT] = M[:6]
+        for i, Jf in enumerate(Jcs):
+            base[:, NV_ROBOT + 6 * i : NV_ROBOT + 6 * i + 6] = -Jf[:, :6].T
+        eq_A.append(base)
+        eq_b.append(-b[:6] + ext[:6])
+        x = qpsolvers.solve_qp(
+            H,
+            r,
+            np.vstack(ineq_G) if ineq_G else None,
+            np.concatenate(ineq_h) if ineq_h else None,
+            np.vstack(eq_A),
+            np.concatenate(eq_b),
+            solver="daqp",
+        )
+        if x is None:
+            self.failures += 1
+            return self._tau
+        qdd = x[:NV_ROBOT]
+        tau = M[6:] @ qdd + b[6:] - ext[6:]
+        for i, Jf in enumerate(Jcs):
+            tau -= Jf[:, 6:].T @ x[NV_ROBOT + 6 * i : NV_ROBOT + 6 * i + 6]
+        self._tau = np.clip(tau, -self.torque_limit, self.torque_limit)
+        return self._tau
+
+
+def track(env, plan: Plan, gains: TrackingGains | None = None, settle_s: float = 1.0) -> TrackingRollout:
+    """Execute ``plan`` closed loop in ``env`` (from :func:`tracking_env`, reset), starting from the plan's
+    initial configuration, then hold its final state for ``settle_s`` [s]."""
+    if env.control_mode != "torque" or not np.isclose(env.config.ctrl_dt, env.config.sim_dt):
+        raise ValueError("track needs a torque-mode env stepping at the physics rate; build it with tracking_env()")
+    objects = {n: np.concatenate([x[0, :3], rpy_to_quat(x[0, 3:6])]) for n, x in plan.objects.items()}
+    env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[0])[0], objects)
+    tracker = PlanTracker(env, plan, gains)
+    dt = env.config.ctrl_dt
+    times = np.arange(0.0, plan.t[-1] + settle_s, dt)
+    base_err, com_err, positions = [], [], {n: [] for n in env.movable_object_names}
+    fell, fall_time = False, None
+    for t in times:
+        tau = tracker.torques(min(t, plan.t[-1]))
+        _, _, terminated, _, info = env.step((tau / env.torque_limit).astype(np.float32))
+        te = min(t + dt, plan.t[-1])
+        base_err.append(float(np.linalg.norm(env.data.qpos[:3] - tracker.ref.lerp(plan.q[:, :3], te))))
+        com_err.append(float(np.linalg.norm(env.data.subtree_com[1] - tracker.ref.lerp(tracker.ref.com, te))))
+        for n in positions:
+            positions[n].append(env.data.xpos[env.model.body(n).id].copy())
+        if info["fallen"]:
+            fell, fall_time = True, float(t)
+            break
+    n = len(base_err)
+    return TrackingRollout(
+        times[:n],
+        np.array(base_err),
+        np.array(com_err),
+        fell,
+        fall_time,
+        {k: np.array(v) for k, v in positions.items()},
+        tracker.failures,
+    )

@@ -1,0 +1,130 @@
+"""Walking and step-up TO: the node-separable NLP engine, convergence, eq. (1), contacts, clearance, penetration."""
+
+from __future__ import annotations
+
+import casadi as cs
+import gymnasium
+import numpy as np
+import pytest
+
+pytest.importorskip("adam")
+pytest.importorskip("mink")
+
+from locoman.planner_agent.consistency import (  # noqa: E402
+    contact_report,
+    dynamics_residual,
+    inverse_dynamics,
+    kinematic_replay,
+)
+from locoman.planner_agent.locomotion import (  # noqa: E402
+    LocomotionOptimizer,
+    step_up_from_scenario,
+    walk_problem,
+)
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.transcription import SeparableNLP  # noqa: E402
+
+
+def _double_integrator(N: int = 12):
+    """Minimum-effort 1-D double integrator with a nonlinear cost, as stage functions: w = [x, v, u, dt]."""
+    w, wp, p = cs.SX.sym("w", 4), cs.SX.sym("wp", 4), cs.SX.sym("p", 1)
+    cost = w[2] ** 2 + 0.1 * (w[0] - p[0]) ** 4 + cs.cos(w[0])
+    g = cs.vertcat(w[1] - wp[1] - w[3] * w[2], w[0] - wp[0] - w[3] * w[1], w[3] - wp[3])
+    F_l, F_g = cs.Function("l", [w, p], [cost]), cs.Function("g", [w, wp, p], [g])
+    rows = [np.array([], int)] + [np.arange(3)] * (N - 1)
+    lbw, ubw = np.full((4, N), -10.0), np.full((4, N), 10.0)
+    lbw[:2, 0] = ubw[:2, 0] = 0.0
+    lbw[3], ubw[3] = 0.05, 0.2
+    lbw[1, -1] = ubw[1, -1] = 0.0
+    P = np.full((1, N), 1.0)
+    return F_l, F_g, rows, lbw, ubw, P
+
+
+def test_separable_nlp_matches_plain_ipopt():
+    F_l, F_g, rows, lbw, ubw, P = _double_integrator()
+    N = len(rows)
+    nlp = SeparableNLP(F_l, F_g, rows, {"ipopt.print_level": 0, "ipopt.tol": 1e-10})
+    ng = sum(len(r) for r in rows)
+    W0 = np.zeros((4, N))
+    W0[3] = 0.1
+    res = nlp.solve(W0, lbw, ubw, np.zeros(ng), np.zeros(ng), P)
+    assert res.stats["success"]
+    # The same NLP through casadi's own derivatives.
+    X = cs.MX.sym("X", 4, N)
+    g = [F_g(X[:, k], X[:, k - 1], P[:, k])[rows[k]] for k in range(1, N)]
+    f = sum(F_l(X[:, k], P[:, k]) for k in range(N))
+    ref = cs.nlpsol(
+        "ref",
+        "ipopt",
+        {"x": cs.vec(X), "f": f, "g": cs.vertcat(*g)},
+        {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-10},
+    )
+    sol = ref(x0=W0.ravel(order="F"), lbx=lbw.ravel(order="F"), ubx=ubw.ravel(order="F"), lbg=0, ubg=0)
+    np.testing.assert_allclose(res.W.ravel(order="F"), np.array(sol["x"]).ravel(), atol=1e-6)
+
+
+def test_separable_nlp_rejects_nonlinear_coupling():
+    w, wp, p = cs.SX.sym("w", 2), cs.SX.sym("wp", 2), cs.SX.sym("p", 1)
+    F_l = cs.Function("l", [w, p], [cs.sumsqr(w)])
+    F_g = cs.Function("g", [w, wp, p], [w[0] - wp[0] * w[1]])  # product with the previous node
+    with pytest.raises(ValueError, match="linear in w_prev"):
+        SeparableNLP(F_l, F_g, [np.array([0])] * 3)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return G1Symbolic()
+
+
+@pytest.fixture(scope="module")
+def optimizer(model):
+    return LocomotionOptimizer(model)
+
+
+def _check_plan(plan, model, mu):
+    assert plan.solver.status == "Solve_Succeeded", plan.solver
+    assert dynamics_residual(plan, model) <= 1e-6
+    rep = contact_report(plan, model, mu)
+    assert rep.sole_drift <= 0.003
+    assert rep.friction_use <= 1 + 1e-6 and rep.cop_use <= 1 + 1e-6
+    lo, hi = (np.array([model.mj_model.jnt_range[j + 1][k] for j in range(29)]) for k in (0, 1))
+    assert np.all(plan.q[:, 6:] >= lo - 1e-6) and np.all(plan.q[:, 6:] <= hi + 1e-6)
+    assert inverse_dynamics(plan).within_limits
+    return rep
+
+
+def test_walk_to_target_pose(model, optimizer):
+    """The issue's walk: 1.5 m forward with a 0.6 rad turn, to the target pose of the soles' midpoint."""
+    prob = walk_problem(model, distance=1.5, turn=0.6)
+    plan = optimizer.solve(prob)
+    rep = _check_plan(plan, model, prob.mu)
+    assert rep.swing_clearance >= 0.04  # every swing lifts its sole (z_lb: half the 8 cm clearance)
+    soles = [np.array(model.frame_position(f)(plan.q[-1])).ravel() for f in ("left_sole", "right_sole")]
+    mid = 0.5 * (soles[0] + soles[1])
+    assert np.hypot(mid[0] - 1.5, mid[1]) < 0.01
+    assert abs(plan.q[-1, 5] - 0.6) < 0.03  # base yaw at the target heading
+    env = gymnasium.make("G1BasketRetrieval-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    replay = kinematic_replay(env, plan)
+    assert max(v.max() for v in replay.per_node.values()) <= 0.005
+
+
+def test_step_up_on_s1_box(model, optimizer, tmp_path):
+    """Step up onto the S1 box where the env placed it and back down: no penetration deeper than 5 mm."""
+    env = gymnasium.make("G1BasketRetrieval-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    prob = step_up_from_scenario(env, model, nodes_per_step=6)
+    plan = optimizer.solve(prob)
+    rep = _check_plan(plan, model, prob.mu)
+    assert rep.swing_clearance >= 0.04
+    box = env.scenario.object("box")
+    on_box = [i for i, (name, _, _) in enumerate(plan.phases) if name == "on_box"][0]
+    k = plan.phases[on_box][1]
+    for f in ("left_sole", "right_sole"):
+        assert abs(float(np.array(model.frame_position(f)(plan.q[k])).ravel()[2]) - box.size[2]) < 0.002
+    replay = kinematic_replay(env, plan)
+    for cat, depth in replay.per_node.items():
+        assert depth.max() <= 0.005, (cat, depth.max())
+    back = type(plan).load(plan.save(tmp_path / "step_up.npz"))
+    np.testing.assert_array_equal(back.q, plan.q)
+    assert back.parameters["in_contact"]["left_sole"] == plan.parameters["in_contact"]["left_sole"]

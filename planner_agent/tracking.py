@@ -17,6 +17,13 @@ limits. ``f_h`` are the plan's hand forces (the object's reaction), plus an inte
 between the palms while grasping (``squeeze`` [N]), which presses the palm spheres into the box so friction can
 carry it. Stance and swing come from the plan's sole forces (in contact where the planned normal force exceeds
 ``contact_force`` [N]).
+
+Status (measured, ``benchmarks/to_primitives.py``): this controller does **not** yet keep the G1 up. Double
+support is tracked to a few mm, but on the step-up plan the robot falls 0.9 s in, early in the first single
+support (open loop: 1.46 s), with the CoM drifting off the plan sideways; on the S2 pick-up plan it falls after
+1.97 s of 2.36 s (open loop: 1.24 s) and the box is not lifted. What is missing is known from the traces: the
+centroidal angular momentum is not tracked (the plans' dynamic weight shifts need it), and the four-sphere feet
+leave a CoP margin of +-1.8 cm laterally. Gains and weights are a starting point, not tuned results.
 """
 
 from __future__ import annotations

@@ -31,6 +31,7 @@ import numpy as np
 
 from locoman.envs import constants as c
 from locoman.planner_agent.collision import FOOT_SPHERES, Obstacle, scaled_penetration, self_collision_terms
+from locoman.planner_agent.contacts import patch_cone
 from locoman.planner_agent.model import NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.phases import FOOT_OF, Footstep, Schedule, double_support, walk
 from locoman.planner_agent.plan import Plan, SolverStats
@@ -178,7 +179,6 @@ class LocomotionOptimizer:
         add("dynamics", cs.vertcat(h - hp - dt * cs.vertcat(force, moment), q - qp - dt * v))  # eq. (1)
         add("momentum", h - mdl.momentum(q, v))
         add("dt_tie", dt - dtp)
-        X, Y = SOLE_HALF_SIZE
         for k, f in enumerate(SOLES):
             tgt, ref = p[P_IDX[f"target_{f}"]], p[P_IDX[f"ref_{f}"]]
             R, r = rot[f], pos[f]
@@ -188,21 +188,7 @@ class LocomotionOptimizer:
             add(f"flat_{f}", cs.vertcat(R[0, 2], R[1, 2]))  # eq. (2c)
             add(f"yaw_{f}", -R[0, 0] * tgt[4] + R[1, 0] * tgt[3])  # sole x axis along the footstep yaw
             wr = w[W_IDX[f"w_{f}"]]
-            fl, tl = R.T @ wr[:3], R.T @ wr[3:]
-            cone = [
-                fl[2],
-                mu * fl[2] - fl[0],
-                mu * fl[2] + fl[0],
-                mu * fl[2] - fl[1],
-                mu * fl[2] + fl[1],
-                X * fl[2] - tl[1],
-                X * fl[2] + tl[1],
-                Y * fl[2] - tl[0],
-                Y * fl[2] + tl[0],
-                mu * max(X, Y) * fl[2] - tl[2],
-                mu * max(X, Y) * fl[2] + tl[2],
-            ]
-            add(f"cone_{f}", cs.vertcat(*cone), 0.0, np.inf)  # eq. (3)
+            add(f"cone_{f}", patch_cone(R, wr[:3], wr[3:], mu), 0.0, np.inf)  # eq. (3)
             add(f"clearance_{f}", r[2] - ref[3], 0.0, np.inf)
             origin = r - R @ SOLE_CENTRE  # ankle-roll body origin
             keep_out = [
@@ -576,8 +562,7 @@ def step_up_from_scenario(env, model: G1Symbolic, gap: float = 0.12, **kw) -> Lo
     (toes to box face) in front of its -x face, facing +x (the box must be axis-aligned)."""
     box = env.scenario.object(env.scenario.manipulated_box)
     pos = env.data.xpos[env.model.body(box.name).id]
-    toe = SOLE_CENTRE[0] + SOLE_HALF_SIZE[0] - SOLE_CENTRE[0]  # sole centre to toe [m]
-    box_x = gap + toe
+    box_x = gap + SOLE_HALF_SIZE[0]  # soles' centre to the box face: the gap plus the sole centre to toe [m]
     start = (float(pos[0] - box.size[0] / 2 - box_x), float(pos[1]))
     half = np.asarray(box.size, float) / 2
     kw.setdefault("obstacles", (Obstacle(box.name, (float(pos[0]), float(pos[1]), float(half[2])), tuple(half)),))

@@ -31,7 +31,8 @@ import numpy as np
 from locoman.envs import constants as c
 from locoman.planner_agent.collision import COLLISION_SPHERES, Obstacle, scaled_penetration
 from locoman.planner_agent.consistency import ContactReport, contact_report, dynamics_residual  # noqa: F401
-from locoman.planner_agent.model import NQ, NV, SOLE_HALF_SIZE, G1Symbolic
+from locoman.planner_agent.contacts import patch_cone
+from locoman.planner_agent.model import NQ, NV, G1Symbolic
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.tasks.spec import TableObject
 
@@ -124,23 +125,7 @@ class PickupOptimizer:
         for k, frame in enumerate(SOLES):
             R = mdl.frame_rotation(frame)(q)
             sole_terms += [mdl.frame_position(frame)(q), R[0, 2], R[1, 2], R[1, 0]]
-            f, tau = fs[6 * k : 6 * k + 3], fs[6 * k + 3 : 6 * k + 6]
-            fl, tl = R.T @ f, R.T @ tau
-            X, Y = SOLE_HALF_SIZE
-            mu = prob.mu
-            cone += [
-                fl[2],
-                mu * fl[2] - fl[0],
-                mu * fl[2] + fl[0],
-                mu * fl[2] - fl[1],
-                mu * fl[2] + fl[1],
-                X * fl[2] - tl[1],
-                X * fl[2] + tl[1],
-                Y * fl[2] - tl[0],
-                Y * fl[2] + tl[0],
-                mu * max(X, Y) * fl[2] - tl[2],
-                mu * max(X, Y) * fl[2] + tl[2],
-            ]
+            cone.append(patch_cone(R, fs[6 * k : 6 * k + 3], fs[6 * k + 3 : 6 * k + 6], prob.mu))
         F_sole = cs.Function("sole", [q], [cs.vertcat(*sole_terms)])
         F_cone = cs.Function("cone", [q, fs], [cs.vertcat(*cone)])
         return F_dyn, F_mom, F_sole, F_cone

@@ -7,9 +7,9 @@ import gymnasium
 import numpy as np
 
 import locoman  # noqa: F401
-from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay
+from locoman.planner_agent.consistency import contact_report, dynamics_residual, inverse_dynamics, kinematic_replay
 from locoman.planner_agent.model import G1Symbolic
-from locoman.planner_agent.pickup import PickupOptimizer, contact_report, dynamics_residual, pickup_from_scenario
+from locoman.planner_agent.pickup import PickupOptimizer, pickup_from_scenario
 
 env = gymnasium.make("G1Trolley-v0").unwrapped
 env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})

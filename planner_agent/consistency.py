@@ -21,7 +21,7 @@ import numpy as np
 
 from locoman.envs import constants as c
 from locoman.envs.rotations import rpy_to_quat
-from locoman.planner_agent.model import CONTACT_FRAMES, G1Symbolic
+from locoman.planner_agent.model import CONTACT_FRAMES, GRAVITY, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.plan import Plan
 
 CATEGORIES = ("robot_object", "robot_environment", "self")
@@ -118,9 +118,6 @@ def inverse_dynamics(plan: Plan) -> TorqueReport:
     return TorqueReport(tau[:, 6:], tau[:, :6], ratio, bool(np.all(ratio[1:] <= 1.0 + 1e-9)))
 
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
-
-
 def dynamics_residual(plan: Plan, model) -> float:
     """Largest violation of eq. (1) and of h = A(q) v along ``plan`` (recomputed from the stored arrays with the
     symbolic model ``model``: a ``G1Symbolic``)."""
@@ -164,8 +161,6 @@ def sole_contacts(plan: Plan) -> dict[str, np.ndarray]:
 
 
 def contact_report(plan: Plan, model, mu: float) -> ContactReport:
-    from locoman.planner_agent.model import SOLE_HALF_SIZE
-
     drift, fric, cop, clearance = 0.0, 0.0, 0.0, np.inf
     X, Y = SOLE_HALF_SIZE
     for frame, active in sole_contacts(plan).items():

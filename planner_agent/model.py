@@ -30,6 +30,7 @@ from locoman.envs.rotations import quat_to_rpy
 
 NQ = 6 + c.NUM_JOINTS  # 35
 NV = NQ
+GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2], world frame
 
 # Sole patch: the four Menagerie foot spheres (radius 5 mm, centres at z = -0.03 in the ankle-roll frame) span
 # x in [-0.05, 0.12], y in [-0.03, 0.03]; the patch lies on the plane the spheres touch, z = -0.035.

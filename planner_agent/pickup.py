@@ -30,13 +30,12 @@ import numpy as np
 
 from locoman.envs import constants as c
 from locoman.planner_agent.collision import COLLISION_SPHERES, Obstacle, scaled_penetration
-from locoman.planner_agent.consistency import ContactReport, contact_report, dynamics_residual  # noqa: F401
 from locoman.planner_agent.contacts import patch_cone
-from locoman.planner_agent.model import NQ, NV, G1Symbolic
+from locoman.planner_agent.costs import TableIWeights
+from locoman.planner_agent.model import GRAVITY, NQ, NV, G1Symbolic
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.tasks.spec import TableObject
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
 SOLES = ("left_sole", "right_sole")
 HANDS = ("left_hand", "right_hand")
 LEG = slice(6, 18)
@@ -44,21 +43,10 @@ ARMS = slice(21, 35)
 
 
 @dataclass(frozen=True)
-class PickupWeights:
-    """Table I weights (paper defaults), plus a terminal box-height weight and a wrist-moment weight."""
+class PickupWeights(TableIWeights):
+    """Table I weights (paper defaults; the walking-phase terms are unused in double support), plus a terminal
+    box-height weight, a wrist-moment weight and the eq. (7) penalty weight."""
 
-    com_over_feet: float = 5e2
-    leg_symmetry: float = 3e2
-    base_pose: float = 1e1
-    force: float = 1e-6
-    base_lin_vel: float = 1e-1
-    base_ang_vel: float = 1.0
-    leg_vel: float = 5e-1
-    arm_vel: float = 1.0
-    arm_posture: float = 1.0
-    base_height: float = 1e2
-    timestep: float = 1e2
-    slack: float = 1e5
     box_height: float = 1e3
     hand_moment: float = 1e-2  # not in Table I: prefer grasp forces over wrist moments (5 N m wrists)
     penetration: float = 1e3  # eq. (7) penalty weight
@@ -153,7 +141,7 @@ class PickupOptimizer:
         lp, rp = q[6:12], q[12:18]
         L = W.com_over_feet * cs.sumsqr(com_all[:2] - feet_mid)
         L += W.leg_symmetry * cs.sumsqr(cs.vertcat(lp[0] - rp[0], lp[1], rp[1], lp[2] + rp[2], lp[3] - rp[3]))
-        L += W.base_pose * cs.sumsqr(cs.vertcat(q[4], q[5] - yaw0))
+        L += W.stance_base_pose * cs.sumsqr(cs.vertcat(q[4], q[5] - yaw0))
         L += W.force * (cs.sumsqr(fs) + cs.sumsqr(fh))
         L += W.hand_moment * (cs.sumsqr(fh[3:6]) + cs.sumsqr(fh[9:12]))
         L += W.base_lin_vel * cs.sumsqr(v[0:3]) + W.base_ang_vel * cs.sumsqr(v[3:6])

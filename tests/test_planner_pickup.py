@@ -12,14 +12,14 @@ pytest.importorskip("casadi")
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
-from locoman.planner_agent.consistency import inverse_dynamics, kinematic_replay  # noqa: E402
-from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.pickup import (  # noqa: E402
-    PickupOptimizer,
+from locoman.planner_agent.consistency import (  # noqa: E402
     contact_report,
     dynamics_residual,
-    pickup_from_scenario,
+    inverse_dynamics,
+    kinematic_replay,
 )
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.pickup import PickupOptimizer, pickup_from_scenario  # noqa: E402
 
 
 @pytest.fixture(scope="module")

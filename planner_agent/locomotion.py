@@ -15,7 +15,10 @@ with its footstep ``pos``/``yaw``) and whose swings move a foot between footstep
 * costs, Table I with the paper's weights (:class:`LocomotionWeights`): stance (CoM over the feet midpoint, leg
   symmetry, foot-yaw symmetry, base pitch/yaw), walking (foot clearance toward the swing profile, leg roll, base
   pitch/yaw), regularization (wrenches, base and joint velocities, arm posture, base height, time step) and the
-  slack penalty; plus (not in Table I) the swing foot's horizontal path, which keeps it on the footstep line.
+  slack penalty; plus terms not in Table I, documented in :class:`LocomotionWeights` (swing path and flatness,
+  waist posture, angular momentum);
+* collisions, eq. (5): the swing soles' toe, heel and mid-sole spheres out of the problem's obstacles, and
+  self-collision proxies (wrists vs hips, upper arms vs torso) at every node.
 
 The initial guess is explicit: per node a whole-body IK pose (``perception.retarget``) with the soles at their
 footsteps or on the swing profile, the subtask-keyframe warm start of the paper.
@@ -32,12 +35,21 @@ import numpy as np
 from locoman.envs import constants as c
 from locoman.planner_agent.collision import FOOT_SPHERES, Obstacle, scaled_penetration, self_collision_terms
 from locoman.planner_agent.contacts import patch_cone
-from locoman.planner_agent.model import NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
-from locoman.planner_agent.phases import FOOT_OF, Footstep, Schedule, double_support, walk
+from locoman.planner_agent.costs import TableIWeights
+from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
+from locoman.planner_agent.phases import (
+    FOOT_OF,
+    Footstep,
+    Pose2D,
+    Schedule,
+    double_support,
+    plan_footsteps,
+    single_support,
+    walk,
+)
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.planner_agent.transcription import SeparableNLP
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
 SOLES = ("left_sole", "right_sole")
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
 LEG_ROLL = (7, 13)  # q indices of the hip roll joints
@@ -73,29 +85,13 @@ NW, NPAR = sum(_W.values()), sum(_P.values())
 
 
 @dataclass(frozen=True)
-class LocomotionWeights:
+class LocomotionWeights(TableIWeights):
     """Table I weights (paper defaults) and the patch-contact stiffness. Not in Table I (locoman's): the swing
     foot's horizontal path and flatness, the waist posture (Table I names no waist term; without one the
     optimizer balances the step-down by rolling the torso ~0.5 rad into the arms) and the centroidal angular
     momentum (without it the plans start single support with the CoM 4 cm outside the stance sole, carried by
     4 kg m^2/s of angular momentum that a tracking controller cannot reproduce)."""
 
-    com_over_feet: float = 5e2
-    leg_symmetry: float = 3e2
-    foot_yaw_symmetry: float = 1e2
-    stance_base_pose: float = 1e1
-    foot_clearance: float = 2e3
-    leg_roll: float = 1e1
-    walk_base_pose: float = 1e2
-    force: float = 1e-6
-    base_lin_vel: float = 1e-1
-    base_ang_vel: float = 1.0
-    leg_vel: float = 5e-1
-    arm_vel: float = 1.0
-    arm_posture: float = 1.0
-    base_height: float = 1e2
-    timestep: float = 1e2
-    slack: float = 1e5
     swing_path: float = 1e2
     swing_flat: float = 1e2
     waist_posture: float = 1e2
@@ -137,12 +133,14 @@ class LocomotionProblem:
 
 class LocomotionOptimizer:
     """Transcribes :class:`LocomotionProblem` s into :class:`transcription.SeparableNLP` and solves them. The
-    stage functions depend only on the weights and friction, so one optimizer serves many schedules; the
-    per-node derivative functions are built once per (weights, mu)."""
+    stage functions depend only on the weights, friction and obstacles, so one optimizer serves many schedules;
+    a built solver is reused for schedules with the same contact structure (footsteps, timing and the start
+    configuration are NLP parameters and bounds)."""
 
     def __init__(self, model: G1Symbolic | None = None):
         self.model = model or G1Symbolic()
-        self._stage: dict = {}
+        self._stage: dict = {}  # (weights, mu, obstacles) -> stage functions
+        self._nlps: dict = {}  # ... + active rows per node and solver options -> SeparableNLP
 
     # ---------------------------------------------------------------------------------------------------------
     def stage_functions(
@@ -261,7 +259,10 @@ class LocomotionOptimizer:
             "ipopt.linear_solver": "mumps",
             "ipopt.nlp_scaling_method": "gradient-based",
         }
-        nlp = SeparableNLP(F_l, F_g, node_rows, opts, name=prob.name, threads=threads)
+        key = (prob.weights, prob.mu, prob.obstacles, tuple(r.tobytes() for r in node_rows), max_iter, verbose, threads)
+        if key not in self._nlps:  # same contact structure: reuse the built solver (problem data are parameters)
+            self._nlps[key] = SeparableNLP(F_l, F_g, node_rows, opts, name=prob.name, threads=threads)
+        nlp = self._nlps[key]
         lbg = np.concatenate([info["lb"][r] for r in node_rows])
         ubg = np.concatenate([info["ub"][r] for r in node_rows])
         W0 = self._guess_from_plan(warm_start) if warm_start is not None else self.initial_guess(prob, P)
@@ -373,14 +374,7 @@ class LocomotionOptimizer:
         ik = Retargeter(RetargetConfig(posture_cost=0.5, iterations=100))
         N = prob.schedule.n_nodes
         W0 = np.zeros((NW, N))
-        bent = np.asarray(c.STAND_JOINT_POS, float).copy()
-        for side in (0, 6):
-            bent[side + 0], bent[side + 3], bent[side + 4] = (
-                BENT_KNEES["hip_pitch"],
-                BENT_KNEES["knee"],
-                BENT_KNEES["ankle_pitch"],
-            )
-        bent[15:] = prob.q0[21:]
+        bent = bent_knee_joints(np.concatenate([c.STAND_JOINT_POS[12:15], prob.q0[21:]]))
         joints = dict(zip(c.JOINT_NAMES, bent, strict=True))
         qpos = G1Symbolic.to_mujoco(prob.q0)[0]
         for k in range(N):
@@ -456,12 +450,21 @@ def swing_reference(swing, s: float) -> np.ndarray:
 
 # -------------------------------------------------------------------------------------------------------------
 # Primitives.
+def bent_knee_joints(arms: np.ndarray | None = None) -> np.ndarray:
+    """The nominal walking posture (29,) [rad]: the stand pose with :data:`BENT_KNEES` legs; waist and arms from
+    ``arms`` (the last 17 joints of a configuration) when given."""
+    j = np.asarray(c.STAND_JOINT_POS, float).copy()
+    for side in (0, 6):
+        j[side + 0], j[side + 3], j[side + 4] = BENT_KNEES["hip_pitch"], BENT_KNEES["knee"], BENT_KNEES["ankle_pitch"]
+    if arms is not None:
+        j[12:] = arms
+    return j
+
+
 def standing_q0(model: G1Symbolic, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, z_ground: float = 0.0):
     """A bent-knee standing configuration (35,) at rest, soles flat on the ground at height ``z_ground``."""
     q = np.zeros(NQ)
-    q[6:] = c.STAND_JOINT_POS
-    for side in (6, 12):
-        q[side + 0], q[side + 3], q[side + 4] = BENT_KNEES["hip_pitch"], BENT_KNEES["knee"], BENT_KNEES["ankle_pitch"]
+    q[6:] = bent_knee_joints()
     q[5] = yaw
     q[2] = WALK_BASE_HEIGHT
     sole = np.array(model.frame_position("left_sole")(q)).ravel()
@@ -493,8 +496,6 @@ def walk_problem(
 ) -> LocomotionProblem:
     """Walk ``distance`` [m] forward while turning ``turn`` [rad] to a target base pose, on footsteps from
     ``phases.plan_footsteps`` (heading from the start yaw towards the goal)."""
-    from locoman.planner_agent.phases import Pose2D, plan_footsteps
-
     q0 = standing_q0(model)
     left, right = sole_footsteps(model, q0)
     width = float(np.hypot(*(np.array(left.pos[:2]) - right.pos[:2])))
@@ -534,25 +535,18 @@ def step_up_problem(
     ahead = box_x + depth / 2  # sole centres over the middle of the top
     up = {s.side: Footstep(s.side, (s.pos[0] + ahead, s.pos[1], height), s.yaw) for s in (left, right)}
     down = {"left": left, "right": right}
-    from locoman.planner_agent.phases import ContactSpec, Phase, Swing
 
-    def step(name, side, start, end, stance):
-        return Phase(
-            name,
-            step_duration,
-            nodes_per_step,
-            (ContactSpec(FOOT_OF[stance.side], "patch", stance.pos, stance.yaw),),
-            (Swing(FOOT_OF[side], start, end, clearance),),
-        )
+    def step(name, stance, start, end):
+        return single_support(name, step_duration, nodes_per_step, stance, start, end, clearance)
 
     sched = Schedule((double_support(0.4, 3, left, right, name="start"),))
-    sched = sched + step("up_right", "right", right, up["right"], left)
+    sched = sched + step("up_right", left, right, up["right"])
     sched = sched + double_support(0.4, 3, left, up["right"], name="ds_up1")
-    sched = sched + step("up_left", "left", left, up["left"], up["right"])
+    sched = sched + step("up_left", up["right"], left, up["left"])
     sched = sched + double_support(0.6, 4, up["left"], up["right"], name="on_box")
-    sched = sched + step("down_left", "left", up["left"], down["left"], up["right"])
+    sched = sched + step("down_left", up["right"], up["left"], down["left"])
     sched = sched + double_support(0.4, 3, down["left"], up["right"], name="ds_down1")
-    sched = sched + step("down_right", "right", up["right"], down["right"], down["left"])
+    sched = sched + step("down_right", down["left"], up["right"], down["right"])
     sched = sched + double_support(0.5, 4, down["left"], down["right"], name="stop")
     return LocomotionProblem(sched, q0, name="step_up", **kw)
 

@@ -168,6 +168,23 @@ def double_support(
     )
 
 
+def single_support(
+    name: str, duration: float, n_nodes: int, stance: Footstep, start: Footstep, end: Footstep, clearance: float
+) -> Phase:
+    """One step: the sole of ``stance`` holds its footstep while the other swings from ``start`` to ``end``."""
+    if start.side != end.side or start.side == stance.side:
+        raise ValueError(
+            f"phase {name!r}: the swing must move the other foot than {stance.side!r} between its own steps"
+        )
+    return Phase(
+        name,
+        duration,
+        n_nodes,
+        (ContactSpec(FOOT_OF[stance.side], "patch", stance.pos, stance.yaw),),
+        (Swing(FOOT_OF[start.side], start, end, clearance),),
+    )
+
+
 def walk(
     start_left: Footstep,
     start_right: Footstep,
@@ -182,14 +199,9 @@ def walk(
     current = {"left": start_left, "right": start_right}
     sched = Schedule()
     for i, step in enumerate(footsteps):
-        stance = "right" if step.side == "left" else "left"
-        st = current[stance]
-        sched = sched + Phase(
-            f"step{i}_{step.side}",
-            step_duration,
-            nodes_per_step,
-            (ContactSpec(FOOT_OF[stance], "patch", st.pos, st.yaw),),
-            (Swing(FOOT_OF[step.side], current[step.side], step, clearance),),
+        stance = current["right" if step.side == "left" else "left"]
+        sched = sched + single_support(
+            f"step{i}_{step.side}", step_duration, nodes_per_step, stance, current[step.side], step, clearance
         )
         current[step.side] = step
         sched = sched + double_support(

@@ -9,7 +9,7 @@ positions.
 
 Measured on the pick-up plans of ``pickup.py`` (S2, 5 kg box): open loop, the G1 falls while leaning to
 reach (after 1.24 s of a 1.8 s plan; after 1.68 s of a slower 3.8 s plan) and the spheres standing in for hands
-do not lift the box; closed-loop tracking is still to come.
+do not lift the box. ``tracking`` closes the loop (a whole-body QP); it does not prevent these falls yet.
 """
 
 from __future__ import annotations

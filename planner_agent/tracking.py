@@ -18,10 +18,11 @@ between the palms while grasping (``squeeze`` [N]), which presses the palm spher
 carry it. Stance and swing come from the plan's sole forces (in contact where the planned normal force exceeds
 ``contact_force`` [N]).
 
-Status (measured, ``benchmarks/to_primitives.py``): this controller does **not** yet keep the G1 up. Double
-support is tracked to a few mm, but on the step-up plan the robot falls 0.9 s in, early in the first single
-support (open loop: 1.46 s), with the CoM drifting off the plan sideways; on the S2 pick-up plan it falls after
-1.97 s of 2.36 s (open loop: 1.24 s) and the box is not lifted. What is missing is known from the traces: the
+Status (measured, ``benchmarks/to_primitives.py``): this controller does **not** yet keep the G1 up through a
+plan. It holds a standing plan (test), but on the step-up plan the robot falls 0.89 s in, early in the first
+single support (open loop: 1.38 s), with the CoM drifting off the plan sideways; on the walk after 0.91 s (open
+loop 1.50 s); on the S2 pick-up plan after 1.77 s of 2.53 s (open loop: 1.24 s), and the box is not lifted.
+What is missing is known from the traces: the
 centroidal angular momentum is not tracked (the plans' dynamic weight shifts need it), and the four-sphere feet
 leave a CoP margin of +-1.8 cm laterally. Gains and weights are a starting point, not tuned results.
 """
@@ -34,6 +35,7 @@ from typing import NamedTuple
 
 import mujoco
 import numpy as np
+import qpsolvers
 
 from locoman.envs import constants as c
 from locoman.envs.g1_model import load_g1_spec
@@ -177,8 +179,6 @@ class PlanTracker:
         return self._jp[:, :NV_ROBOT].copy(), self._jr[:, :NV_ROBOT].copy()
 
     def torques(self, t: float) -> np.ndarray:
-        import qpsolvers
-
         g, ref, env = self.g, self.ref, self.env
         m, d = env.model, env.data
         mujoco.mj_forward(m, d)

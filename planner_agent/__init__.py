@@ -1,8 +1,10 @@
 """Keyframe-guided whole-body trajectory optimization for the G1 (paper Sec. IV).
 
 Modules: ``model`` (symbolic G1: kinematics, CoM, centroidal momentum; adam + casadi), ``phases`` (contact
-schedules, footstep planning), ``pickup`` (the pick-up primitive's NLP and IPOPT solve), ``plan`` (results and
-their files), ``consistency`` (penetration in kinematic replay, inverse-dynamics torques), ``execution`` (plans
-to PD + feed-forward actions, open-loop rollouts), ``replay`` (videos). Walking and stepping-up primitives are
-not implemented yet (see the README).
+schedules, footstep planning), ``costs`` (Table I weights), ``contacts`` (the eq. 3 patch cone), ``collision``
+(obstacles, eq. 6 scaled penetration, self-collision proxies), ``transcription`` (the node-separable NLP for
+IPOPT), ``locomotion`` (walk and step-up primitives), ``pickup`` (the pick-up primitive), ``plan`` (results and
+their files), ``consistency`` (eq. 1 residual, contact report, penetration in kinematic replay,
+inverse-dynamics torques), ``execution`` (plans to PD + feed-forward actions, open-loop rollouts),
+``tracking`` (the whole-body tracking QP), ``replay`` (videos).
 """

@@ -46,8 +46,8 @@ def scaled_penetration(point, centre, half, radius, order: int = 4):
     return cs.power(cs.sum1(cs.power(x, order)), 2.0 / order) - 1.0
 
 
-# Sole points for the swing foot: (offset in the ankle-roll frame [m], radius [m]) covering toe and heel spheres
-# (x 0.12 / -0.05, y +-0.03, sole plane z = -0.035).
+# Swing-foot spheres: (offset in the ankle-roll frame [m], radius [m]) at the toe, the heel and mid-sole, reaching
+# down to the sole plane (z = -0.035) and past the toe and heel contact spheres (x 0.12 / -0.05).
 FOOT_SPHERES = (((0.12, 0.0, -0.015), 0.02), ((-0.05, 0.0, -0.015), 0.02), ((0.035, 0.0, -0.015), 0.02))
 
 

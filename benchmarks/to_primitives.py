@@ -59,7 +59,7 @@ def _solve(name: str, env, model, options: dict):
         problem = walk_problem(model, distance=1.5, turn=0.6)
         return problem, LocomotionOptimizer(model).solve(problem)
     if name == "step_up":
-        problem = step_up_from_scenario(env, model, nodes_per_step=6)
+        problem = step_up_from_scenario(env, model)
         return problem, LocomotionOptimizer(model).solve(problem)
     problem, q_grasp = pickup_from_scenario(
         env, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2), **options

@@ -175,7 +175,7 @@ def _plan(args: argparse.Namespace) -> int:
         if args.primitive == "walk":
             problem = walk_problem(model, distance=args.distance, turn=args.turn)
         else:
-            problem = step_up_from_scenario(env, model, nodes_per_step=6)
+            problem = step_up_from_scenario(env, model)
         plan = LocomotionOptimizer(model).solve(problem, verbose=args.verbose)
     plan.scenario = env.scenario.name
     s = plan.solver

@@ -50,6 +50,10 @@ def scaled_penetration(point, centre, half, radius, order: int = 4):
 # down to the sole plane (z = -0.035) and past the toe and heel contact spheres (x 0.12 / -0.05).
 FOOT_SPHERES = (((0.12, 0.0, -0.015), 0.02), ((-0.05, 0.0, -0.015), 0.02), ((0.035, 0.0, -0.015), 0.02))
 
+# Shin spheres: (offset in the knee-link frame [m], radius [m]) along the shin mesh (its bounding box: centre
+# (0.012, 0, -0.123), half sizes (0.048, 0.057, 0.193)); a knee bent over a box edge is what they catch.
+SHIN_SPHERES = (((0.012, 0.0, 0.0), 0.05), ((0.012, 0.0, -0.12), 0.05), ((0.012, 0.0, -0.24), 0.045))
+
 
 # Self-collision proxies, from the G1 collision meshes' bounding boxes (body frame [m]): pairs of spheres that must
 # stay apart (hands and wrists vs hips, eq. 5 as ``|p_a - p_b|^2 / (r_a + r_b)^2 - 1 >= 0``), and arm spheres

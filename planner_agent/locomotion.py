@@ -11,14 +11,16 @@ with its footstep ``pos``/``yaw``) and whose swings move a foot between footstep
   patch held at the footstep in x, y (eq. 2b integrated: a fixed footstep does not slide), flat (eq. 2c) and at
   the footstep's yaw; the linearized friction pyramid, CoP and torsional limits of eq. (3) in the sole frame;
 * swing feet: no wrench, and the sole above ``z_lb`` (the higher of its two footsteps plus half the clearance)
-  over the middle of the swing, so a foot stepping onto a box clears its edge;
+  over the middle of the swing, so a foot stepping onto a box clears its edge; at the last swing node the sole
+  is over its footstep (touchdown), so the foot descends vertically in the last interval rather than cutting
+  a box corner between nodes;
 * costs, Table I with the paper's weights (:class:`LocomotionWeights`): stance (CoM over the feet midpoint, leg
   symmetry, foot-yaw symmetry, base pitch/yaw), walking (foot clearance toward the swing profile, leg roll, base
   pitch/yaw), regularization (wrenches, base and joint velocities, arm posture, base height, time step) and the
   slack penalty; plus terms not in Table I, documented in :class:`LocomotionWeights` (swing path and flatness,
   waist posture, angular momentum);
-* collisions, eq. (5): the swing soles' toe, heel and mid-sole spheres out of the problem's obstacles, and
-  self-collision proxies (wrists vs hips, upper arms vs torso) at every node.
+* collisions, eq. (5): the swing soles' toe, heel and mid-sole spheres and both shins out of the problem's
+  obstacles, and self-collision proxies (wrists vs hips, upper arms vs torso) at every node.
 
 The initial guess is explicit: per node a whole-body IK pose (``perception.retarget``) with the soles at their
 footsteps or on the swing profile, the subtask-keyframe warm start of the paper.
@@ -33,7 +35,13 @@ import casadi as cs
 import numpy as np
 
 from locoman.envs import constants as c
-from locoman.planner_agent.collision import FOOT_SPHERES, Obstacle, scaled_penetration, self_collision_terms
+from locoman.planner_agent.collision import (
+    FOOT_SPHERES,
+    SHIN_SPHERES,
+    Obstacle,
+    scaled_penetration,
+    self_collision_terms,
+)
 from locoman.planner_agent.contacts import patch_cone
 from locoman.planner_agent.costs import TableIWeights
 from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
@@ -55,6 +63,8 @@ LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
 LEG_ROLL = (7, 13)  # q indices of the hip roll joints
 BENT_KNEES = {"hip_pitch": -0.4, "knee": 0.8, "ankle_pitch": -0.4}  # nominal walking posture [rad]
 WALK_BASE_HEIGHT = 0.742  # pelvis height above the soles in the bent-knee posture [m]
+COM_HEIGHT = 0.65  # CoM height above the soles in that posture [m]: sets the capture-point frequency
+OMEGA = float(np.sqrt(9.81 / COM_HEIGHT))  # linear-inverted-pendulum frequency [1/s]
 
 # Layout of a node's decision vector w and parameter vector p.
 _W = {"q": NQ, "v": NV, "h": 6, "w_left_sole": 6, "w_right_sole": 6, "dt": 1, "s": 2}
@@ -96,25 +106,35 @@ class LocomotionWeights(TableIWeights):
     swing_flat: float = 1e2
     waist_posture: float = 1e2
     angular_momentum: float = 1e2
+    com_acceleration: float = 1e-2  # horizontal net contact force [N]^-2
     contact_stiffness: float = 1000.0  # k_z of eq. (2a) [1/s]
 
 
 @dataclass(frozen=True)
 class LocomotionProblem:
     """A sole-contact schedule from the start configuration ``q0`` (35,) (at rest, its soles on the schedule's
-    first footsteps); friction ``mu``; time steps bounded to ``dt_scale`` times each phase's nominal step;
-    ``obstacles`` the swing feet keep out of (eq. 5 on the toe, heel and mid-sole spheres of
-    :data:`collision.FOOT_SPHERES`, superellipsoid order 8); eq. (2a) slack bounded by ``slack_bound`` [m]; the
-    arm joints kept within ``arm_range`` [rad] of ``q0``'s (arms swinging freely for balance hit the hips and
-    torso in replay: 5.5 cm deep on the step-down without this bound)."""
+    first footsteps); friction ``mu`` (the G1 soles have 0.6 in the MJCF; 0.4 leaves the tracker a margin); time steps
+    bounded to ``dt_scale`` times each phase's nominal step; ``obstacles`` the swing feet keep out of (eq. 5 on
+    the toe, heel and mid-sole spheres of :data:`collision.FOOT_SPHERES`, superellipsoid order 8); eq. (2a)
+    slack bounded by ``slack_bound`` [m]; the arm joints kept within ``arm_range`` [rad] of ``q0``'s (arms
+    swinging freely for balance hit the hips and torso in replay: 5.5 cm deep on the step-down without it).
+
+    ``capture_margin`` (not in the paper; None: off): in single support the instantaneous capture point
+    ``xi = c_xy + c_dot_xy / omega`` (``omega = sqrt(g / COM_HEIGHT)``) stays inside the stance patch shrunk to
+    this fraction of its half sizes. The robot could then stop on the stance foot at any node, which is what
+    lets a tracking controller execute the plan despite errors (without it the step-up plan lifts the foot
+    with the CoM 9 cm beside the stance sole, carried by momentum). The CoM itself is held there too, from the
+    last double-support node before each lift-off on: weight shifts happen in double support, and the sole
+    that lifts is unloaded when it does."""
 
     schedule: Schedule
     q0: np.ndarray
-    mu: float = 0.7
+    mu: float = 0.4
     dt_scale: tuple[float, float] = (0.5, 1.5)
     obstacles: tuple[Obstacle, ...] = ()
     slack_bound: float = 5e-4
     arm_range: float = 0.25
+    capture_margin: float | None = None
     name: str = "locomotion"
     weights: LocomotionWeights = field(default_factory=LocomotionWeights)
 
@@ -144,10 +164,14 @@ class LocomotionOptimizer:
 
     # ---------------------------------------------------------------------------------------------------------
     def stage_functions(
-        self, weights: LocomotionWeights, mu: float, obstacles: tuple[Obstacle, ...] = ()
+        self,
+        weights: LocomotionWeights,
+        mu: float,
+        obstacles: tuple[Obstacle, ...] = (),
+        capture_margin: float | None = None,
     ) -> tuple[cs.Function, cs.Function, dict]:
         """(stage cost, stage constraints, row index groups) of one node."""
-        key = (weights, mu, obstacles)
+        key = (weights, mu, obstacles, capture_margin)
         if key in self._stage:
             return self._stage[key]
         mdl, Wt = self.model, weights
@@ -188,6 +212,11 @@ class LocomotionOptimizer:
             wr = w[W_IDX[f"w_{f}"]]
             add(f"cone_{f}", patch_cone(R, wr[:3], wr[3:], mu), 0.0, np.inf)  # eq. (3)
             add(f"clearance_{f}", r[2] - ref[3], 0.0, np.inf)
+            if capture_margin is not None:  # capture point in the stance patch (see LocomotionProblem)
+                Rt = cs.vertcat(cs.horzcat(tgt[3], tgt[4]), cs.horzcat(-tgt[4], tgt[3]))  # world xy -> sole xy
+                xi = com[:2] + h[:2] / (mdl.mass * OMEGA)  # capture point
+                local = cs.vertcat(Rt @ (com[:2] - tgt[:2]), Rt @ (xi - tgt[:2])) / np.tile(SOLE_HALF_SIZE, 2)
+                add(f"capture_{f}", local, -capture_margin, capture_margin)
             origin = r - R @ SOLE_CENTRE  # ankle-roll body origin
             keep_out = [
                 scaled_penetration(origin + R @ np.asarray(off), np.asarray(ob.centre), ob.half, rad, order=8)
@@ -200,6 +229,17 @@ class LocomotionOptimizer:
         def body_pose(name):
             T = mdl.kd.forward_kinematics(name, mdl.base_transform(q), q[6:])
             return T[:3, :3], T[:3, 3]
+
+        if obstacles:  # eq. (5) on both shins at every node: a knee bent over the box edge
+            shins = []
+            for side in ("left", "right"):
+                Rk, pk = body_pose(f"{side}_knee_link")
+                shins += [
+                    scaled_penetration(pk + Rk @ np.asarray(off), np.asarray(ob.centre), ob.half, rad, order=8)
+                    for ob in obstacles
+                    for off, rad in SHIN_SPHERES
+                ]
+            add("obstacle_shins", cs.vertcat(*shins), 0.0, np.inf)
 
         add("self_collision", cs.vertcat(*self_collision_terms(body_pose)), 0.0, np.inf)  # eq. (5), robot-robot
         g = cs.vertcat(*rows)
@@ -227,6 +267,7 @@ class LocomotionOptimizer:
         L_reg += Wt.arm_posture * cs.sumsqr(q[ARMS] - p[P_IDX["arm_ref"]]) + Wt.waist_posture * cs.sumsqr(q[WAIST])
         L_reg += Wt.base_height * (q[2] - p[P_IDX["base_height_ref"]]) ** 2
         L_reg += Wt.angular_momentum * cs.sumsqr(h[3:])
+        L_reg += Wt.com_acceleration * cs.sumsqr(force[:2])
         L_reg += Wt.timestep * (dt - p[P_IDX["dt_nominal"]]) ** 2
         L = stance * L_st + (1 - stance) * L_wk + L_reg + Wt.slack * cs.sumsqr(s)
         F_l = cs.Function("locomotion_cost", [w, p], [L])
@@ -248,7 +289,7 @@ class LocomotionOptimizer:
         """Solve ``prob``; returns the plan (IPOPT's last iterate, with its status, if it did not converge).
         ``warm_start``: a plan with the same node count whose trajectories are the initial guess."""
         t0 = time.perf_counter()
-        F_l, F_g, info = self.stage_functions(prob.weights, prob.mu, prob.obstacles)
+        F_l, F_g, info = self.stage_functions(prob.weights, prob.mu, prob.obstacles, prob.capture_margin)
         node_rows, P, lbw, ubw = self._nodes(prob, info["rows"])
         opts = {
             "ipopt.max_iter": max_iter,
@@ -259,7 +300,16 @@ class LocomotionOptimizer:
             "ipopt.linear_solver": "mumps",
             "ipopt.nlp_scaling_method": "gradient-based",
         }
-        key = (prob.weights, prob.mu, prob.obstacles, tuple(r.tobytes() for r in node_rows), max_iter, verbose, threads)
+        key = (
+            prob.weights,
+            prob.mu,
+            prob.obstacles,
+            prob.capture_margin,
+            tuple(r.tobytes() for r in node_rows),
+            max_iter,
+            verbose,
+            threads,
+        )
         if key not in self._nlps:  # same contact structure: reuse the built solver (problem data are parameters)
             self._nlps[key] = SeparableNLP(F_l, F_g, node_rows, opts, name=prob.name, threads=threads)
         nlp = self._nlps[key]
@@ -317,7 +367,11 @@ class LocomotionOptimizer:
             first_of_phase = k == 0 or phase_of[k - 1] != phase_of[k]
             dt_nom = ph.duration / ph.n_nodes
             lbw[W_IDX["dt"], k], ubw[W_IDX["dt"], k] = dt_nom * prob.dt_scale[0], dt_nom * prob.dt_scale[1]
-            rows = [groups["momentum"], groups["self_collision"]]
+            rows = [
+                groups["momentum"],
+                groups["self_collision"],
+                *([groups["obstacle_shins"]] if prob.obstacles else []),
+            ]
             if k > 0:
                 rows.append(groups["dynamics"])
                 if not first_of_phase:
@@ -342,12 +396,22 @@ class LocomotionOptimizer:
                     P[P_IDX[f"ref_{f}"], k] = swing_reference(sw, (k - k0 + 1) / (ph.n_nodes + 1))
                     P[P_IDX["swing"].start + j, k] = 1.0
                     rows.append(groups[f"clearance_{f}"])
+                    if k + 1 == starts[phase_of[k] + 1]:  # touchdown: the last swing node is over the footstep
+                        rows.append(groups[f"position_{f}"])
                     if prob.obstacles:
                         rows.append(groups[f"obstacle_{f}"])
-            P[P_IDX["stance"], k] = float(len(support) == 2)
+            # Table I's stance terms (CoM over the feet midpoint, leg symmetry) assume level feet: on a step
+            # (one sole on the box) they fight the kinematics, so such nodes get the walking terms.
+            P[P_IDX["stance"], k] = float(len(support) == 2 and np.ptp(support) < 0.02)
+            if prob.capture_margin is not None:
+                nxt = sched.phases[phase_of[k] + 1] if k + 1 == starts[phase_of[k] + 1] and k + 1 < N else None
+                if len(support) == 1:
+                    rows.append(groups[f"capture_{ph.contacts[0].frame}"])
+                elif nxt is not None and len(nxt.contacts) == 1:  # lift-off next: the weight is already over
+                    rows.append(groups[f"capture_{nxt.contacts[0].frame}"])  # the sole that stays
             yaws = [footsteps[f][k].yaw for f in SOLES]
             P[P_IDX["yaw_ref"], k] = float(np.mean(np.unwrap(yaws)))
-            P[P_IDX["base_height_ref"], k] = WALK_BASE_HEIGHT + max(support)
+            P[P_IDX["base_height_ref"], k] = WALK_BASE_HEIGHT + float(np.mean(support))
             node_rows.append(np.concatenate(rows))
         return node_rows, P, lbw, ubw
 
@@ -525,39 +589,56 @@ def step_up_problem(
     clearance: float = 0.08,
     depth: float = 0.36,
     start: tuple[float, float] = (0.0, 0.0),
+    shift_duration: float = 0.8,
+    nodes_per_shift: int = 4,
+    capture_margin: float | None = 0.5,
+    onto: float | None = None,
     **kw,
 ) -> LocomotionProblem:
     """Step up onto a box of ``height`` [m] and ``depth`` [m] whose near face is ``box_x`` [m] ahead of the
     soles' midpoint at ``start`` (x, y) [m], facing +x (the S1 box: 0.22 m high, 0.36 m deep), stand on it with
-    both feet, and step back down."""
+    both feet, and step back down. Quasi-static by default (``capture_margin``, see :class:`LocomotionProblem`):
+    the weight moves between the feet in double-support phases of ``shift_duration`` [s]. ``onto`` [m]: the
+    sole centres land this far past the near face (None: over the middle of the top)."""
     q0 = standing_q0(model, *start)
     left, right = sole_footsteps(model, q0)
-    ahead = box_x + depth / 2  # sole centres over the middle of the top
+    ahead = box_x + (depth / 2 if onto is None else onto)
     up = {s.side: Footstep(s.side, (s.pos[0] + ahead, s.pos[1], height), s.yaw) for s in (left, right)}
     down = {"left": left, "right": right}
 
     def step(name, stance, start, end):
         return single_support(name, step_duration, nodes_per_step, stance, start, end, clearance)
 
-    sched = Schedule((double_support(0.4, 3, left, right, name="start"),))
-    sched = sched + step("up_right", left, right, up["right"])
-    sched = sched + double_support(0.4, 3, left, up["right"], name="ds_up1")
-    sched = sched + step("up_left", up["right"], left, up["left"])
-    sched = sched + double_support(0.6, 4, up["left"], up["right"], name="on_box")
-    sched = sched + step("down_left", up["right"], up["left"], down["left"])
-    sched = sched + double_support(0.4, 3, down["left"], up["right"], name="ds_down1")
-    sched = sched + step("down_right", down["left"], up["right"], down["right"])
-    sched = sched + double_support(0.5, 4, down["left"], down["right"], name="stop")
-    return LocomotionProblem(sched, q0, name="step_up", **kw)
+    def shift(name, a, b):
+        return double_support(shift_duration, nodes_per_shift, a, b, name=name)
+
+    sched = Schedule((shift("start", left, right),))
+    sched = sched + step("up_right", left, right, up["right"]) + shift("ds_up1", left, up["right"])
+    sched = sched + step("up_left", up["right"], left, up["left"]) + shift("on_box", up["left"], up["right"])
+    sched = (
+        sched + step("down_left", up["right"], up["left"], down["left"]) + shift("ds_down1", down["left"], up["right"])
+    )
+    sched = (
+        sched
+        + step("down_right", down["left"], up["right"], down["right"])
+        + shift("stop", down["left"], down["right"])
+    )
+    return LocomotionProblem(sched, q0, name="step_up", capture_margin=capture_margin, **kw)
 
 
-def step_up_from_scenario(env, model: G1Symbolic, gap: float = 0.12, **kw) -> LocomotionProblem:
+def step_up_from_scenario(
+    env, model: G1Symbolic, gap: float = 0.06, onto: float = 0.13, margin: float = 0.03, **kw
+) -> LocomotionProblem:
     """The step-up primitive on a scenario's box (S1) where the env placed it: the robot starts ``gap`` [m]
-    (toes to box face) in front of its -x face, facing +x (the box must be axis-aligned)."""
+    (toes to box face) in front of its -x face, facing +x (the box must be axis-aligned), and steps with the
+    sole centres ``onto`` [m] past that face (heels 4.5 cm onto the top: a shorter step than to the middle).
+    The swing feet keep out of the box grown by ``margin`` [m]: eq. (5) holds at the nodes, and the margin keeps
+    the straight segments between nodes (what a tracker follows) off the box's edges."""
     box = env.scenario.object(env.scenario.manipulated_box)
     pos = env.data.xpos[env.model.body(box.name).id]
     box_x = gap + SOLE_HALF_SIZE[0]  # soles' centre to the box face: the gap plus the sole centre to toe [m]
     start = (float(pos[0] - box.size[0] / 2 - box_x), float(pos[1]))
     half = np.asarray(box.size, float) / 2
-    kw.setdefault("obstacles", (Obstacle(box.name, (float(pos[0]), float(pos[1]), float(half[2])), tuple(half)),))
-    return step_up_problem(model, height=box.size[2], box_x=box_x, depth=box.size[0], start=start, **kw)
+    grown = tuple(half + margin)
+    kw.setdefault("obstacles", (Obstacle(box.name, (float(pos[0]), float(pos[1]), float(half[2])), grown),))
+    return step_up_problem(model, height=box.size[2], box_x=box_x, depth=box.size[0], start=start, onto=onto, **kw)

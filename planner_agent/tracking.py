@@ -52,8 +52,8 @@ HANDS = ("left_hand", "right_hand")
 class TrackingGains:
     """Task gains (``kp`` [1/s^2], ``kd`` [1/s]) and weights of the tracking QP; see the module docstring."""
 
-    com_kp: float = 100.0
-    com_kd: float = 20.0
+    com_kp: float = 200.0
+    com_kd: float = 28.0
     base_kp: float = 200.0
     base_kd: float = 28.0
     swing_kp: float = 400.0
@@ -71,10 +71,12 @@ class TrackingGains:
     w_posture_waist: float = 30.0  # the waist carries the torso: track it stiffly
     w_wrench: float = 1e-4
     w_reg: float = 1e-4
-    mu: float = 0.6
+    mu: float = 0.45  # below the G1 foot friction (0.6, the MJCF) so the QP never asks for slipping forces
     f_min: float = 5.0  # [N]
     cop_margin: float = 0.6  # CoP limits as this fraction of the patch (the physical foot is four spheres)
     contact_force: float = 1.0  # planned normal force above which a sole is in stance [N]
+    touchdown_force: float = 20.0  # measured normal force that confirms a planned touchdown [N]
+    touchdown_speed: float = 0.1  # a late foot keeps descending at this speed until it touches [m/s]
     squeeze: float = 40.0  # internal grasp force per hand while the plan carries an object [N]
     grasp_depth: float = 0.01  # hand targets this far into the object along the palm line [m]
 
@@ -166,6 +168,7 @@ class PlanTracker:
         self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         self._tau = np.zeros(c.NUM_JOINTS)
         self.failures = 0
+        self._touched = {f: bool(plan.forces[f][min(1, plan.n_nodes - 1)][2] > self.g.contact_force) for f in SOLES}
         self._carrying = any(np.abs(plan.forces.get(h, np.zeros((1, 3)))).max() > 1e-3 for h in HANDS)
 
     def _jac(self, frame_or_body, point=None, dot=False) -> tuple[np.ndarray, np.ndarray]:
@@ -178,6 +181,41 @@ class PlanTracker:
         (mujoco.mj_jacDot if dot else mujoco.mj_jac)(m, d, self._jp, self._jr, point, b)
         return self._jp[:, :NV_ROBOT].copy(), self._jr[:, :NV_ROBOT].copy()
 
+    def _sole_position(self, f: str) -> np.ndarray:
+        d, b = self.env.data, self.body[f]
+        return d.xpos[b] + d.xmat[b].reshape(3, 3) @ self.offset[f]
+
+    def _sole_normal_forces(self) -> dict[str, float]:
+        """Measured contact normal force on each sole's foot body [N]."""
+        m, d = self.env.model, self.env.data
+        out = dict.fromkeys(SOLES, 0.0)
+        bodies = {self.body[f]: f for f in SOLES}
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            con = d.contact[i]
+            for geom in (con.geom1, con.geom2):
+                f = bodies.get(int(m.geom_bodyid[geom]))
+                if f is not None:
+                    mujoco.mj_contactForce(m, d, i, f6)
+                    out[f] += f6[0]
+        return out
+
+    def _stance(self, kn: int) -> tuple[list[str], list[str]]:
+        """(stance soles, late soles): a sole is in stance where the plan loads it and it has touched down
+        since its last swing; a planned touchdown not yet felt (``touchdown_force``) makes the sole *late*: it
+        is tracked as a swing foot descending onto its footstep instead of being assumed fixed."""
+        planned = [f for f in SOLES if self.plan.forces[f][kn][2] > self.g.contact_force]
+        felt = self._sole_normal_forces()
+        for f in SOLES:
+            if f not in planned:
+                self._touched[f] = False
+            elif felt[f] > self.g.touchdown_force:
+                self._touched[f] = True
+        stance = [f for f in planned if self._touched[f]]
+        if not stance:  # never leave the QP without support: trust the plan
+            return planned, []
+        return stance, [f for f in planned if f not in stance]
+
     def torques(self, t: float) -> np.ndarray:
         g, ref, env = self.g, self.ref, self.env
         m, d = env.model, env.data
@@ -188,7 +226,7 @@ class PlanTracker:
         b = d.qfrc_bias[:NV_ROBOT] - d.qfrc_passive[:NV_ROBOT]
         k, _ = ref.node(t)
         kn = k + 1  # the plan's forces of node k+1 act over [t_k, t_k+1]
-        stance = [f for f in SOLES if self.plan.forces[f][kn] @ np.array([0, 0, 1.0]) > g.contact_force]
+        stance, late = self._stance(kn)
         rows_A, rows_a, weights = [], [], []
 
         def task(J, a, w):
@@ -203,6 +241,9 @@ class PlanTracker:
         com, com_v = d.subtree_com[1], Jc @ qd
         f_net = sum(self.plan.forces[f][kn] for f in self.plan.forces) + ref.mass * np.array([0, 0, -9.81])
         com_ref, com_v_ref = ref.lerp(ref.com, t), ref.rate(ref.com, t)
+        # Re-anchor the CoM to where the stance soles really are (a footstep landed off by a centimetre would
+        # otherwise put the planned CoM that far off the support).
+        com_ref[:2] += np.mean([self._sole_position(f)[:2] - ref.frames[f][kn][:2] for f in stance], axis=0)
         a_com = f_net / ref.mass + g.com_kp * (com_ref - com) + g.com_kd * (com_v_ref - com_v)
         task(Jc, a_com, g.w_com)
         # Pelvis orientation.
@@ -217,7 +258,11 @@ class PlanTracker:
             Jp, Jr = self._jac(f)
             bid = self.body[f]
             p = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self.offset[f]
-            a = g.swing_kp * (ref.lerp(ref.frames[f], t) - p) + g.swing_kd * (ref.rate(ref.frames[f], t) - Jp @ qd)
+            p_ref, v_ref = ref.lerp(ref.frames[f], t), ref.rate(ref.frames[f], t)
+            if f in late:  # planned down but not touching yet: keep descending over the footstep
+                p_ref = ref.frames[f][kn] - np.array([0.0, 0.0, 0.01])
+                v_ref = np.array([0.0, 0.0, -g.touchdown_speed])
+            a = g.swing_kp * (p_ref - p) + g.swing_kd * (v_ref - Jp @ qd)
             R_ref = ref.rot[f][k + 1]
             ar = g.swing_kp * _rotation_error(R_ref, d.xmat[bid].reshape(3, 3)) - g.swing_kd * (Jr @ qd)
             task(np.vstack([Jp, Jr]), np.concatenate([a, ar]), g.w_swing)
@@ -330,9 +375,10 @@ class PlanTracker:
         return self._tau
 
 
-def track(env, plan: Plan, gains: TrackingGains | None = None, settle_s: float = 1.0) -> TrackingRollout:
+def track(env, plan: Plan, gains: TrackingGains | None = None, settle_s: float = 1.0, monitor=None) -> TrackingRollout:
     """Execute ``plan`` closed loop in ``env`` (from :func:`tracking_env`, reset), starting from the plan's
-    initial configuration, then hold its final state for ``settle_s`` [s]."""
+    initial configuration, then hold its final state for ``settle_s`` [s]. ``monitor(t, env)``, if given, is
+    called after every physics step (recording, video frames)."""
     if env.control_mode != "torque" or not np.isclose(env.config.ctrl_dt, env.config.sim_dt):
         raise ValueError("track needs a torque-mode env stepping at the physics rate; build it with tracking_env()")
     objects = {n: np.concatenate([x[0, :3], rpy_to_quat(x[0, 3:6])]) for n, x in plan.objects.items()}
@@ -345,6 +391,8 @@ def track(env, plan: Plan, gains: TrackingGains | None = None, settle_s: float =
     for t in times:
         tau = tracker.torques(min(t, plan.t[-1]))
         _, _, terminated, _, info = env.step((tau / env.torque_limit).astype(np.float32))
+        if monitor is not None:
+            monitor(float(t + dt), env)
         te = min(t + dt, plan.t[-1])
         base_err.append(float(np.linalg.norm(env.data.qpos[:3] - tracker.ref.lerp(plan.q[:, :3], te))))
         com_err.append(float(np.linalg.norm(env.data.subtree_com[1] - tracker.ref.lerp(tracker.ref.com, te))))

@@ -21,7 +21,8 @@ from locoman.planner_agent.locomotion import (  # noqa: E402
     step_up_from_scenario,
     walk_problem,
 )
-from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.model import CONTACT_FRAMES, G1Symbolic  # noqa: E402
+from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
 from locoman.planner_agent.transcription import SeparableNLP  # noqa: E402
 
 
@@ -109,11 +110,22 @@ def test_walk_to_target_pose(model, optimizer):
     assert max(v.max() for v in replay.per_node.values()) <= 0.005
 
 
+def _sole_heights(env) -> list[float]:
+    """Heights of the two sole frames in the physics [m]."""
+    out = []
+    for f in ("left_sole", "right_sole"):
+        spec = CONTACT_FRAMES[f]
+        b = env.model.body(spec.body).id
+        out.append(float((env.data.xpos[b] + env.data.xmat[b].reshape(3, 3) @ np.asarray(spec.offset))[2]))
+    return out
+
+
 def test_step_up_on_s1_box(model, optimizer, tmp_path):
-    """Step up onto the S1 box where the env placed it and back down: no penetration deeper than 5 mm."""
+    """Step up onto the S1 box where the env placed it and back down: no penetration deeper than 5 mm, and the
+    plan executed in physics without a fall."""
     env = gymnasium.make("G1BasketRetrieval-v0").unwrapped
     env.reset(seed=0, options={"randomize_poses": False})
-    prob = step_up_from_scenario(env, model, nodes_per_step=6)
+    prob = step_up_from_scenario(env, model)
     plan = optimizer.solve(prob)
     rep = _check_plan(plan, model, prob.mu)
     assert rep.swing_clearance >= 0.04
@@ -128,3 +140,18 @@ def test_step_up_on_s1_box(model, optimizer, tmp_path):
     back = type(plan).load(plan.save(tmp_path / "step_up.npz"))
     np.testing.assert_array_equal(back.q, plan.q)
     assert back.parameters["in_contact"]["left_sole"] == plan.parameters["in_contact"]["left_sole"]
+    # Executed in physics (the tracking QP at 500 Hz): up onto the real box, both feet on its top, and down,
+    # without a fall.
+    tenv = tracking_env("G1BasketRetrieval-v0")
+    tenv.reset(seed=0, options={"randomize_poses": False})
+    heights = []
+    rollout = track(tenv, plan, settle_s=0.5, monitor=lambda t, e: heights.append((t, _sole_heights(e))))
+    assert not rollout.fell and rollout.qp_failures == 0
+    assert rollout.t[-1] >= plan.t[-1]
+    assert rollout.com_error.max() < 0.05
+    t_on, t_off = plan.t[plan.phases[on_box][1]], plan.t[plan.phases[on_box][2] - 1]
+    on_top = [h for t, h in heights if t_on + 0.1 <= t <= t_off]
+    assert on_top and np.abs(np.array(on_top) - box.size[2]).max() < 0.01
+    assert np.abs(np.array(heights[-1][1])).max() < 0.01  # back on the floor
+    box_shift = np.linalg.norm(rollout.object_positions["box"][-1] - rollout.object_positions["box"][0])
+    assert box_shift < 0.01  # stood on, not kicked

@@ -2,7 +2,7 @@
 
 Primitives: ``walk`` (1.5 m forward with a 0.6 rad turn on planned footsteps), ``step_up`` (onto the S1 box and
 back down), ``pickup`` (S2: lift the 5 kg box from the table by 0.2 m in double support) with and without the
-eq. (7) collision penalties, and the paper's S2 box-mass grid {2.5, 5.0, 7.5} kg solved with one built solver
+eq. (5) keep-out constraints, and the paper's S2 box-mass grid {2.5, 5.0, 7.5} kg solved with one built solver
 (problem data are NLP parameters). For each variant, the median over ``--repeats`` solves (each builds the NLP
 from scratch) of the wall time, then the figures of the last solve: variables, constraints, iterations, time per
 iteration, eq. (1) residual, stance-sole drift, friction and CoP use, swing clearance, joint-torque use, the
@@ -48,8 +48,8 @@ from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
 VARIANTS = {
     "walk": {},
     "step_up": {},
-    "pickup": {"avoid_collisions": False},
-    "pickup+collisions": {"avoid_collisions": True},
+    "pickup": {"avoid_collisions": True},
+    "pickup-no-collisions": {"avoid_collisions": False},
 }
 ENV_OF = {"walk": "G1BasketRetrieval-v0", "step_up": "G1BasketRetrieval-v0"}
 
@@ -61,9 +61,7 @@ def _solve(name: str, env, model, options: dict):
     if name == "step_up":
         problem = step_up_from_scenario(env, model)
         return problem, LocomotionOptimizer(model).solve(problem)
-    problem, q_grasp = pickup_from_scenario(
-        env, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2), **options
-    )
+    problem, q_grasp = pickup_from_scenario(env, **options)
     return problem, PickupOptimizer(model).solve(problem, q_grasp=q_grasp)
 
 
@@ -129,7 +127,7 @@ def run_mass_grid(masses=(2.5, 5.0, 7.5)) -> list[dict]:
     rows = []
     for mass in masses:
         env.reset(seed=0, options={"randomize_poses": False, "box_mass": mass})
-        problem, q_grasp = pickup_from_scenario(env, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2))
+        problem, q_grasp = pickup_from_scenario(env)
         plan = optimizer.solve(problem, q_grasp=q_grasp)
         s = plan.solver
         rows.append(

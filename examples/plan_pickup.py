@@ -13,7 +13,7 @@ from locoman.planner_agent.pickup import PickupOptimizer, pickup_from_scenario
 
 env = gymnasium.make("G1Trolley-v0").unwrapped
 env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
-problem, q_grasp = pickup_from_scenario(env, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2))
+problem, q_grasp = pickup_from_scenario(env)
 model = G1Symbolic()
 plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp)  # the grasp keyframe warm-starts the lift
 print(plan.solver)

@@ -163,9 +163,7 @@ def _plan(args: argparse.Namespace) -> int:
 
         env = gymnasium.make("G1Trolley-v0", width=640, height=480).unwrapped
         env.reset(seed=args.seed, options={"randomize_poses": False, "box_mass": args.box_mass})
-        problem, q_grasp = pickup_from_scenario(
-            env, avoid_collisions=args.avoid_collisions, n_reach=6, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2)
-        )
+        problem, q_grasp = pickup_from_scenario(env, avoid_collisions=not args.no_collisions)
         plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp, verbose=args.verbose)
     else:
         from locoman.planner_agent.locomotion import LocomotionOptimizer, step_up_from_scenario, walk_problem
@@ -273,14 +271,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--primitive",
         default="pickup",
         choices=["pickup", "walk", "step_up"],
-        help="pickup: lift the S2 box 0.2 m off the table in double support (~45 s); walk: --distance forward "
-        "with a --turn on planned footsteps (~20 s); step_up: onto the S1 box and back down (~40 s)",
+        help="pickup: lift the S2 box 0.2 m off the table in double support (~25 s); walk: --distance forward "
+        "with a --turn on planned footsteps (~25 s); step_up: onto the S1 box and back down (~50 s)",
     )
     p.add_argument("--distance", type=float, default=1.5, help="walk: forward distance [m]")
     p.add_argument("--turn", type=float, default=0.6, help="walk: heading change [rad]")
     p.add_argument("--out", required=True, help="plan file to write (.npz + JSON header)")
     p.add_argument("--box-mass", type=float, default=5.0, help="pickup: box mass [kg]")
-    p.add_argument("--avoid-collisions", action="store_true", help="pickup: add the eq. (7) penalties (box, table top)")
+    p.add_argument(
+        "--no-collisions", action="store_true", help="pickup: drop the eq. (5) keep-out constraints (box, table top)"
+    )
     p.add_argument("--video", metavar="FILE", help="render the kinematic replay (.mp4 or .gif)")
     p.add_argument("--camera", default="track", choices=list(c.CAMERAS))
     p.add_argument("--verbose", action="store_true", help="print IPOPT's iteration log")

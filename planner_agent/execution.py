@@ -7,9 +7,8 @@ the torques that realize the planned motion with the planned contact wrenches. T
 (pelvis) position error against the plan over time, whether and when the robot fell, and the objects' final
 positions.
 
-Measured on the pick-up plans of ``pickup.py`` (S2, 5 kg box): open loop, the G1 falls while leaning to
-reach (after 1.24 s of a 1.8 s plan; after 1.68 s of a slower 3.8 s plan) and the spheres standing in for hands
-do not lift the box. ``tracking`` closes the loop (a whole-body QP); it does not prevent these falls yet.
+Measured (``benchmarks/to_primitives.py``): open loop, nothing corrects the floating base and the G1 falls
+within ~1.5 s of every plan; ``tracking`` closes the loop with a whole-body QP.
 """
 
 from __future__ import annotations

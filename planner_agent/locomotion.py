@@ -56,7 +56,7 @@ from locoman.planner_agent.phases import (
     walk,
 )
 from locoman.planner_agent.plan import Plan, SolverStats
-from locoman.planner_agent.transcription import SeparableNLP
+from locoman.planner_agent.transcription import SeparableNLP, layout_slices
 
 SOLES = ("left_sole", "right_sole")
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
@@ -82,15 +82,7 @@ _P = {
 }
 
 
-def _offsets(layout: dict[str, int]) -> dict[str, slice]:
-    out, i = {}, 0
-    for name, n in layout.items():
-        out[name] = slice(i, i + n)
-        i += n
-    return out
-
-
-W_IDX, P_IDX = _offsets(_W), _offsets(_P)
+W_IDX, P_IDX = layout_slices(_W), layout_slices(_P)
 NW, NPAR = sum(_W.values()), sum(_P.values())
 
 

@@ -18,13 +18,15 @@ between the palms while grasping (``squeeze`` [N]), which presses the palm spher
 carry it. Stance and swing come from the plan's sole forces (in contact where the planned normal force exceeds
 ``contact_force`` [N]).
 
-Status (measured, ``benchmarks/to_primitives.py``): this controller does **not** yet keep the G1 up through a
-plan. It holds a standing plan (test), but on the step-up plan the robot falls 0.89 s in, early in the first
-single support (open loop: 1.38 s), with the CoM drifting off the plan sideways; on the walk after 0.91 s (open
-loop 1.50 s); on the S2 pick-up plan after 1.77 s of 2.53 s (open loop: 1.24 s), and the box is not lifted.
-What is missing is known from the traces: the
-centroidal angular momentum is not tracked (the plans' dynamic weight shifts need it), and the four-sphere feet
-leave a CoP margin of +-1.8 cm laterally. Gains and weights are a starting point, not tuned results.
+Contacts follow the plan with two corrections from the measured state: a planned touchdown that has not been
+felt yet (``touchdown_force``) keeps the sole a swing foot descending onto its footstep instead of assuming it
+fixed, and the CoM target is shifted by where the stance soles really landed.
+
+Status (measured, ``benchmarks/to_primitives.py`` and ``tests/test_planner_locomotion.py``): the step-up plan
+(onto the S1 box, both feet on top, back down; 11 s) is executed without a fall, CoM within 3 cm of the plan
+and the box not moved. Walking plans (dynamic, no capture-point margin) and the S2 pick-up still fall: the
+pick-up's hands lag their targets by 10-15 cm while reaching and the grasp does not hold the box (palm
+spheres, squeeze ``squeeze`` [N]); see the benchmark for the fall times.
 """
 
 from __future__ import annotations

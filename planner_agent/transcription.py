@@ -25,6 +25,15 @@ import casadi as cs
 import numpy as np
 
 
+def layout_slices(layout: dict[str, int]) -> dict[str, slice]:
+    """Slices of the named blocks of a node vector laid out in ``layout`` order (name -> size)."""
+    out, i = {}, 0
+    for name, n in layout.items():
+        out[name] = slice(i, i + n)
+        i += n
+    return out
+
+
 class NLPResult(NamedTuple):
     """``W`` (nw, N): the last iterate per node; ``g`` the active constraint values; IPOPT ``stats``."""
 

@@ -26,7 +26,7 @@ from locoman.planner_agent.pickup import PickupOptimizer, pickup_from_scenario  
 def solved():
     env = gymnasium.make("G1Trolley-v0").unwrapped
     env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
-    problem, q_grasp = pickup_from_scenario(env, n_reach=5, n_lift=6, n_hold=3, dt=0.12, dt_bounds=(0.04, 0.2))
+    problem, q_grasp = pickup_from_scenario(env)
     model = G1Symbolic()
     optimizer = PickupOptimizer(model)
     plan = optimizer.solve(problem, q_grasp=q_grasp)
@@ -50,9 +50,8 @@ def test_pickup_plan_torques_and_penetration(solved, tmp_path):
     torques = inverse_dynamics(plan)
     assert torques.within_limits  # the motors can produce the plan's joint torques
     replay = kinematic_replay(env, plan)
-    assert replay.per_node["robot_environment"][0] < 0.005 and replay.per_node["robot_object"][0] == 0.0
-    # Without collision penalties the arms sweep through the box while reaching: the replay must see it.
-    assert replay.per_node["robot_object"][1 : problem.n_reach + 1].max() > 0.01
+    for cat, depth in replay.per_node.items():  # eq. (5) on the arms, torso, pelvis and palms (box, table)
+        assert depth.max() <= 0.005, (cat, depth.max())
     back = type(plan).load(plan.save(tmp_path / "pickup.npz"))
     np.testing.assert_array_equal(back.q, plan.q)
     assert back.solver.status == "Solve_Succeeded"
@@ -69,7 +68,7 @@ def test_warm_start_from_a_solution_converges_quickly(solved):
 def _lift_impulse_balance(plan, problem):
     """Box momentum over the grasp (at rest when grasped and at the end): the hands' vertical impulse on the box
     equals the gravity impulse, sum dt (-f_hands_z) = m g sum dt (eq. 1 for the box + Newton's third law)."""
-    g0 = problem.n_reach
+    g0 = problem.n_reach + problem.n_grasp - 1  # the last node with the box on its support, at rest
     dt = np.diff(plan.t)[g0:]  # steps into nodes g0+1 .. N-1
     f = plan.forces["left_hand"][g0 + 1 :, 2] + plan.forces["right_hand"][g0 + 1 :, 2]
     return float(np.sum(-f * dt)), float(np.sum(dt)) * 9.81
@@ -81,6 +80,6 @@ def test_other_box_masses_reuse_the_solver_and_the_hands_carry_the_box(solved):
     assert impulse == pytest.approx(problem.box_mass * per_kg, rel=1e-4)
     light_problem = dataclasses.replace(problem, box_mass=2.5)
     light = optimizer.solve(light_problem)
-    assert light.solver.status == "Solve_Succeeded" and len(optimizer._solvers) == 1  # same NLP, new parameters
+    assert light.solver.status == "Solve_Succeeded" and len(optimizer._nlps) == 1  # same NLP, new parameters
     impulse, per_kg = _lift_impulse_balance(light, light_problem)
     assert impulse == pytest.approx(2.5 * per_kg, rel=1e-4)

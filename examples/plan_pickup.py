@@ -1,6 +1,6 @@
 """Plan the pick-up primitive (S2 box from the table), check it and save it.
 
-python examples/plan_pickup.py      # ~45 s on 2 cores
+python examples/plan_pickup.py      # ~25 s on 2 cores
 """
 
 import gymnasium

@@ -56,7 +56,7 @@ from locoman.planner_agent.phases import (
     walk,
 )
 from locoman.planner_agent.plan import Plan, SolverStats
-from locoman.planner_agent.transcription import SeparableNLP, layout_slices
+from locoman.planner_agent.transcription import SolverCache, layout_slices
 
 SOLES = ("left_sole", "right_sole")
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
@@ -151,8 +151,8 @@ class LocomotionOptimizer:
 
     def __init__(self, model: G1Symbolic | None = None):
         self.model = model or G1Symbolic()
-        self._stage: dict = {}  # (weights, mu, obstacles) -> stage functions
-        self._nlps: dict = {}  # ... + active rows per node and solver options -> SeparableNLP
+        self._stage: dict = {}  # (weights, mu, obstacles, capture margin) -> stage functions
+        self._solvers = SolverCache()
 
     # ---------------------------------------------------------------------------------------------------------
     def stage_functions(
@@ -281,51 +281,15 @@ class LocomotionOptimizer:
         """Solve ``prob``; returns the plan (IPOPT's last iterate, with its status, if it did not converge).
         ``warm_start``: a plan with the same node count whose trajectories are the initial guess."""
         t0 = time.perf_counter()
-        F_l, F_g, info = self.stage_functions(prob.weights, prob.mu, prob.obstacles, prob.capture_margin)
-        node_rows, P, lbw, ubw = self._nodes(prob, info["rows"])
-        opts = {
-            "ipopt.max_iter": max_iter,
-            "ipopt.print_level": 5 if verbose else 0,
-            "ipopt.tol": 1e-6,
-            "ipopt.constr_viol_tol": 1e-7,
-            "ipopt.mu_strategy": "adaptive",
-            "ipopt.linear_solver": "mumps",
-            "ipopt.nlp_scaling_method": "gradient-based",
-        }
-        key = (
-            prob.weights,
-            prob.mu,
-            prob.obstacles,
-            prob.capture_margin,
-            tuple(r.tobytes() for r in node_rows),
-            max_iter,
-            verbose,
-            threads,
-        )
-        if key not in self._nlps:  # same contact structure: reuse the built solver (problem data are parameters)
-            self._nlps[key] = SeparableNLP(F_l, F_g, node_rows, opts, name=prob.name, threads=threads)
-        nlp = self._nlps[key]
-        lbg = np.concatenate([info["lb"][r] for r in node_rows])
-        ubg = np.concatenate([info["ub"][r] for r in node_rows])
+        structure = (prob.weights, prob.mu, prob.obstacles, prob.capture_margin)
+        stages = self.stage_functions(*structure)
+        node_rows, P, lbw, ubw = self._nodes(prob, stages[2]["rows"])
         W0 = self._guess_from_plan(warm_start) if warm_start is not None else self.initial_guess(prob, P)
-        W0 = np.clip(W0, lbw, ubw)
-        t_solve = time.perf_counter()
-        res = nlp.solve(W0, lbw, ubw, lbg, ubg, P)
-        t_end = time.perf_counter()
-        st = res.stats
-        stats = SolverStats(
-            st["return_status"],
-            bool(st["success"]),
-            int(st["iter_count"]),
-            t_end - t0,
-            res.f,
-            res.violation,
-            res.W.size,
-            len(lbg),
-            t_solve - t0,
-            t_end - t_solve,
+        # Same contact structure: the built solver is reused (problem data are parameters and bounds).
+        W, stats = self._solvers.solve(
+            structure, stages, node_rows, W0, lbw, ubw, P, t0, prob.name, max_iter, verbose, threads
         )
-        return self._unpack(prob, res.W, stats)
+        return self._unpack(prob, W, stats)
 
     # ---------------------------------------------------------------------------------------------------------
     def _nodes(self, prob: LocomotionProblem, groups: dict[str, np.ndarray]):
@@ -334,17 +298,13 @@ class LocomotionOptimizer:
         phase_of = sched.node_phases()
         P = np.zeros((NPAR, N))
         lbw, ubw = np.full((NW, N), -1e3), np.full((NW, N), 1e3)
-        m = self.model.mj_model
-        jr = np.array([m.jnt_range[m.joint(j).id] for j in c.JOINT_NAMES])
         qi, vi = W_IDX["q"], W_IDX["v"]
-        lbw[qi][3:6] = np.array([-np.pi / 2, -1.2, -4 * np.pi])[:, None]
-        ubw[qi][3:6] = np.array([np.pi / 2, 1.2, 4 * np.pi])[:, None]
-        lbw[qi][6:], ubw[qi][6:] = jr[:, :1], jr[:, 1:]
+        q_lo, q_hi, v_max = self.model.state_bounds(base_rate=3.0)
+        lbw[qi], ubw[qi] = q_lo[:, None], q_hi[:, None]
+        lbw[vi], ubw[vi] = -v_max[:, None], v_max[:, None]
         arms = np.asarray(prob.q0)[ARMS, None]
         lbw[qi][ARMS] = np.maximum(lbw[qi][ARMS], arms - prob.arm_range)
         ubw[qi][ARMS] = np.minimum(ubw[qi][ARMS], arms + prob.arm_range)
-        v_lim = np.concatenate([[3.0] * 6, c.VELOCITY_LIMIT])[:, None]
-        lbw[vi], ubw[vi] = -v_lim, v_lim
         lbw[W_IDX["s"]], ubw[W_IDX["s"]] = -prob.slack_bound, prob.slack_bound
         # Initial state given and at rest; final state at rest.
         lbw[qi, 0] = ubw[qi, 0] = prob.q0
@@ -604,16 +564,18 @@ def step_up_problem(
     def shift(name, a, b):
         return double_support(shift_duration, nodes_per_shift, a, b, name=name)
 
-    sched = Schedule((shift("start", left, right),))
-    sched = sched + step("up_right", left, right, up["right"]) + shift("ds_up1", left, up["right"])
-    sched = sched + step("up_left", up["right"], left, up["left"]) + shift("on_box", up["left"], up["right"])
-    sched = (
-        sched + step("down_left", up["right"], up["left"], down["left"]) + shift("ds_down1", down["left"], up["right"])
-    )
-    sched = (
-        sched
-        + step("down_right", down["left"], up["right"], down["right"])
-        + shift("stop", down["left"], down["right"])
+    sched = Schedule(
+        (
+            shift("start", left, right),
+            step("up_right", left, right, up["right"]),
+            shift("ds_up1", left, up["right"]),
+            step("up_left", up["right"], left, up["left"]),
+            shift("on_box", up["left"], up["right"]),
+            step("down_left", up["right"], up["left"], down["left"]),
+            shift("ds_down1", down["left"], up["right"]),
+            step("down_right", down["left"], up["right"], down["right"]),
+            shift("stop", down["left"], down["right"]),
+        )
     )
     return LocomotionProblem(sched, q0, name="step_up", capture_margin=capture_margin, **kw)
 

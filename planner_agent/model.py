@@ -144,6 +144,15 @@ class G1Symbolic:
     def frame_rotation(self, name: str) -> cs.Function:
         return self._frame(name)[1]
 
+    def state_bounds(self, base_rate: float, base_range: float = 1e3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_lo, q_hi, v_max), each (35,): base position within +-``base_range`` [m], roll +-pi/2, pitch
+        +-1.2, yaw +-4 pi [rad], the MJCF joint ranges; base rates up to ``base_rate`` [m/s, rad/s] and the G1
+        joint velocity limits [rad/s]."""
+        jr = np.array([self.mj_model.jnt_range[self.mj_model.joint(j).id] for j in c.JOINT_NAMES])
+        q_lo = np.concatenate([[-base_range] * 3, [-np.pi / 2, -1.2, -4 * np.pi], jr[:, 0]])
+        q_hi = np.concatenate([[base_range] * 3, [np.pi / 2, 1.2, 4 * np.pi], jr[:, 1]])
+        return q_lo, q_hi, np.concatenate([[base_rate] * 6, c.VELOCITY_LIMIT])
+
     # Conversions to and from MuJoCo's generalized coordinates. --------------------------------------------
     @staticmethod
     def to_mujoco(q: np.ndarray, v: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:

@@ -39,7 +39,7 @@ from locoman.planner_agent.contacts import patch_cone
 from locoman.planner_agent.costs import TableIWeights
 from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.plan import Plan, SolverStats
-from locoman.planner_agent.transcription import SeparableNLP, layout_slices
+from locoman.planner_agent.transcription import SolverCache, layout_slices
 from locoman.tasks.spec import TableObject
 
 SOLES = ("left_sole", "right_sole")
@@ -138,7 +138,7 @@ class PickupOptimizer:
     def __init__(self, model: G1Symbolic | None = None):
         self.model = model or G1Symbolic()
         self._stage: dict = {}
-        self._nlps: dict = {}
+        self._solvers = SolverCache()
 
     # ---------------------------------------------------------------------------------------------------------
     def stage_functions(
@@ -252,67 +252,25 @@ class PickupOptimizer:
         ``warm_start``: a plan of the same sizes whose trajectories are the initial guess instead. Returns the
         plan (IPOPT's last iterate, with its status, if it did not converge)."""
         t0 = time.perf_counter()
-        F_l, F_g, info = self.stage_functions(prob.weights, prob.mu, prob.obstacles, prob.cop_margin)
-        phase = prob.phase_of_nodes
-        node_rows, P, lbw, ubw = self._nodes(prob, info["rows"], q_grasp)
-        opts = {
-            "ipopt.max_iter": max_iter,
-            "ipopt.print_level": 5 if verbose else 0,
-            "ipopt.tol": 1e-6,
-            "ipopt.constr_viol_tol": 1e-7,
-            "ipopt.mu_strategy": "adaptive",
-            "ipopt.linear_solver": "mumps",
-            "ipopt.nlp_scaling_method": "gradient-based",
-        }
-        key = (
-            prob.weights,
-            prob.mu,
-            prob.obstacles,
-            prob.cop_margin,
-            tuple(r.tobytes() for r in node_rows),
-            max_iter,
-            verbose,
+        structure = (prob.weights, prob.mu, prob.obstacles, prob.cop_margin)
+        stages = self.stage_functions(*structure)
+        node_rows, P, lbw, ubw = self._nodes(prob, stages[2]["rows"], q_grasp)
+        W0 = self._guess_from_plan(prob, warm_start) if warm_start is not None else self.initial_guess(prob, q_grasp)
+        W, stats = self._solvers.solve(
+            structure, stages, node_rows, W0, lbw, ubw, P, t0, "pickup", max_iter, verbose, threads
         )
-        if key not in self._nlps:
-            self._nlps[key] = SeparableNLP(F_l, F_g, node_rows, opts, name="pickup", threads=threads)
-        nlp = self._nlps[key]
-        lbg = np.concatenate([info["lb"][r] for r in node_rows])
-        ubg = np.concatenate([info["ub"][r] for r in node_rows])
-        guess = self._guess_from_plan(prob, warm_start) if warm_start is not None else None
-        W0 = guess if guess is not None else self.initial_guess(prob, q_grasp)
-        W0 = np.clip(W0, lbw, ubw)
-        t_solve = time.perf_counter()
-        res = nlp.solve(W0, lbw, ubw, lbg, ubg, P)
-        t_end = time.perf_counter()
-        st = res.stats
-        stats = SolverStats(
-            st["return_status"],
-            bool(st["success"]),
-            int(st["iter_count"]),
-            t_end - t0,
-            res.f,
-            res.violation,
-            res.W.size,
-            len(lbg),
-            t_solve - t0,
-            t_end - t_solve,
-        )
-        return self._unpack(prob, res.W, phase, stats)
+        return self._unpack(prob, W, prob.phase_of_nodes, stats)
 
     # ---------------------------------------------------------------------------------------------------------
     def _nodes(self, prob: PickupProblem, groups: dict, q_grasp):
         """Per node: active rows, parameters (NPAR, N) and variable bounds (NW, N)."""
         N, phase = prob.n_nodes, prob.phase_of_nodes
         grasp, carried = phase >= 1, phase >= 2
-        m = self.model.mj_model
-        jr = np.array([m.jnt_range[m.joint(j).id] for j in c.JOINT_NAMES])
         lbw, ubw = np.full((NW, N), -1e3), np.full((NW, N), 1e3)
         qi, vi = W_IDX["q"], W_IDX["v"]
-        lbw[qi][3:6] = np.array([-np.pi / 2, -1.2, -4 * np.pi])[:, None]
-        ubw[qi][3:6] = np.array([np.pi / 2, 1.2, 4 * np.pi])[:, None]
-        lbw[qi][6:], ubw[qi][6:] = jr[:, :1], jr[:, 1:]
-        v_lim = np.concatenate([[5.0] * 6, c.VELOCITY_LIMIT])[:, None]
-        lbw[vi], ubw[vi] = -v_lim, v_lim
+        q_lo, q_hi, v_max = self.model.state_bounds(base_rate=5.0)
+        lbw[qi], ubw[qi] = q_lo[:, None], q_hi[:, None]
+        lbw[vi], ubw[vi] = -v_max[:, None], v_max[:, None]
         lbw[qi, 0] = ubw[qi, 0] = prob.q0  # starts at rest in the given configuration, ends at rest
         lbw[vi, 0] = ubw[vi, 0] = lbw[vi, -1] = ubw[vi, -1] = 0.0
         lbw[W_IDX["dt"]], ubw[W_IDX["dt"]] = prob.dt_bounds
@@ -392,10 +350,9 @@ class PickupOptimizer:
         lift = np.flatnonzero(phase == 2)
         W0[W_IDX["q"], phase == 1] = grasp_q[:, None]
         for i, k in enumerate(reach):
-            a = i / max(len(reach) - 1, 1)
-            W0[W_IDX["q"], k] = (
-                (1 - a / 0.7) * prob.q0 + (a / 0.7) * pre if a <= 0.7 else ((1 - a) * pre + (a - 0.7) * grasp_q) / 0.3
-            )
+            a = i / max(len(reach) - 1, 1)  # start -> pre-grasp over 70 % of the reach, then -> grasp
+            q_a, q_b, s = (prob.q0, pre, a / 0.7) if a <= 0.7 else (pre, grasp_q, (a - 0.7) / 0.3)
+            W0[W_IDX["q"], k] = (1 - s) * q_a + s * q_b
         for i, k in enumerate(lift):
             a = (i + 1) / len(lift)
             W0[W_IDX["q"], k] = (1 - a) * grasp_q + a * lifted
@@ -501,17 +458,10 @@ def pickup_from_scenario(
 
     def keyframe(out: float, up: float, initial=None):
         """IK with the palm *surface points* ``out`` [m] outside the side faces and ``up`` [m] above the grasp."""
-        shift = np.array([0.0, out, up])
-        palms = {
-            "left_hand": (
-                centre + offsets[0] - [0, c.HAND_SPHERE_RADIUS, 0] + shift * [0, 1, 1],
-                np.array([0.0, 1, 0]),
-            ),
-            "right_hand": (
-                centre + offsets[1] + [0, c.HAND_SPHERE_RADIUS, 0] + shift * [0, -1, 1],
-                np.array([0, -1.0, 0]),
-            ),
-        }
+        palms = {}
+        for hand, side in (("left_hand", 1.0), ("right_hand", -1.0)):
+            normal = np.array([0.0, side, 0.0])  # outward normal of the box's side face
+            palms[hand] = (centre + (box.size[1] / 2 + out) * normal + [0.0, 0.0, up], normal)
         targets = RetargetTargets(palms, soles, {k: v[:2] for k, v in soles.items()}, {k: 0.0 for k in soles}, 0.0, {})
         res = ik.solve(targets, initial_qpos=initial)
         return G1Symbolic.from_mujoco(res.qpos), res.qpos

@@ -176,14 +176,14 @@ class PlanTracker:
     def _jac(self, frame_or_body, point=None, dot=False) -> tuple[np.ndarray, np.ndarray]:
         m, d = self.env.model, self.env.data
         if isinstance(frame_or_body, str):
-            b = self.body[frame_or_body]
-            point = d.xpos[b] + d.xmat[b].reshape(3, 3) @ self.offset[frame_or_body]
+            b, point = self.body[frame_or_body], self._frame_position(frame_or_body)
         else:
             b = frame_or_body
         (mujoco.mj_jacDot if dot else mujoco.mj_jac)(m, d, self._jp, self._jr, point, b)
         return self._jp[:, :NV_ROBOT].copy(), self._jr[:, :NV_ROBOT].copy()
 
-    def _sole_position(self, f: str) -> np.ndarray:
+    def _frame_position(self, f: str) -> np.ndarray:
+        """World position of the contact frame ``f`` (sole or palm centre) in the measured state [m]."""
         d, b = self.env.data, self.body[f]
         return d.xpos[b] + d.xmat[b].reshape(3, 3) @ self.offset[f]
 
@@ -245,7 +245,7 @@ class PlanTracker:
         com_ref, com_v_ref = ref.lerp(ref.com, t), ref.rate(ref.com, t)
         # Re-anchor the CoM to where the stance soles really are (a footstep landed off by a centimetre would
         # otherwise put the planned CoM that far off the support).
-        com_ref[:2] += np.mean([self._sole_position(f)[:2] - ref.frames[f][kn][:2] for f in stance], axis=0)
+        com_ref[:2] += np.mean([self._frame_position(f)[:2] - ref.frames[f][kn][:2] for f in stance], axis=0)
         a_com = f_net / ref.mass + g.com_kp * (com_ref - com) + g.com_kd * (com_v_ref - com_v)
         task(Jc, a_com, g.w_com)
         # Pelvis orientation.
@@ -258,8 +258,7 @@ class PlanTracker:
             if f in stance:
                 continue
             Jp, Jr = self._jac(f)
-            bid = self.body[f]
-            p = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self.offset[f]
+            bid, p = self.body[f], self._frame_position(f)
             p_ref, v_ref = ref.lerp(ref.frames[f], t), ref.rate(ref.frames[f], t)
             if f in late:  # planned down but not touching yet: keep descending over the footstep
                 p_ref = ref.frames[f][kn] - np.array([0.0, 0.0, 0.01])
@@ -270,7 +269,7 @@ class PlanTracker:
             task(np.vstack([Jp, Jr]), np.concatenate([a, ar]), g.w_swing)
         hand_force = {}
         grasping = self._carrying and all(np.abs(self.plan.forces[h][kn]).max() > 1e-3 for h in HANDS)
-        palms = {h: d.xpos[self.body[h]] + d.xmat[self.body[h]].reshape(3, 3) @ self.offset[h] for h in HANDS}
+        palms = {h: self._frame_position(h) for h in HANDS}
         for h in HANDS:
             if h not in self.plan.forces:
                 continue

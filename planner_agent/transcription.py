@@ -18,11 +18,14 @@ dynamics rows at node 0. The linearity in ``w_{k-1}`` and the separability are c
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import casadi as cs
 import numpy as np
+
+from locoman.planner_agent.plan import SolverStats
 
 
 def layout_slices(layout: dict[str, int]) -> dict[str, slice]:
@@ -34,6 +37,19 @@ def layout_slices(layout: dict[str, int]) -> dict[str, slice]:
     return out
 
 
+def ipopt_options(max_iter: int = 300, verbose: bool = False) -> dict:
+    """IPOPT settings shared by the TO problems: MUMPS, adaptive barrier, gradient-based scaling."""
+    return {
+        "ipopt.max_iter": max_iter,
+        "ipopt.print_level": 5 if verbose else 0,
+        "ipopt.tol": 1e-6,
+        "ipopt.constr_viol_tol": 1e-7,
+        "ipopt.mu_strategy": "adaptive",
+        "ipopt.linear_solver": "mumps",
+        "ipopt.nlp_scaling_method": "gradient-based",
+    }
+
+
 class NLPResult(NamedTuple):
     """``W`` (nw, N): the last iterate per node; ``g`` the active constraint values; IPOPT ``stats``."""
 
@@ -42,6 +58,23 @@ class NLPResult(NamedTuple):
     f: float
     stats: dict
     violation: float
+
+    def solver_stats(self, t_start: float, t_solve: float, t_end: float) -> SolverStats:
+        """The plan's record of this solve: set-up from ``t_start`` to ``t_solve``, IPOPT to ``t_end``
+        (``time.perf_counter`` values)."""
+        st = self.stats
+        return SolverStats(
+            st["return_status"],
+            bool(st["success"]),
+            int(st["iter_count"]),
+            t_end - t_start,
+            self.f,
+            self.violation,
+            self.W.size,
+            len(self.g),
+            t_solve - t_start,
+            t_end - t_solve,
+        )
 
 
 class SeparableNLP:
@@ -134,3 +167,45 @@ class SeparableNLP:
         viol = float(np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0))) if len(g) else 0.0
         W = np.array(sol["x"]).reshape(shape, order="F")
         return NLPResult(W, g, float(sol["f"]), self.solver.stats(), viol)
+
+
+class SolverCache:
+    """Built :class:`SeparableNLP` s keyed by problem structure (stage functions, active rows per node, IPOPT
+    settings): solves that differ only in parameters, bounds and initial guess reuse one (building is most of a
+    first solve's time)."""
+
+    def __init__(self):
+        self._built: dict = {}
+
+    def __len__(self) -> int:
+        return len(self._built)
+
+    def solve(
+        self,
+        structure: tuple,
+        stages: tuple[cs.Function, cs.Function, dict],
+        node_rows: Sequence[np.ndarray],
+        W0: np.ndarray,
+        lbw: np.ndarray,
+        ubw: np.ndarray,
+        P: np.ndarray,
+        t_start: float,
+        name: str,
+        max_iter: int = 300,
+        verbose: bool = False,
+        threads: int = 2,
+    ) -> tuple[np.ndarray, SolverStats]:
+        """Solve with the solver of ``structure`` (hashable: what the stage functions depend on) and these
+        ``node_rows``, building it on first use. ``stages``: (stage cost, stage constraints, {"lb", "ub"} of
+        the stage rows); ``W0`` is clipped into the bounds. Returns IPOPT's last iterate (nw, N) and the stats,
+        with the set-up time counted from ``t_start`` (``time.perf_counter``)."""
+        F_l, F_g, info = stages
+        key = (structure, tuple(np.asarray(r).tobytes() for r in node_rows), max_iter, verbose, threads)
+        if key not in self._built:
+            opts = ipopt_options(max_iter, verbose)
+            self._built[key] = SeparableNLP(F_l, F_g, node_rows, opts, name=name, threads=threads)
+        lbg = np.concatenate([info["lb"][r] for r in node_rows])
+        ubg = np.concatenate([info["ub"][r] for r in node_rows])
+        t_solve = time.perf_counter()
+        res = self._built[key].solve(np.clip(W0, lbw, ubw), lbw, ubw, lbg, ubg, P)
+        return res.W, res.solver_stats(t_start, t_solve, time.perf_counter())

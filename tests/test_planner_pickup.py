@@ -80,6 +80,6 @@ def test_other_box_masses_reuse_the_solver_and_the_hands_carry_the_box(solved):
     assert impulse == pytest.approx(problem.box_mass * per_kg, rel=1e-4)
     light_problem = dataclasses.replace(problem, box_mass=2.5)
     light = optimizer.solve(light_problem)
-    assert light.solver.status == "Solve_Succeeded" and len(optimizer._nlps) == 1  # same NLP, new parameters
+    assert light.solver.status == "Solve_Succeeded" and len(optimizer._solvers) == 1  # same NLP, new parameters
     impulse, per_kg = _lift_impulse_balance(light, light_problem)
     assert impulse == pytest.approx(2.5 * per_kg, rel=1e-4)

@@ -259,7 +259,7 @@ class PickupOptimizer:
         W, stats = self._solvers.solve(
             structure, stages, node_rows, W0, lbw, ubw, P, t0, "pickup", max_iter, verbose, threads
         )
-        return self._unpack(prob, W, prob.phase_of_nodes, stats)
+        return self._unpack(prob, W, stats)
 
     # ---------------------------------------------------------------------------------------------------------
     def _nodes(self, prob: PickupProblem, groups: dict, q_grasp):
@@ -391,7 +391,7 @@ class PickupOptimizer:
         W0[W_IDX["dt"], 0] = W0[W_IDX["dt"], 1]
         return W0
 
-    def _unpack(self, prob: PickupProblem, W: np.ndarray, phase: np.ndarray, stats: SolverStats) -> Plan:
+    def _unpack(self, prob: PickupProblem, W: np.ndarray, stats: SolverStats) -> Plan:
         N = prob.n_nodes
         dts = W[W_IDX["dt"]].ravel()
         t = np.concatenate([[0.0], np.cumsum(dts[1:])])

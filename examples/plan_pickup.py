@@ -13,9 +13,9 @@ from locoman.planner_agent.pickup import PickupOptimizer, pickup_from_scenario
 
 env = gymnasium.make("G1Trolley-v0").unwrapped
 env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
-problem, q_grasp = pickup_from_scenario(env)
+problem, _ = pickup_from_scenario(env)
 model = G1Symbolic()
-plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp)  # the grasp keyframe warm-starts the lift
+plan = PickupOptimizer(model).solve(problem)  # warm start: the problem's IK keyframes (pre-grasp, grasp, lifted)
 print(plan.solver)
 print("eq. (1) residual", dynamics_residual(plan, model))
 print(contact_report(plan, model, problem.mu))

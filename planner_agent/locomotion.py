@@ -92,7 +92,8 @@ class LocomotionWeights(TableIWeights):
     foot's horizontal path and flatness, the waist posture (Table I names no waist term; without one the
     optimizer balances the step-down by rolling the torso ~0.5 rad into the arms) and the centroidal angular
     momentum (without it the plans start single support with the CoM 4 cm outside the stance sole, carried by
-    4 kg m^2/s of angular momentum that a tracking controller cannot reproduce)."""
+    4 kg m^2/s of angular momentum that a tracking controller cannot reproduce) and the horizontal CoM
+    acceleration (the net horizontal contact force: without it the step-up lunged 0.3 m within one node)."""
 
     swing_path: float = 1e2
     swing_flat: float = 1e2

@@ -93,7 +93,7 @@ class LocomotionWeights(TableIWeights):
     optimizer balances the step-down by rolling the torso ~0.5 rad into the arms) and the centroidal angular
     momentum (without it the plans start single support with the CoM 4 cm outside the stance sole, carried by
     4 kg m^2/s of angular momentum that a tracking controller cannot reproduce) and the horizontal CoM
-    acceleration (the net horizontal contact force: without it the step-up lunged 0.3 m within one node)."""
+    acceleration (the net horizontal contact force; added against the step-up plans' lunges onto the box)."""
 
     swing_path: float = 1e2
     swing_flat: float = 1e2

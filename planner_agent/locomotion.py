@@ -538,7 +538,7 @@ def step_up_problem(
     height: float = 0.22,
     box_x: float = 0.30,
     step_duration: float = 0.9,
-    nodes_per_step: int = 8,
+    nodes_per_step: int = 6,
     clearance: float = 0.08,
     depth: float = 0.36,
     start: tuple[float, float] = (0.0, 0.0),

@@ -109,9 +109,14 @@ class SeparableNLP:
         grad_w = cs.gradient(lag, w)
         hess = cs.triu(cs.jacobian(grad_w, w))
         mode = ("thread", threads) if threads > 1 else ("serial",)
-        F_l = cs.Function("l", [w, p], [l_expr, cs.gradient(l_expr, w)]).map(N, *mode)
-        F_g = cs.Function("g", [w, wp, p], [g_expr, cs.jacobian(g_expr, w), cs.jacobian(g_expr, wp)]).map(N, *mode)
-        F_h = cs.Function("h", [w, wp, p, sigma, lam], [hess]).map(N, *mode)
+        opts = {"cse": True}  # shared kinematics subexpressions: faster g and Jacobian evaluations
+        F_l = cs.Function("l", [w, p], [l_expr, cs.gradient(l_expr, w)], opts).map(N, *mode)
+        jac = [g_expr, cs.jacobian(g_expr, w), cs.jacobian(g_expr, wp)]
+        F_g = cs.Function("g", [w, wp, p], jac, opts).map(N, *mode)
+        F_h = cs.Function("h", [w, wp, p, sigma, lam], [hess]).map(N, *mode)  # cse: slower to build, no faster
+        # Values alone (IPOPT also asks for f and g without derivatives, e.g. in its line search).
+        F_l0 = cs.Function("l0", [w, p], [l_expr], opts).map(N, *mode)
+        F_g0 = cs.Function("g0", [w, wp, p], [g_expr], opts).map(N, *mode)
 
         x, P = cs.MX.sym("x", nw * N), cs.MX.sym("p", self.np * N)
         W, Pm = cs.reshape(x, nw, N), cs.reshape(P, self.np, N)
@@ -142,7 +147,8 @@ class SeparableNLP:
             ),
         }
         opts = {"print_time": False, **(options or {}), **oracles}
-        self.solver = cs.nlpsol(name, "ipopt", {"x": x, "f": f, "g": g, "p": P}, opts)
+        f0, g0 = cs.sum2(F_l0(W, Pm)), cs.vec(F_g0(W, W_prev, Pm))[self.active]
+        self.solver = cs.nlpsol(name, "ipopt", {"x": x, "f": f0, "g": g0, "p": P}, opts)
 
     def solve(
         self,

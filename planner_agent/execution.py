@@ -8,7 +8,7 @@ the torques that realize the planned motion with the planned contact wrenches. T
 positions.
 
 Measured (``benchmarks/to_primitives.py``): open loop, nothing corrects the floating base and the G1 falls
-within ~1.5 s of every plan; ``tracking`` closes the loop with a whole-body QP.
+1.6-2.4 s into every plan; ``tracking`` closes the loop with a whole-body QP.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ felt yet (``touchdown_force``) keeps the sole a swing foot descending onto its f
 fixed, and the CoM target is shifted by where the stance soles really landed.
 
 Status (measured, ``benchmarks/to_primitives.py`` and ``tests/test_planner_locomotion.py``): the step-up plan
-(onto the S1 box, both feet on top, back down; 11 s) is executed without a fall, CoM within 3 cm of the plan
+(onto the S1 box, both feet on top, back down; 11 s) is executed without a fall, CoM about 3 cm from the plan
 and the box not moved. Walking plans (dynamic, no capture-point margin) and the S2 pick-up still fall: the
 pick-up's hands lag their targets by 10-15 cm while reaching and the grasp does not hold the box (palm
 spheres, squeeze ``squeeze`` [N]); see the benchmark for the fall times.

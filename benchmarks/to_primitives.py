@@ -75,6 +75,11 @@ def _execution(env_id: str, plan, reset: dict) -> dict:
     env.reset(seed=0, options=reset)
     r = track(env, plan)
     out["tracked_fall_s"], out["tracked_base_error_max_m"] = r.fall_time, float(r.base_error.max())
+    out["tracked_com_error_max_m"] = float(r.com_error.max())
+    if plan.objects:  # how far the box really rose in physics (the plan's lift is box_lift_m)
+        name = next(iter(plan.objects))
+        z = r.object_positions[name][:, 2]
+        out["tracked_box_lift_m"] = float(z.max() - z[0])
     return out
 
 
@@ -185,9 +190,12 @@ def main(argv: list[str] | None = None) -> dict:
         "duration_s",
         "open_loop_fall_s",
         "tracked_fall_s",
+        "tracked_com_error_max_m",
+        "tracked_box_lift_m",
     ]
     for r in rows:
-        print("\n".join(f"  {c:36s} {r[c]:.3g}" if isinstance(r[c], float) else f"  {c:36s} {r[c]}" for c in cols))
+        shown = [c for c in cols if c in r]
+        print("\n".join(f"  {c:36s} {r[c]:.3g}" if isinstance(r[c], float) else f"  {c:36s} {r[c]}" for c in shown))
         print(flush=True)
         print()
     grid = run_mass_grid()

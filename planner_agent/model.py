@@ -144,6 +144,23 @@ class G1Symbolic:
     def frame_rotation(self, name: str) -> cs.Function:
         return self._frame(name)[1]
 
+    def static_joint_torques(self, frame: str, joints: tuple[str, ...]) -> cs.Function:
+        """``tau(q, f, m)`` (len(joints),) [N m]: the torques at ``joints`` that hold the wrench (force ``f`` [N],
+        moment ``m`` [N m], world frame) applied to ``frame``, statically: ``tau_j = (dp/dq_j) . f + a_j . m`` with
+        ``a_j`` the joint's world axis (the frame's Jacobian transposed; link weights are not included)."""
+        q, f, m = self._q, cs.SX.sym("f", 3), cs.SX.sym("m", 3)
+        p = self.frame_position(frame)(q)
+        tau = []
+        for name in joints:
+            if name not in c.JOINT_NAMES:
+                raise KeyError(f"unknown joint {name!r}; valid: {list(c.JOINT_NAMES)}")
+            jid = self.mj_model.joint(name).id
+            body = self.mj_model.body(int(self.mj_model.jnt_bodyid[jid])).name
+            axis = self.frame_rotation(body)(q) @ self.mj_model.jnt_axis[jid]
+            dp = cs.jacobian(p, q[6 + c.JOINT_NAMES.index(name)])
+            tau.append(cs.dot(dp, f) + cs.dot(axis, m))
+        return cs.Function(f"{frame}_static_torques", [q, f, m], [cs.vertcat(*tau)], ["q", "f", "m"], ["tau"])
+
     def state_bounds(self, base_rate: float, base_range: float = 1e3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q_lo, q_hi, v_max), each (35,): base position within +-``base_range`` [m], roll +-pi/2, pitch
         +-1.2, yaw +-4 pi [rad], the MJCF joint ranges; base rates up to ``base_rate`` [m/s, rad/s] and the G1

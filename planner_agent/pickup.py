@@ -14,7 +14,11 @@ slack, and the time step, tied within each of the phases reach / grasp / lift / 
   does not rotate, so the palm wrenches balance its angular momentum; Newton's third law couples it to the
   robot; it rests (support force, no motion) until the lift;
 * palms: no wrench before the grasp; while grasping ``r_hand - r_grasp(box) + s = 0`` with slack ``s``
-  penalized (eq. 4), any bounded wrench (prehensile: no friction constraints);
+  penalized (eq. 4) and a bounded wrench. The paper's prehensile contact has no friction constraints; the G1's
+  rubber hands have no fingers, so by default (``grip_mu``) the box is held by friction between the palms: each
+  palm force lies in a friction pyramid about the side face's normal, which makes the plan squeeze the box, and
+  the static wrist torques ``J^T w`` of the palm wrenches stay within ``wrist_torque_max`` (the G1's wrist pitch
+  and yaw motors hold 5 N m: the grasp posture has to carry the box's weight on short levers);
 * collisions, eq. (5) as hard constraints (``avoid_collisions``): arm, torso and pelvis spheres out of the box
   (at its planned pose) and the table top, palms out of the table and, before the grasp, out of the box;
 * costs: Table I's stance terms (CoM of robot + lifted box over the feet, leg symmetry, base pitch / yaw),
@@ -37,6 +41,7 @@ from locoman.envs import constants as c
 from locoman.planner_agent.collision import COLLISION_SPHERES, Obstacle, scaled_penetration, self_collision_terms
 from locoman.planner_agent.contacts import patch_cone
 from locoman.planner_agent.costs import TableIWeights
+from locoman.planner_agent.locomotion import standing_q0
 from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.planner_agent.transcription import SolverCache, layout_slices
@@ -44,8 +49,7 @@ from locoman.tasks.spec import TableObject
 
 SOLES = ("left_sole", "right_sole")
 HANDS = ("left_hand", "right_hand")
-LEG = slice(6, 18)
-ARMS = slice(21, 35)
+LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
 
 
 @dataclass(frozen=True)
@@ -85,6 +89,9 @@ class PickupProblem:
     cop_margin: float = 0.6  # CoP limits of eq. (3) at this fraction of the sole patch (the tracker's margin)
     hand_force_max: float = 60.0  # per palm and axis [N]
     hand_moment_max: float = 2.0  # per palm and axis [N m] (the G1 wrists hold 5 N m)
+    grip_mu: float | None = 0.7  # friction grip (palm friction 1.0-1.2 in the MJCF); None: prehensile (paper)
+    wrist_torque_max: float = 2.5  # static wrist pitch / yaw torque of the palm wrenches [N m] (limit 5 N m:
+    # half is left to the tracker: the hand's own weight, accelerations and where the palm really touches)
     weights: PickupWeights = field(default_factory=PickupWeights)
 
     @property
@@ -142,10 +149,16 @@ class PickupOptimizer:
 
     # ---------------------------------------------------------------------------------------------------------
     def stage_functions(
-        self, weights: PickupWeights, mu: float, obstacles: tuple[Obstacle, ...], cop_margin: float = 1.0
+        self,
+        weights: PickupWeights,
+        mu: float,
+        obstacles: tuple[Obstacle, ...],
+        cop_margin: float = 1.0,
+        grip_mu: float | None = None,
+        wrist_torque_max: float = np.inf,
     ):
         """(stage cost, stage constraints, row groups with bounds) of one node."""
-        key = (weights, mu, obstacles, cop_margin)
+        key = (weights, mu, obstacles, cop_margin, grip_mu, wrist_torque_max)
         if key in self._stage:
             return self._stage[key]
         mdl, Wt = self.model, weights
@@ -194,24 +207,53 @@ class PickupOptimizer:
         for j, f in enumerate(HANDS):
             grasp.append(pos[f] - (pb + offs[3 * j : 3 * j + 3]) + s[3 * j : 3 * j + 3])
             box_moment += cs.cross(pos[f] - pb, -wh[6 * j : 6 * j + 3]) - wh[6 * j + 3 : 6 * j + 6]
-        add("grasp", cs.vertcat(*grasp, box_moment))  # prehensile: no friction constraints
+        add("grasp", cs.vertcat(*grasp, box_moment))
+        if grip_mu is not None:  # friction grip: each palm force in the pyramid about its face normal
+            grip = []
+            for j in range(2):
+                o = offs[3 * j : 3 * j + 3]
+                n = o / cs.norm_2(o)  # outward normal of the gripped face: the box pushes the palm along it
+                t1 = cs.cross(np.array([0.0, 0.0, 1.0]), n)  # horizontal tangent (the faces are vertical)
+                t2 = cs.cross(n, t1)
+                f = wh[6 * j : 6 * j + 3]
+                fn = cs.dot(f, n)
+                grip += [grip_mu * fn - cs.dot(f, t1), grip_mu * fn + cs.dot(f, t1)]
+                grip += [grip_mu * fn - cs.dot(f, t2), grip_mu * fn + cs.dot(f, t2)]
+            add("grip", cs.vertcat(*grip), 0.0, np.inf)
+        if np.isfinite(wrist_torque_max):
+            tau = []
+            for j, (f, side) in enumerate(zip(HANDS, ("left", "right"), strict=True)):
+                joints = (f"{side}_wrist_pitch_joint", f"{side}_wrist_yaw_joint")
+                tau.append(mdl.static_joint_torques(f, joints)(q, wh[6 * j : 6 * j + 3], wh[6 * j + 3 : 6 * j + 6]))
+            add("wrist_torque", cs.vertcat(*tau), -wrist_torque_max, wrist_torque_max)
 
-        def body_pose(name):
+        def body_pose(name, q=q):
             T = mdl.kd.forward_kinematics(name, mdl.base_transform(q), q[6:])
             return T[:3, :3], T[:3, 3]
 
-        keep_out, palms_out = [], []
-        for ob in obstacles:  # eq. (5): robot spheres out of the box (at its current pose) and the table
-            centre = pb if ob.moves_with_box else np.asarray(ob.centre)
-            for body, offset, radius in COLLISION_SPHERES:
-                R, r = body_pose(body)
-                keep_out.append(scaled_penetration(r + R @ np.asarray(offset), centre, ob.half, radius, order=8))
-            palms = [scaled_penetration(pos[f], centre, ob.half, c.HAND_SPHERE_RADIUS, order=8) for f in HANDS]
-            (palms_out if ob.moves_with_box else keep_out).extend(palms)  # palms touch the box only grasping
-        if keep_out:
-            add("keep_out", cs.vertcat(*keep_out), 0.0, np.inf)
-        if palms_out:
-            add("palms_out", cs.vertcat(*palms_out), 0.0, np.inf)
+        def keep_out_terms(q, pb):
+            """eq. (5) for configuration ``q`` and box centre ``pb``: (arm/torso/pelvis spheres out of the box and
+            the table, palms out of the table; palms out of the box)."""
+            keep_out, palms_out = [], []
+            palm = {f: mdl.frame_position(f)(q) for f in HANDS}
+            for ob in obstacles:
+                centre = pb if ob.moves_with_box else np.asarray(ob.centre)
+                for body, offset, radius in COLLISION_SPHERES:
+                    R, r = body_pose(body, q)
+                    keep_out.append(scaled_penetration(r + R @ np.asarray(offset), centre, ob.half, radius, order=8))
+                palms = [scaled_penetration(palm[f], centre, ob.half, c.HAND_SPHERE_RADIUS, order=8) for f in HANDS]
+                (palms_out if ob.moves_with_box else keep_out).extend(palms)  # palms touch the box only grasping
+            return keep_out, palms_out
+
+        # At the nodes and half-way between them (the tracker interpolates joint positions): a reach that rounds
+        # the table edge between two nodes would otherwise cut through it. By the dynamics rows, the configuration
+        # half-way from node k-1 is q - v dt / 2 (a node-k expression: the NLP stays separable).
+        mid = keep_out_terms(q - 0.5 * dt * v, pb - 0.5 * dt * vb)
+        for suffix, (keep_out, palms_out) in (("", keep_out_terms(q, pb)), ("_mid", mid)):
+            if keep_out:
+                add("keep_out" + suffix, cs.vertcat(*keep_out), 0.0, np.inf)
+            if palms_out:
+                add("palms_out" + suffix, cs.vertcat(*palms_out), 0.0, np.inf)
         add("self_collision", cs.vertcat(*self_collision_terms(body_pose)), 0.0, np.inf)
 
         # Costs: Table I stance and regularization terms, the terminal box height and the slack penalty.
@@ -224,7 +266,7 @@ class PickupOptimizer:
         L += Wt.force * (cs.sumsqr(ws) + cs.sumsqr(wh))
         L += Wt.hand_moment * (cs.sumsqr(wh[3:6]) + cs.sumsqr(wh[9:12]))
         L += Wt.base_lin_vel * cs.sumsqr(v[0:3]) + Wt.base_ang_vel * cs.sumsqr(v[3:6])
-        L += Wt.leg_vel * cs.sumsqr(v[LEG]) + Wt.arm_vel * cs.sumsqr(v[ARMS])
+        L += Wt.leg_vel * cs.sumsqr(v[LEG]) + Wt.arm_vel * (cs.sumsqr(v[ARMS]) + cs.sumsqr(v[WAIST]))
         L += Wt.arm_posture * 1e-2 * cs.sumsqr(q[ARMS] - par("arm_ref"))
         L += Wt.base_height * (q[2] - par("base_height")) ** 2
         L += Wt.timestep * (dt - par("dt_nominal")) ** 2
@@ -252,7 +294,7 @@ class PickupOptimizer:
         ``warm_start``: a plan of the same sizes whose trajectories are the initial guess instead. Returns the
         plan (IPOPT's last iterate, with its status, if it did not converge)."""
         t0 = time.perf_counter()
-        structure = (prob.weights, prob.mu, prob.obstacles, prob.cop_margin)
+        structure = (prob.weights, prob.mu, prob.obstacles, prob.cop_margin, prob.grip_mu, prob.wrist_torque_max)
         stages = self.stage_functions(*structure)
         node_rows, P, lbw, ubw = self._nodes(prob, stages[2]["rows"], q_grasp)
         W0 = self._guess_from_plan(prob, warm_start) if warm_start is not None else self.initial_guess(prob, q_grasp)
@@ -317,11 +359,11 @@ class PickupOptimizer:
                 if phase[k] == phase[k - 1]:
                     rows.append(groups["dt_tie"])
             if grasp[k]:
-                rows.append(groups["grasp"])
+                rows += [groups[g] for g in ("grasp", "grip", "wrist_torque") if g in groups]
             elif "palms_out" in groups:
-                rows.append(groups["palms_out"])
+                rows += [groups["palms_out"]] + ([groups["palms_out_mid"]] if k > 0 else [])
             if "keep_out" in groups:
-                rows.append(groups["keep_out"])
+                rows += [groups["keep_out"]] + ([groups["keep_out_mid"]] if k > 0 else [])
             node_rows.append(np.concatenate(rows))
         return node_rows, P, lbw, ubw
 
@@ -428,6 +470,7 @@ def pickup_from_scenario(
     standoff: float = 0.35,
     avoid_collisions: bool = True,
     approach: float = 0.08,
+    table_margin: float = 0.03,
     **kw,
 ):
     """The pick-up primitive in a scenario env (S2: the box on the table; S1: the box on the floor): the robot
@@ -436,7 +479,9 @@ def pickup_from_scenario(
     pre-grasp (palms ``approach`` [m] outside the side faces), grasp and lifted.
 
     ``avoid_collisions`` (default) keeps the arm, torso and pelvis spheres out of the box (at its planned pose)
-    and the table top, and the palms out of the box before the grasp: eq. (5) as hard constraints."""
+    and the table top, and the palms out of the box before the grasp: eq. (5) as hard constraints. The table top is
+    grown by ``table_margin`` [m] on every side: eq. (5) holds at the nodes only, and a tracked arm lags its plan by
+    a centimetre or two; a wrist that touches the table drags on it and the hands arrive late at the box."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
 
     model = G1Symbolic()
@@ -445,10 +490,8 @@ def pickup_from_scenario(
     centre = env.data.xpos[b] + np.array([0.0, 0.0, box.size[2] / 2])
     half_y = box.size[1] / 2 + c.HAND_SPHERE_RADIUS
     offsets = np.array([[0.0, half_y, 0.0], [0.0, -half_y, 0.0]])
-    q0 = np.zeros(NQ)
-    q0[:3] = [centre[0] - standoff, centre[1], c.STAND_BASE_HEIGHT]
-    q0[6:] = c.STAND_JOINT_POS
-    q0[2] -= float(np.array(model.frame_position("left_sole")(q0)).ravel()[2])  # soles on the floor
+    # Bent knees, as for walking: straight knees are a kinematic singularity that the tracking QP cannot steer.
+    q0 = standing_q0(model, x=centre[0] - standoff, y=centre[1])
     soles = {
         f: np.array(model.frame_position(s)(q0)).ravel()
         for f, s in (("left_foot", "left_sole"), ("right_foot", "right_sole"))
@@ -473,7 +516,8 @@ def pickup_from_scenario(
     for obj in env.scenario.objects:
         if isinstance(obj, TableObject):
             t = obj.top_size
-            obstacles.append(Obstacle(obj.name, (*obj.pos, obj.height - t[2] / 2), (t[0] / 2, t[1] / 2, t[2] / 2)))
+            half = np.asarray(t) / 2 + table_margin
+            obstacles.append(Obstacle(obj.name, (*obj.pos, obj.height - t[2] / 2), tuple(half)))
     if avoid_collisions:
         kw.setdefault("obstacles", tuple(obstacles))
     problem = PickupProblem(

@@ -79,7 +79,7 @@ class TrackingGains:
     contact_force: float = 1.0  # planned normal force above which a sole is in stance [N]
     touchdown_force: float = 20.0  # measured normal force that confirms a planned touchdown [N]
     touchdown_speed: float = 0.1  # a late foot keeps descending at this speed until it touches [m/s]
-    squeeze: float = 40.0  # internal grasp force per hand while the plan carries an object [N]
+    squeeze: float = 0.0  # extra internal grasp force per hand on top of the plan's grip [N]
     grasp_depth: float = 0.01  # hand targets this far into the object along the palm line [m]
 
 
@@ -130,6 +130,25 @@ class _Reference:
                 self.rot[f][i] = R
             self.rot["pelvis"][i] = d.xmat[1].reshape(3, 3)
         self.mass = float(m.body_subtreemass[1])
+        self._m, self._d = m, d
+
+    def frames_at(self, t: float, eps: float = 1e-3) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Contact-frame targets at ``t``: (position [m], velocity [m/s]) by forward kinematics of the linearly
+        interpolated configuration, the path the joint-space plan (and its half-node keep-out checks) follows.
+        Interpolating the frames' node positions instead would cut corners the plan goes around."""
+
+        def positions(t: float) -> dict[str, np.ndarray]:
+            self._d.qpos[:] = G1Symbolic.to_mujoco(self.lerp(self.plan.q, t))[0]
+            mujoco.mj_kinematics(self._m, self._d)
+            out = {}
+            for f, spec in CONTACT_FRAMES.items():
+                b = self._m.body(spec.body).id
+                out[f] = self._d.xpos[b] + self._d.xmat[b].reshape(3, 3) @ np.asarray(spec.offset)
+            return out
+
+        t = min(t, self.plan.t[-1] - eps)
+        now, later = positions(t), positions(t + eps)
+        return {f: (now[f], (later[f] - now[f]) / eps) for f in now}
 
     def node(self, t: float) -> tuple[int, float]:
         """(interval k, fraction in [0, 1]) with t in [t_k, t_{k+1}]."""
@@ -253,7 +272,7 @@ class PlanTracker:
         R_ref = ref.rot["pelvis"][k if ref.node(t)[1] < 0.5 else k + 1]
         omega = Jr @ qd
         task(Jr, g.base_kp * _rotation_error(R_ref, d.xmat[1].reshape(3, 3)) - g.base_kd * omega, g.w_base)
-        # Swing soles and hands.
+        # Swing soles: their node positions interpolated (touchdown rows put the last swing node over the footstep).
         for f in SOLES:
             if f in stance:
                 continue
@@ -267,23 +286,26 @@ class PlanTracker:
             R_ref = ref.rot[f][k + 1]
             ar = g.swing_kp * _rotation_error(R_ref, d.xmat[bid].reshape(3, 3)) - g.swing_kd * (Jr @ qd)
             task(np.vstack([Jp, Jr]), np.concatenate([a, ar]), g.w_swing)
+        # Hands: along the joint-space path (the pick-up's keep-out constraints hold on it at half nodes too).
+        targets = ref.frames_at(t)
         hand_force = {}
         grasping = self._carrying and all(np.abs(self.plan.forces[h][kn]).max() > 1e-3 for h in HANDS)
         palms = {h: self._frame_position(h) for h in HANDS}
         for h in HANDS:
             if h not in self.plan.forces:
                 continue
-            Jp, _ = self._jac(h)
-            target = ref.lerp(ref.frames[h], t)
+            Jp, Jr = self._jac(h)
+            target, v_ref = targets[h]
             inward = np.zeros(3)
             if grasping:
                 other = HANDS[1 - HANDS.index(h)]
                 inward = palms[other] - palms[h]
                 inward /= max(np.linalg.norm(inward), 1e-9)
                 target = target + g.grasp_depth * inward
-            a = g.hand_kp * (target - palms[h]) + g.hand_kd * (ref.rate(ref.frames[h], t) - Jp @ qd)
+            a = g.hand_kp * (target - palms[h]) + g.hand_kd * (v_ref - Jp @ qd)
             task(Jp, a, g.w_hand)
-            hand_force[h] = (Jp, self.plan.forces[h][kn] - g.squeeze * inward * grasping)
+            wrench = np.concatenate([self.plan.forces[h][kn] - g.squeeze * inward * grasping, self.plan.moments[h][kn]])
+            hand_force[h] = (np.vstack([Jp, Jr]), wrench)
         # Posture.
         q_ref = G1Symbolic.to_mujoco(ref.lerp(self.plan.q, t))[0]
         qj, qdj = d.qpos[7 : c.NQ_ROBOT], qd[6:]

@@ -12,6 +12,7 @@ pytest.importorskip("casadi")
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
+from locoman.envs import constants as c  # noqa: E402
 from locoman.planner_agent.consistency import (  # noqa: E402
     contact_report,
     dynamics_residual,
@@ -20,6 +21,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
 )
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.pickup import PickupOptimizer, pickup_from_scenario  # noqa: E402
+from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -83,3 +85,42 @@ def test_other_box_masses_reuse_the_solver_and_the_hands_carry_the_box(solved):
     assert light.solver.status == "Solve_Succeeded" and len(optimizer._solvers) == 1  # same NLP, new parameters
     impulse, per_kg = _lift_impulse_balance(light, light_problem)
     assert impulse == pytest.approx(2.5 * per_kg, rel=1e-4)
+
+
+def test_grip_is_within_the_friction_pyramid_and_the_wrist_torque_limit(solved):
+    env, problem, model, plan, optimizer = solved
+    carried = problem.phase_of_nodes >= 2
+    for j, (hand, side) in enumerate((("left_hand", "left"), ("right_hand", "right"))):
+        f = plan.forces[hand][carried]
+        normal = np.asarray(problem.grasp_offsets[j]) / np.linalg.norm(problem.grasp_offsets[j])
+        fn = f @ normal
+        tangential = np.linalg.norm(f - fn[:, None] * normal, axis=1)
+        assert np.all(fn > 0) and np.all(tangential <= problem.grip_mu * fn * np.sqrt(2) + 1e-6)
+        torques = model.static_joint_torques(hand, (f"{side}_wrist_pitch_joint", f"{side}_wrist_yaw_joint"))
+        for k in np.flatnonzero(carried):
+            tau = np.array(torques(plan.q[k], plan.forces[hand][k], plan.moments[hand][k])).ravel()
+            assert np.all(np.abs(tau) <= problem.wrist_torque_max + 1e-6), (hand, k, tau)
+
+
+def test_pickup_is_tracked_in_physics_without_a_fall(solved):
+    """Closed loop (whole-body QP, 500 Hz torques): no fall, the CoM within 3 cm of the plan, and both palms on
+    the box's side faces through the grasp phase."""
+    env, problem, model, plan, optimizer = solved
+    tenv = tracking_env("G1Trolley-v0")
+    tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    m = tenv.model
+    palms = {m.geom(g).id for g in c.HAND_GEOMS}
+    box = m.body(problem.box_name).id
+    t_grasp = plan.t[problem.n_reach + 1], plan.t[problem.n_reach + problem.n_grasp - 1]
+    touching = []
+
+    def monitor(t, env):
+        if t_grasp[0] <= t <= t_grasp[1]:
+            pairs = {(con.geom1, con.geom2) for con in env.data.contact[: env.data.ncon]}
+            on_box = {g for pair in pairs for g in pair if g in palms and box in {m.geom_bodyid[h] for h in pair}}
+            touching.append(len(on_box) == 2)
+
+    r = track(tenv, plan, monitor=monitor)
+    assert not r.fell, r.fall_time
+    assert r.com_error.max() < 0.03
+    assert np.mean(touching) > 0.8  # both palms on the box

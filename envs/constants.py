@@ -131,6 +131,7 @@ VELOCITY_LIMIT.setflags(write=False)
 # Simulation and the camera defaults.
 # --------------------------------------------------------------------------------------------------------------
 SIM_DT = 0.002  # physics step [s] (500 Hz)
+IMPRATIO = 10.0  # frictional-to-normal constraint impedance ratio (elliptic cones; envs.scene)
 CTRL_DT = 0.02  # control step [s] (50 Hz)
 FLOOR_GEOM = "floor"
 TRACK_CAMERA = "track"

@@ -191,6 +191,11 @@ def build_scene_spec(scenario: Scenario, mjcf: str | os.PathLike | None = None) 
     spec = load_g1_spec(mjcf)
     spec.modelname = f"g1_{scenario.name}"
     spec.option.timestep = c.SIM_DT
+    # Elliptic friction cones with a high frictional-to-normal impedance ratio, MuJoCo's setting for grasping:
+    # with the default pyramidal cones a light body (a hand) held by friction creeps along the surface (a 0.3 kg
+    # sphere pressed with 30 N, pushed with 10 N along a wall with friction 1.2: 8 cm in 2 s, 4 mm here).
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = c.IMPRATIO
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
     spec.visual.map.znear = 0.01

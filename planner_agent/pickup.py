@@ -89,7 +89,10 @@ class PickupProblem:
     cop_margin: float = 0.6  # CoP limits of eq. (3) at this fraction of the sole patch (the tracker's margin)
     hand_force_max: float = 60.0  # per palm and axis [N]
     hand_moment_max: float = 2.0  # per palm and axis [N m] (the G1 wrists hold 5 N m)
-    grip_mu: float | None = 0.7  # friction grip (palm friction 1.0-1.2 in the MJCF); None: prehensile (paper)
+    # Friction grip: palm forces within grip_mu of the face normal (the palm spheres have 1.2 in the MJCF; the
+    # margin covers the slip as the box takes off: tracked, 0.7 / 0.6 / 0.5 lifted it 15 / 15.5 / 19 cm of 20).
+    # None: the paper's prehensile contact (no friction constraint).
+    grip_mu: float | None = 0.5
     wrist_torque_max: float = 2.5  # static wrist pitch / yaw torque of the palm wrenches [N m] (limit 5 N m:
     # half is left to the tracker: the hand's own weight, accelerations and where the palm really touches)
     weights: PickupWeights = field(default_factory=PickupWeights)
@@ -131,6 +134,7 @@ _P = {
     "arm_ref": 14,
     "lifted": 1,  # 1 while the hands hold the box
     "hold": 1,  # 1 in the hold phase (box-height cost)
+    "grip_min": 1,  # lower bound of each palm's normal force [N] (the grip builds up over the grasp phase)
 }
 W_IDX, P_IDX = layout_slices(_W), layout_slices(_P)
 NW, NPAR = sum(_W.values()), sum(_P.values())
@@ -217,7 +221,7 @@ class PickupOptimizer:
                 t2 = cs.cross(n, t1)
                 f = wh[6 * j : 6 * j + 3]
                 fn = cs.dot(f, n)
-                grip += [grip_mu * fn - cs.dot(f, t1), grip_mu * fn + cs.dot(f, t1)]
+                grip += [fn - par("grip_min"), grip_mu * fn - cs.dot(f, t1), grip_mu * fn + cs.dot(f, t1)]
                 grip += [grip_mu * fn - cs.dot(f, t2), grip_mu * fn + cs.dot(f, t2)]
             add("grip", cs.vertcat(*grip), 0.0, np.inf)
         if np.isfinite(wrist_torque_max):
@@ -323,9 +327,10 @@ class PickupOptimizer:
         for k in range(N):
             if not grasp[k]:
                 lbw[hands, k] = ubw[hands, k] = 0.0  # no hand wrench before the grasp
-            elif not carried[k]:  # gripping a resting box: squeeze (y) and take up its weight, never lean on it
+            elif not carried[k]:  # gripping a resting box: the palms take up its weight step by step
+                share = (k - prob.n_reach + 1) / (prob.n_grasp + 1) * prob.box_mass * 9.81 / 2
                 for j in (0, 6):
-                    lbw[hands.start + j + 2, k], ubw[hands.start + j + 2, k] = -prob.box_mass * 9.81, 0.0
+                    lbw[hands.start + j + 2, k], ubw[hands.start + j + 2, k] = -1.2 * share, -0.8 * share
                     lbw[hands.start + j, k], ubw[hands.start + j, k] = -5.0, 5.0
             if carried[k]:
                 lbw[fbi, k] = ubw[fbi, k] = 0.0  # lifted: no support force
@@ -351,6 +356,9 @@ class PickupOptimizer:
         P[P_IDX["arm_ref"]] = np.where(grasp[None], kf["grasp"][ARMS, None], prob.q0[ARMS, None])
         P[P_IDX["lifted"]] = carried.astype(float)
         P[P_IDX["hold"]] = (phase == 3).astype(float)
+        if prob.grip_mu is not None:  # the normal force that carries the box's weight share, reached at the lift
+            full = prob.box_mass * 9.81 / (2 * prob.grip_mu)
+            P[P_IDX["grip_min"]] = np.clip((np.arange(N) - prob.n_reach + 1) / (prob.n_grasp + 1), 0, 1) * full
         node_rows = []
         for k in range(N):
             rows = [groups[g] for g in ("momentum", "soles", "cones", "self_collision")]

@@ -69,6 +69,7 @@ class TrackingGains:
     w_base: float = 50.0
     w_swing: float = 100.0
     w_hand: float = 30.0
+    w_hand_rotation: float = 10.0
     w_posture: float = 0.3  # legs and arms
     w_posture_waist: float = 30.0  # the waist carries the torso: track it stiffly
     w_wrench: float = 1e-4
@@ -79,6 +80,9 @@ class TrackingGains:
     contact_force: float = 1.0  # planned normal force above which a sole is in stance [N]
     touchdown_force: float = 20.0  # measured normal force that confirms a planned touchdown [N]
     touchdown_speed: float = 0.1  # a late foot keeps descending at this speed until it touches [m/s]
+    touchdown_ramp_s: float = 0.1  # a touched-down sole's normal force is capped, rising to the weight over this [s]
+    friction_velocity: float = 0.01  # joint speed over which the dry-friction compensation saturates [rad/s]
+    arm_impedance: float = 1.0  # joint PD on the arms at this fraction of the env's gains (constants.KP, KD)
     squeeze: float = 0.0  # extra internal grasp force per hand on top of the plan's grip [N]
     grasp_depth: float = 0.01  # hand targets this far into the object along the palm line [m]
 
@@ -132,23 +136,28 @@ class _Reference:
         self.mass = float(m.body_subtreemass[1])
         self._m, self._d = m, d
 
-    def frames_at(self, t: float, eps: float = 1e-3) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Contact-frame targets at ``t``: (position [m], velocity [m/s]) by forward kinematics of the linearly
-        interpolated configuration, the path the joint-space plan (and its half-node keep-out checks) follows.
-        Interpolating the frames' node positions instead would cut corners the plan goes around."""
+    def frames_at(self, t: float, eps: float = 1e-3) -> dict[str, tuple[np.ndarray, ...]]:
+        """Contact-frame targets at ``t``: (position [m], velocity [m/s], rotation (3, 3), angular velocity
+        [rad/s], world frame) by forward kinematics of the linearly interpolated configuration, the path the
+        joint-space plan (and its half-node keep-out checks) follows. Interpolating the frames' node positions
+        instead would cut corners the plan goes around."""
 
-        def positions(t: float) -> dict[str, np.ndarray]:
+        def poses(t: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
             self._d.qpos[:] = G1Symbolic.to_mujoco(self.lerp(self.plan.q, t))[0]
             mujoco.mj_kinematics(self._m, self._d)
             out = {}
             for f, spec in CONTACT_FRAMES.items():
                 b = self._m.body(spec.body).id
-                out[f] = self._d.xpos[b] + self._d.xmat[b].reshape(3, 3) @ np.asarray(spec.offset)
+                R = self._d.xmat[b].reshape(3, 3).copy()
+                out[f] = (self._d.xpos[b] + R @ np.asarray(spec.offset), R)
             return out
 
         t = min(t, self.plan.t[-1] - eps)
-        now, later = positions(t), positions(t + eps)
-        return {f: (now[f], (later[f] - now[f]) / eps) for f in now}
+        now, later = poses(t), poses(t + eps)
+        return {
+            f: (now[f][0], (later[f][0] - now[f][0]) / eps, now[f][1], _rotation_error(later[f][1], now[f][1]) / eps)
+            for f in now
+        }
 
     def node(self, t: float) -> tuple[int, float]:
         """(interval k, fraction in [0, 1]) with t in [t_k, t_{k+1}]."""
@@ -184,12 +193,14 @@ class PlanTracker:
         self.body = {f: m.body(spec.body).id for f, spec in CONTACT_FRAMES.items()}
         self.offset = {f: np.asarray(spec.offset) for f, spec in CONTACT_FRAMES.items()}
         self.torque_limit = env.torque_limit
+        self._frictionloss = m.dof_frictionloss[6:NV_ROBOT].copy()
         self.nv = m.nv
         self._M = np.zeros((m.nv, m.nv))
         self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         self._tau = np.zeros(c.NUM_JOINTS)
         self.failures = 0
         self._touched = {f: bool(plan.forces[f][min(1, plan.n_nodes - 1)][2] > self.g.contact_force) for f in SOLES}
+        self._touchdown_t = dict.fromkeys(SOLES, -np.inf)
         self._carrying = any(np.abs(plan.forces.get(h, np.zeros((1, 3)))).max() > 1e-3 for h in HANDS)
 
     def _jac(self, frame_or_body, point=None, dot=False) -> tuple[np.ndarray, np.ndarray]:
@@ -221,17 +232,18 @@ class PlanTracker:
                     out[f] += f6[0]
         return out
 
-    def _stance(self, kn: int) -> tuple[list[str], list[str]]:
+    def _stance(self, kn: int, t: float) -> tuple[list[str], list[str]]:
         """(stance soles, late soles): a sole is in stance where the plan loads it and it has touched down
         since its last swing; a planned touchdown not yet felt (``touchdown_force``) makes the sole *late*: it
-        is tracked as a swing foot descending onto its footstep instead of being assumed fixed."""
+        is tracked as a swing foot descending onto its footstep instead of being assumed fixed. Records the
+        touchdown times (``t`` [s])."""
         planned = [f for f in SOLES if self.plan.forces[f][kn][2] > self.g.contact_force]
         felt = self._sole_normal_forces()
         for f in SOLES:
             if f not in planned:
                 self._touched[f] = False
-            elif felt[f] > self.g.touchdown_force:
-                self._touched[f] = True
+            elif felt[f] > self.g.touchdown_force and not self._touched[f]:
+                self._touched[f], self._touchdown_t[f] = True, t
         stance = [f for f in planned if self._touched[f]]
         if not stance:  # never leave the QP without support: trust the plan
             return planned, []
@@ -247,7 +259,7 @@ class PlanTracker:
         b = d.qfrc_bias[:NV_ROBOT] - d.qfrc_passive[:NV_ROBOT]
         k, _ = ref.node(t)
         kn = k + 1  # the plan's forces of node k+1 act over [t_k, t_k+1]
-        stance, late = self._stance(kn)
+        stance, late = self._stance(kn, t)
         rows_A, rows_a, weights = [], [], []
 
         def task(J, a, w):
@@ -295,7 +307,7 @@ class PlanTracker:
             if h not in self.plan.forces:
                 continue
             Jp, Jr = self._jac(h)
-            target, v_ref = targets[h]
+            target, v_ref, R_ref, omega_ref = targets[h]
             inward = np.zeros(3)
             if grasping:
                 other = HANDS[1 - HANDS.index(h)]
@@ -304,7 +316,12 @@ class PlanTracker:
                 target = target + g.grasp_depth * inward
             a = g.hand_kp * (target - palms[h]) + g.hand_kd * (v_ref - Jp @ qd)
             task(Jp, a, g.w_hand)
+            # The palm's orientation too: a palm sphere pressed on a face rolls up it if the wrist is left free.
+            R = d.xmat[self.body[h]].reshape(3, 3)
+            task(Jr, g.hand_kp * _rotation_error(R_ref, R) + g.hand_kd * (omega_ref - Jr @ qd), g.w_hand_rotation)
             wrench = np.concatenate([self.plan.forces[h][kn] - g.squeeze * inward * grasping, self.plan.moments[h][kn]])
+            if grasping:  # the box pushes on the palm sphere's surface, not its centre: a light hand feels the lever
+                Jp, _ = self._jac(self.body[h], palms[h] + c.HAND_SPHERE_RADIUS * inward)
             hand_force[h] = (np.vstack([Jp, Jr]), wrench)
         # Posture.
         q_ref = G1Symbolic.to_mujoco(ref.lerp(self.plan.q, t))[0]
@@ -359,14 +376,18 @@ class PlanTracker:
                     [0, 0, -Y, -1, 0, 0],
                     [0, 0, -g.mu * max(X, Y), 0, 0, 1],
                     [0, 0, -g.mu * max(X, Y), 0, 0, -1],
+                    [0, 0, 1, 0, 0, 0],
                 ]
             )
             T = np.zeros((6, 6))
             T[:3, :3], T[3:, 3:] = R.T, R.T
-            Gi = np.zeros((11, nx))
+            Gi = np.zeros((12, nx))
             Gi[:, sl] = C @ T
-            hi = np.zeros(11)
+            hi = np.zeros(12)
             hi[0] = -g.f_min
+            # A sole that just touched down takes up load gradually: a full share at impact makes it bounce and slide.
+            ramp = (t - self._touchdown_t[f]) / g.touchdown_ramp_s if g.touchdown_ramp_s > 0 else np.inf
+            hi[11] = g.f_min + 1.0 + ref.mass * 9.81 * min(ramp, 1e3)
             ineq_G.append(Gi)
             ineq_h.append(hi)
         ext = np.zeros(NV_ROBOT)
@@ -394,6 +415,17 @@ class PlanTracker:
         tau = M[6:] @ qdd + b[6:] - ext[6:]
         for i, Jf in enumerate(Jcs):
             tau -= Jf[:, 6:].T @ x[NV_ROBOT + 6 * i : NV_ROBOT + 6 * i + 6]
+        # Arms: Coulomb friction compensation (the joints' dry friction, MJCF frictionloss 0.3 N m, is a constraint
+        # force the dynamics rows above do not see; a wrist asked for less stays put) and, while the hands hold an
+        # object, a joint impedance about the plan (the env's PD gains times ``arm_impedance``): acceleration
+        # feedback alone cannot reject an unmodelled contact moment on a light hand. The legs carry torques far
+        # above the friction; compensating it there (sign flips at standstill) only shakes the stance.
+        arms = slice(15, c.NUM_JOINTS)
+        v_next = qd[6:][arms] + qdd[6:][arms] * self.env.config.ctrl_dt
+        tau[arms] += self._frictionloss[arms] * np.tanh(v_next / g.friction_velocity)
+        if grasping:
+            pd = c.KP[arms] * (q_ref[7:][arms] - qj[arms]) + c.KD[arms] * (vj_ref[arms] - qdj[arms])
+            tau[arms] += g.arm_impedance * pd
         self._tau = np.clip(tau, -self.torque_limit, self.torque_limit)
         return self._tau
 

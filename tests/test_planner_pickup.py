@@ -103,8 +103,9 @@ def test_grip_is_within_the_friction_pyramid_and_the_wrist_torque_limit(solved):
 
 
 def test_pickup_is_tracked_in_physics_without_a_fall(solved):
-    """Closed loop (whole-body QP, 500 Hz torques): no fall, the CoM within 3 cm of the plan, and both palms on
-    the box's side faces through the grasp phase."""
+    """Closed loop (whole-body QP, 500 Hz torques): no fall, the CoM within 3 cm of the plan, both palms on the
+    box's side faces through the grasp phase, and the box carried: at the end (hold + 1 s) it is still in the
+    hands, at least 15 cm above the table (the plan lifts it 20 cm; the grip slips a little as it takes off)."""
     env, problem, model, plan, optimizer = solved
     tenv = tracking_env("G1Trolley-v0")
     tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
@@ -124,3 +125,5 @@ def test_pickup_is_tracked_in_physics_without_a_fall(solved):
     assert not r.fell, r.fall_time
     assert r.com_error.max() < 0.03
     assert np.mean(touching) > 0.8  # both palms on the box
+    z = r.object_positions[problem.box_name][:, 2]
+    assert z[-1] - z[0] >= 0.15, (z.max() - z[0], z[-1] - z[0])

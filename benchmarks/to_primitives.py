@@ -8,7 +8,8 @@ from scratch) of the wall time, then the figures of the last solve: variables, c
 iteration, eq. (1) residual, stance-sole drift, friction and CoP use, swing clearance, joint-torque use, the
 kinematic-replay penetration (max, sum and average over shooting nodes) per category, and the physics
 execution: open loop (``execution.execute``) and with the tracking QP (``tracking.track``), the time of the
-fall (None: no fall) and the largest pelvis error before it. Writes JSON.
+fall (None: no fall), the largest pelvis and CoM errors before it and, for the pick-ups, how far the box really
+rose (its highest point, and where it is 1 s after the hold). Writes JSON.
 
     python benchmarks/to_primitives.py [--repeats 3] [--out benchmarks/results/to_primitives.json]
 """
@@ -80,6 +81,7 @@ def _execution(env_id: str, plan, reset: dict) -> dict:
         name = next(iter(plan.objects))
         z = r.object_positions[name][:, 2]
         out["tracked_box_lift_m"] = float(z.max() - z[0])
+        out["tracked_box_lift_end_m"] = float(z[-1] - z[0])  # still carried 1 s after the hold
     return out
 
 
@@ -192,6 +194,7 @@ def main(argv: list[str] | None = None) -> dict:
         "tracked_fall_s",
         "tracked_com_error_max_m",
         "tracked_box_lift_m",
+        "tracked_box_lift_end_m",
     ]
     for r in rows:
         shown = [c for c in cols if c in r]

@@ -509,24 +509,29 @@ def walk_problem(
     max_step: float = 0.3,
     step_duration: float = 0.6,
     nodes_per_step: int = 6,
+    double_support_duration: float = 0.1,
+    nodes_per_double_support: int = 1,
+    start_duration: float = 0.3,
+    nodes_at_start: int = 3,
     **kw,
 ) -> LocomotionProblem:
     """Walk ``distance`` [m] forward while turning ``turn`` [rad] to a target base pose, on footsteps from
-    ``phases.plan_footsteps`` (heading from the start yaw towards the goal)."""
+    ``phases.plan_footsteps`` (heading from the start yaw towards the goal); steps of ``step_duration`` [s]
+    separated by double support of ``double_support_duration`` [s], after ``start_duration`` [s] standing."""
     q0 = standing_q0(model)
     left, right = sole_footsteps(model, q0)
     width = float(np.hypot(*(np.array(left.pos[:2]) - right.pos[:2])))
     goal = Pose2D(distance, 0.0, turn)
     steps = plan_footsteps(Pose2D(0.0, 0.0, 0.0), goal, max_step=max_step, max_turn=0.3, width=width)
-    sched = double_support(0.3, 3, left, right, name="start")
+    sched = double_support(start_duration, nodes_at_start, left, right, name="start")
     sched = Schedule((sched,)) + walk(
         left,
         right,
         steps,
         step_duration=step_duration,
         nodes_per_step=nodes_per_step,
-        double_support_duration=0.1,
-        nodes_per_double_support=1,
+        double_support_duration=double_support_duration,
+        nodes_per_double_support=nodes_per_double_support,
     )
     last = {s.side: s for s in steps[-2:]}
     sched = sched + double_support(0.4, 3, last["left"], last["right"], name="stop")

@@ -1,10 +1,12 @@
 """Whole-body trajectory optimization of a two-handed pick-up in double support (paper Sec. IV, eqs. 1-5).
 
-The robot stands on two patch contacts, reaches a box resting on a support, grasps it with both hands
-(prehensile interactive contacts), lets the grip build up while the box still rests, lifts it and holds it; the
-box is a rigid body with its own dynamics. Transcribed node by node with :class:`transcription.SeparableNLP`
-(one decision vector per node: q, v, h, sole and palm wrenches, box position, velocity and support force, grasp
-slack, and the time step, tied within each of the phases reach / grasp / lift / hold):
+The robot stands on two patch contacts (bent knees: a straight-kneed start is a singular configuration the
+tracker cannot steer), reaches a box resting on a support, grasps it with both hands (interactive contacts),
+lets the grip build up while the box still rests (the palm forces take up the weight in equal steps), lifts it
+and holds it; the box is a rigid body with its own dynamics. Transcribed node by node with
+:class:`transcription.SeparableNLP` (one decision vector per node: q, v, h, sole and palm wrenches, box position,
+velocity and support force, grasp slack, and the time step, tied within each of the phases reach / grasp / lift /
+hold):
 
 * robot: ``h_k = h_{k-1} + dt_k [m g + sum f_i ; sum (r_i - c) x f_i + tau_i]`` (semi-implicit: forces, contact
   points and CoM of node k), ``q_k = q_{k-1} + dt_k v_k``, and ``h = A(q) v`` at every node;
@@ -20,10 +22,11 @@ slack, and the time step, tied within each of the phases reach / grasp / lift / 
   the static wrist torques ``J^T w`` of the palm wrenches stay within ``wrist_torque_max`` (the G1's wrist pitch
   and yaw motors hold 5 N m: the grasp posture has to carry the box's weight on short levers);
 * collisions, eq. (5) as hard constraints (``avoid_collisions``): arm, torso and pelvis spheres out of the box
-  (at its planned pose) and the table top, palms out of the table and, before the grasp, out of the box;
+  (at its planned pose) and the table top, palms out of the table and, before the grasp, out of the box; at the
+  nodes and half-way between them (``q - v dt / 2``, still a node-k expression);
 * costs: Table I's stance terms (CoM of robot + lifted box over the feet, leg symmetry, base pitch / yaw),
-  regularization (wrenches, velocities, arm posture, base height, time step) and slack penalties, with the
-  paper's weights as defaults (:class:`PickupWeights`); a box height target in the hold.
+  regularization (wrenches, velocities incl. the waist's, arm posture, base height, time step) and slack
+  penalties, with the paper's weights as defaults (:class:`PickupWeights`); a box height target in the hold.
 
 The initial guess is explicit: keyframes (pre-grasp, grasp, lifted) from ``perception.retarget``, blended over
 the phases: the paper's subtask keyframe warm start.
@@ -488,8 +491,8 @@ def pickup_from_scenario(
 
     ``avoid_collisions`` (default) keeps the arm, torso and pelvis spheres out of the box (at its planned pose)
     and the table top, and the palms out of the box before the grasp: eq. (5) as hard constraints. The table top is
-    grown by ``table_margin`` [m] on every side: eq. (5) holds at the nodes only, and a tracked arm lags its plan by
-    a centimetre or two; a wrist that touches the table drags on it and the hands arrive late at the box."""
+    grown by ``table_margin`` [m] on every side: eq. (5) holds at the nodes and half nodes only, and a tracked arm
+    lags its plan by a centimetre or two; a wrist that touches the table drags on it and the hands arrive late."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
 
     model = G1Symbolic()

@@ -4,29 +4,33 @@ Open loop (``execution.execute``) the G1 falls within ~1.5 s of any plan: nothin
 :class:`PlanTracker` closes the loop at every control step from the measured MuJoCo state (the env in
 ``control_mode="torque"`` at ``ctrl_dt = sim_dt``, 500 Hz, see :func:`tracking_env`). It solves, with DAQP,
 
-    min_{qdd, w}   sum_i W_i |J_i qdd + Jdot_i qd - a_i*|^2 + W_w |w - w_plan|^2 + W_reg |qdd|^2
-    s.t.           M_base qdd + b_base = J_c,base^T w + J_h,base^T f_h        (floating-base rows of the dynamics)
+    min_{qdd, w}   sum_i W_i |J_i qdd - a_i*|^2 + W_w |w - w_plan|^2 + W_reg |qdd|^2
+    s.t.           M_base qdd + b_base = J_c,base^T w + J_h,base^T w_h        (floating-base rows of the dynamics)
                    J_c qdd + Jdot_c qd = -K_c J_c qd                          (stance soles do not accelerate)
-                   friction pyramid, CoP and torsional limits of eq. (3) on each stance sole, f_z >= f_min
+                   friction pyramid, CoP and torsional limits of eq. (3) on each stance sole,
+                   f_min <= f_z <= f_cap(time since touchdown)
 
 over the joint accelerations ``qdd`` (35) and the stance-sole wrenches ``w`` (6 each, at the sole patch centres,
 world frame), with task accelerations ``a_i* = a_i,plan + Kp e_i + Kd e_i_dot`` for the CoM, the pelvis
-orientation, the swing soles (position + orientation), the hands (position) and the joint posture. The joint
-torques follow from the actuated rows, ``tau = M_j qdd + b_j - J_c,j^T w - J_h,j^T f_h``, clipped to the G1
-limits. ``f_h`` are the plan's hand forces (the object's reaction), plus an internal squeeze along the line
-between the palms while grasping (``squeeze`` [N]), which presses the palm spheres into the box so friction can
-carry it. Stance and swing come from the plan's sole forces (in contact where the planned normal force exceeds
-``contact_force`` [N]).
+orientation, the swing soles (position + orientation), the palms (position + orientation) and the joint
+posture (the tasks' ``Jdot qd`` terms are left out: the plans move slowly; the contact rows keep theirs). The
+joint torques follow from the actuated rows, ``tau = M_j qdd + b_j - J_c,j^T w - J_h,j^T w_h``, clipped to the
+G1 limits. ``w_h`` are the plan's palm wrenches (the object's reaction, with the planned grip's squeeze; applied
+at the palm sphere's surface facing the object while grasping, where the box really pushes), plus an optional
+extra squeeze (``squeeze`` [N]). Stance and swing come from the plan's sole forces (in contact where the planned
+normal force exceeds ``contact_force`` [N]).
 
-Contacts follow the plan with two corrections from the measured state: a planned touchdown that has not been
-felt yet (``touchdown_force``) keeps the sole a swing foot descending onto its footstep instead of assuming it
-fixed, and the CoM target is shifted by where the stance soles really landed.
+Corrections from the measured state: a planned touchdown that has not been felt yet (``touchdown_force``)
+keeps the sole a swing foot descending onto its footstep instead of assuming it fixed; a sole that has just
+touched down takes up load over ``touchdown_ramp_s`` (a full share at impact made it bounce and slide 4 cm);
+the CoM target is shifted by where the stance soles really landed. On the arms, the joints' dry friction
+(MJCF ``frictionloss``) is compensated, and while the hands hold an object a joint impedance about the plan
+(``arm_impedance``) rejects the contact moments that acceleration feedback cannot on a light hand.
 
-Status (measured, ``benchmarks/to_primitives.py`` and ``tests/test_planner_locomotion.py``): the step-up plan
-(onto the S1 box, both feet on top, back down; 11 s) is executed without a fall, CoM about 3 cm from the plan
-and the box not moved. Walking plans (dynamic, no capture-point margin) and the S2 pick-up still fall: the
-pick-up's hands lag their targets by 10-15 cm while reaching and the grasp does not hold the box (palm
-spheres, squeeze ``squeeze`` [N]); see the benchmark for the fall times.
+Status (measured, ``benchmarks/to_primitives.py``, ``tests/test_planner_locomotion.py`` and
+``tests/test_planner_pickup.py``): the step-up (onto the S1 box, both feet on top, back down; 11 s) and the S2
+pick-up (reach, grasp, lift 0.2 m, hold; the box carried at least 15 cm up in physics) are executed without a
+fall. Walking plans (dynamic, no capture-point margin) still fall; see the benchmark for the figures.
 """
 
 from __future__ import annotations

@@ -57,6 +57,26 @@ def test_kinematics_com_and_momentum_match_mujoco(model, seed):
     np.testing.assert_allclose(h[3:], d.subtree_angmom[1], atol=1e-8)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_static_joint_torques_are_mujocos_jacobian_transpose(model, seed):
+    """tau = J^T [f; m] at the palm, against mj_jac, for the right arm's joints at a random state."""
+    m = model.mj_model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(seed)
+    q, _ = _random_state(m, rng)
+    d.qpos[:] = model.to_mujoco(q)[0]
+    mujoco.mj_forward(m, d)
+    joints = tuple(j for j in c.JOINT_NAMES if j.startswith("right_") and ("wrist" in j or "elbow" in j))
+    f, moment = rng.normal(0, 20, 3), rng.normal(0, 1, 3)
+    tau = np.array(model.static_joint_torques("right_hand", joints)(q, f, moment)).ravel()
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jac(m, d, jp, jr, d.site(c.HAND_SITES[1]).xpos, m.body(c.HAND_BODIES[1]).id)
+    dofs = [m.jnt_dofadr[m.joint(j).id] for j in joints]
+    np.testing.assert_allclose(tau, jp[:, dofs].T @ f + jr[:, dofs].T @ moment, atol=1e-9)
+    with pytest.raises(KeyError, match="valid"):
+        model.static_joint_torques("right_hand", ("right_wrist_twist",))
+
+
 def test_sole_frame_is_the_centre_of_the_foot_contact_spheres(model):
     m = model.mj_model
     d = mujoco.MjData(m)

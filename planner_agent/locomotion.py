@@ -56,7 +56,7 @@ from locoman.planner_agent.phases import (
     walk,
 )
 from locoman.planner_agent.plan import Plan, SolverStats
-from locoman.planner_agent.transcription import SolverCache, layout_slices
+from locoman.planner_agent.transcription import SolverCache, layout_slices, node_times, node_timesteps
 
 SOLES = ("left_sole", "right_sole")
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
@@ -422,14 +422,12 @@ class LocomotionOptimizer:
         W0[W_IDX["q"]], W0[W_IDX["v"]], W0[W_IDX["h"]] = plan.q.T, plan.v.T, plan.h.T
         for f in SOLES:
             W0[W_IDX[f"w_{f}"]] = np.concatenate([plan.forces[f], plan.moments[f]], 1).T
-        W0[W_IDX["dt"], 1:] = np.diff(plan.t)
-        W0[W_IDX["dt"], 0] = W0[W_IDX["dt"], 1]
+        W0[W_IDX["dt"]] = node_timesteps(plan.t)
         return W0
 
     def _unpack(self, prob: LocomotionProblem, W: np.ndarray, stats: SolverStats) -> Plan:
         sched = prob.schedule
-        dts = W[W_IDX["dt"]].ravel()
-        t = np.concatenate([[0.0], np.cumsum(dts[1:])])
+        t = node_times(W[W_IDX["dt"]])
         bounds = np.cumsum([0] + [p.n_nodes for p in sched.phases])
         return Plan(
             t=t,

@@ -47,7 +47,7 @@ from locoman.planner_agent.costs import TableIWeights
 from locoman.planner_agent.locomotion import standing_q0
 from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.plan import Plan, SolverStats
-from locoman.planner_agent.transcription import SolverCache, layout_slices
+from locoman.planner_agent.transcription import SolverCache, layout_slices, node_times, node_timesteps
 from locoman.tasks.spec import TableObject
 
 SOLES = ("left_sole", "right_sole")
@@ -440,14 +440,12 @@ class PickupOptimizer:
         W0[W_IDX["pb"]] = (plan.objects[prob.box_name][:, :3] + [0.0, 0.0, prob.box_half_height]).T
         W0[W_IDX["vb"]] = np.asarray(plan.parameters.get("box_velocity", np.zeros((N, 3)))).T
         W0[W_IDX["fb"].start + 2, prob.phase_of_nodes <= 1] = prob.box_mass * 9.81
-        W0[W_IDX["dt"], 1:] = np.diff(plan.t)
-        W0[W_IDX["dt"], 0] = W0[W_IDX["dt"], 1]
+        W0[W_IDX["dt"]] = node_timesteps(plan.t)
         return W0
 
     def _unpack(self, prob: PickupProblem, W: np.ndarray, stats: SolverStats) -> Plan:
         N = prob.n_nodes
-        dts = W[W_IDX["dt"]].ravel()
-        t = np.concatenate([[0.0], np.cumsum(dts[1:])])
+        t = node_times(W[W_IDX["dt"]])
         ws, wh, pb = W[W_IDX["w_soles"]], W[W_IDX["w_hands"]], W[W_IDX["pb"]]
         forces = {f: ws[6 * k : 6 * k + 3].T for k, f in enumerate(SOLES)}
         forces.update({f: wh[6 * k : 6 * k + 3].T for k, f in enumerate(HANDS)})

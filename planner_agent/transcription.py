@@ -37,6 +37,19 @@ def layout_slices(layout: dict[str, int]) -> dict[str, slice]:
     return out
 
 
+def node_timesteps(t: np.ndarray) -> np.ndarray:
+    """Per-node time steps (N,) [s] of node times ``t``: ``dt_k = t_k - t_{k-1}``, node 0 given node 1's (it has
+    no predecessor; its time step only enters ties and regularization)."""
+    dts = np.diff(np.asarray(t, float), prepend=np.nan)
+    dts[0] = dts[1]
+    return dts
+
+
+def node_times(dts: np.ndarray) -> np.ndarray:
+    """Node times (N,) [s] from per-node time steps: the inverse of :func:`node_timesteps`."""
+    return np.concatenate([[0.0], np.cumsum(np.asarray(dts, float).ravel()[1:])])
+
+
 def ipopt_options(max_iter: int = 300, verbose: bool = False) -> dict:
     """IPOPT settings shared by the TO problems: MUMPS, adaptive barrier, gradient-based scaling."""
     return {

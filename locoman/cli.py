@@ -161,15 +161,17 @@ def _plan(args: argparse.Namespace) -> int:
     if args.primitive == "pickup":
         from locoman.planner_agent.pickup import PickupOptimizer, pickup_from_scenario
 
-        env = gymnasium.make("G1Trolley-v0", width=640, height=480).unwrapped
-        env.reset(seed=args.seed, options={"randomize_poses": False, "box_mass": args.box_mass})
+        env_id, reset = "G1Trolley-v0", {"randomize_poses": False, "box_mass": args.box_mass}
+        env = gymnasium.make(env_id, width=args.width, height=args.height).unwrapped
+        env.reset(seed=args.seed, options=reset)
         problem, q_grasp = pickup_from_scenario(env, avoid_collisions=not args.no_collisions)
         plan = PickupOptimizer(model).solve(problem, q_grasp=q_grasp, verbose=args.verbose)
     else:
         from locoman.planner_agent.locomotion import LocomotionOptimizer, step_up_from_scenario, walk_problem
 
-        env = gymnasium.make("G1BasketRetrieval-v0", width=640, height=480).unwrapped
-        env.reset(seed=args.seed, options={"randomize_poses": False})
+        env_id, reset = "G1BasketRetrieval-v0", {"randomize_poses": False}
+        env = gymnasium.make(env_id, width=args.width, height=args.height).unwrapped
+        env.reset(seed=args.seed, options=reset)
         if args.primitive == "walk":
             problem = walk_problem(model, distance=args.distance, turn=args.turn)
         else:
@@ -192,14 +194,35 @@ def _plan(args: argparse.Namespace) -> int:
     print("penetration max [mm]: " + ", ".join(f"{k} {1000 * v.max():.1f}" for k, v in pen.per_node.items()))
     out = plan.save(args.out)
     print(f"wrote {out}" + ("" if s.success else " (IPOPT did not converge: the last iterate is kept)"))
-    if args.video:
+    frames, fell = [], False
+    if args.execute:  # closed loop in physics: the whole-body tracking QP at 500 Hz
+        from locoman.planner_agent.tracking import track, tracking_env
+
+        tenv = tracking_env(env_id, width=args.width, height=args.height)
+        tenv.reset(seed=args.seed, options=reset)
+
+        def monitor(t: float, e) -> None:
+            if args.video and t >= len(frames) / 25.0:  # 25 frames per second of simulated time
+                frames.append(e.render_camera(args.camera))
+
+        print("executing in physics (tracking QP, torque control at 500 Hz) ...", flush=True)
+        r = track(tenv, plan, monitor=monitor)
+        fell = r.fell
+        lifts = {n: f"; {n} up {100 * (x[-1, 2] - x[0, 2]):.1f} cm at the end" for n, x in r.object_positions.items()}
+        print(
+            (f"fell at {r.fall_time:.2f} s" if r.fell else "no fall")
+            + f"; CoM within {100 * r.com_error.max():.1f} cm of the plan"
+            + "".join(lifts[n] for n in plan.objects if n in lifts)
+        )
+    elif args.video:
         from locoman.planner_agent.replay import replay_frames
 
         frames = replay_frames(env, plan, fps=25.0, camera=args.camera)
+    if args.video:
         video = Path(args.video)
         atomic_write(video, lambda p: iio.imwrite(p, np.stack(frames), fps=25, extension=video.suffix or ".mp4"))
-        print(f"wrote {video} ({len(frames)} frames)")
-    return 0 if s.success else 1
+        print(f"wrote {video} ({len(frames)} frames" + (", physics)" if args.execute else ", kinematic replay)"))
+    return 0 if s.success and not fell else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -271,7 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--primitive",
         default="pickup",
         choices=["pickup", "walk", "step_up"],
-        help="pickup: lift the S2 box 0.2 m off the table in double support (~25 s); walk: --distance forward "
+        help="pickup: lift the S2 box 0.2 m off the table in double support (~40 s); walk: --distance forward "
         "with a --turn on planned footsteps (~25 s); step_up: onto the S1 box and back down (~50 s)",
     )
     p.add_argument("--distance", type=float, default=1.5, help="walk: forward distance [m]")
@@ -281,8 +304,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--no-collisions", action="store_true", help="pickup: drop the eq. (5) keep-out constraints (box, table top)"
     )
-    p.add_argument("--video", metavar="FILE", help="render the kinematic replay (.mp4 or .gif)")
+    p.add_argument(
+        "--execute",
+        action="store_true",
+        help="then execute the plan in physics with the tracking QP and report falls, CoM error and object lift "
+        "(exit code 1 on a fall)",
+    )
+    p.add_argument(
+        "--video", metavar="FILE", help="render the kinematic replay, or the physics rollout with --execute (.mp4)"
+    )
     p.add_argument("--camera", default="track", choices=list(c.CAMERAS))
+    p.add_argument("--width", type=int, default=640, help="video width [px]")
+    p.add_argument("--height", type=int, default=480, help="video height [px]")
     p.add_argument("--verbose", action="store_true", help="print IPOPT's iteration log")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_plan)

@@ -56,3 +56,18 @@ def test_render_writes_image_and_video(tmp_path, capsys):
 def test_prompts(capsys):
     assert main(["prompts", "--task", "trolley"]) == 0
     assert "pushing the trolley forward" in capsys.readouterr().out
+
+
+def test_plan_solves_executes_and_renders_the_pickup(tmp_path, capsys):
+    """``locoman plan``: the pick-up solved, saved, executed in physics (no fall, the box carried) and the physics
+    rollout written as a video."""
+    pytest.importorskip("casadi")
+    plan, vid = tmp_path / "pickup.npz", tmp_path / "pickup.mp4"
+    args = ["plan", "--primitive", "pickup", "--out", str(plan), "--execute", "--video", str(vid)]
+    assert main([*args, "--width", "96", "--height", "64"]) == 0
+    out = capsys.readouterr().out
+    assert "Solve_Succeeded" in out and "no fall" in out and plan.exists()
+    lift = float(out.split("box up ")[1].split(" cm")[0])
+    assert lift >= 15.0
+    frames = iio.imread(vid)
+    assert frames.shape[1:] == (64, 96, 3) and len(frames) >= 25 * 6  # the 5.7 s plan + 1 s settle at 25 fps

@@ -78,7 +78,9 @@ class TrackingGains:
     w_posture_waist: float = 30.0  # the waist carries the torso: track it stiffly
     w_wrench: float = 1e-4
     w_reg: float = 1e-4
-    mu: float = 0.45  # below the G1 foot friction (0.6, the MJCF) so the QP never asks for slipping forces
+    # Sole friction pyramid in the sole frame, inscribed in the G1 feet's elliptic cone (0.6 in the MJCF):
+    # 0.6 / sqrt(2) = 0.42 at its corners; 0.40 leaves a margin (step-up CoM error 2.9 cm, at 0.45: 3.5 cm).
+    mu: float = 0.4
     f_min: float = 5.0  # [N]
     cop_margin: float = 0.6  # CoP limits as this fraction of the patch (the physical foot is four spheres)
     contact_force: float = 1.0  # planned normal force above which a sole is in stance [N]
@@ -395,8 +397,8 @@ class PlanTracker:
             ineq_G.append(Gi)
             ineq_h.append(hi)
         ext = np.zeros(NV_ROBOT)
-        for Jp, f in hand_force.values():
-            ext += Jp.T @ f
+        for J, wrench in hand_force.values():  # (6 x nv Jacobian at the contact point, world wrench)
+            ext += J.T @ wrench
         base = np.zeros((6, nx))
         base[:, :NV_ROBOT] = M[:6]
         for i, Jf in enumerate(Jcs):

@@ -23,7 +23,7 @@ from locoman.planner_agent.locomotion import (  # noqa: E402
 )
 from locoman.planner_agent.model import CONTACT_FRAMES, G1Symbolic  # noqa: E402
 from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
-from locoman.planner_agent.transcription import SeparableNLP  # noqa: E402
+from locoman.planner_agent.transcription import SeparableNLP, node_times, node_timesteps  # noqa: E402
 
 
 def _double_integrator(N: int = 12):
@@ -62,6 +62,13 @@ def test_separable_nlp_matches_plain_ipopt():
     )
     sol = ref(x0=W0.ravel(order="F"), lbx=lbw.ravel(order="F"), ubx=ubw.ravel(order="F"), lbg=0, ubg=0)
     np.testing.assert_allclose(res.W.ravel(order="F"), np.array(sol["x"]).ravel(), atol=1e-6)
+
+
+def test_node_times_and_timesteps_are_inverse():
+    t = np.cumsum(np.r_[0.0, np.random.default_rng(0).uniform(0.1, 0.3, 9)])
+    dts = node_timesteps(t)
+    assert dts.shape == t.shape and dts[0] == dts[1] and np.all(dts > 0)
+    np.testing.assert_allclose(node_times(dts), t, atol=1e-12)
 
 
 def test_separable_nlp_rejects_nonlinear_coupling():

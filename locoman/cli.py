@@ -208,12 +208,12 @@ def _plan(args: argparse.Namespace) -> int:
         print("executing in physics (tracking QP, torque control at 500 Hz) ...", flush=True)
         r = track(tenv, plan, monitor=monitor)
         fell = r.fell
-        lifts = {n: f"; {n} up {100 * (x[-1, 2] - x[0, 2]):.1f} cm at the end" for n, x in r.object_positions.items()}
-        print(
-            (f"fell at {r.fall_time:.2f} s" if r.fell else "no fall")
-            + f"; CoM within {100 * r.com_error.max():.1f} cm of the plan"
-            + "".join(lifts[n] for n in plan.objects if n in lifts)
+        carried = "".join(
+            f"; {n} up {100 * (r.object_positions[n][-1, 2] - r.object_positions[n][0, 2]):.1f} cm at the end"
+            for n in plan.objects
         )
+        fall = f"fell at {r.fall_time:.2f} s" if r.fell else "no fall"
+        print(f"{fall}; CoM within {100 * r.com_error.max():.1f} cm of the plan{carried}")
     elif args.video:
         from locoman.planner_agent.replay import replay_frames
 

@@ -7,8 +7,9 @@ the torques that realize the planned motion with the planned contact wrenches. T
 (pelvis) position error against the plan over time, whether and when the robot fell, and the objects' final
 positions.
 
-Measured (``benchmarks/to_primitives.py``): open loop, nothing corrects the floating base and the G1 falls
-1.6-2.4 s into every plan; ``tracking`` closes the loop with a whole-body QP.
+Measured (``benchmarks/to_primitives.py``): open loop nothing corrects the floating base, and the G1 falls
+1.5-2.3 s into the walk and the step-up (the pick-up, in double support, stays up); ``tracking`` closes the loop
+with a whole-body QP.
 """
 
 from __future__ import annotations

@@ -93,7 +93,7 @@ class PickupProblem:
     hand_force_max: float = 60.0  # per palm and axis [N]
     hand_moment_max: float = 2.0  # per palm and axis [N m] (the G1 wrists hold 5 N m)
     # Friction grip: palm forces within grip_mu of the face normal (the palm spheres have 1.2 in the MJCF; the
-    # margin covers the slip as the box takes off: tracked, 0.7 / 0.6 / 0.5 lifted it 15 / 15.5 / 19 cm of 20).
+    # margin covers the slip as the box takes off: tracked, 0.7 and 0.6 lifted it 15.5 cm at most, 0.5 19.3 cm).
     # None: the paper's prehensile contact (no friction constraint).
     grip_mu: float | None = 0.5
     wrist_torque_max: float = 2.5  # static wrist pitch / yaw torque of the palm wrenches [N m] (limit 5 N m:

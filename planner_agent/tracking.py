@@ -127,36 +127,38 @@ class _Reference:
         self.com = np.zeros((n, 3))
         self.frames = {f: np.zeros((n, 3)) for f in CONTACT_FRAMES}
         self.rot = {f: np.zeros((n, 3, 3)) for f in (*CONTACT_FRAMES, "pelvis")}
+        self._m, self._d = m, d
+        self._frame_ids = {f: (m.body(spec.body).id, np.asarray(spec.offset)) for f, spec in CONTACT_FRAMES.items()}
         for i in range(n):
             self.qpos[i], self.qvel[i] = G1Symbolic.to_mujoco(plan.q[i], plan.v[i])
             d.qpos[:], d.qvel[:] = self.qpos[i], self.qvel[i]
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             self.com[i] = d.subtree_com[1]
-            for f, spec in CONTACT_FRAMES.items():
-                b = m.body(spec.body).id
-                R = d.xmat[b].reshape(3, 3)
-                self.frames[f][i] = d.xpos[b] + R @ np.asarray(spec.offset)
-                self.rot[f][i] = R
+            for f, (p, R) in self._poses(CONTACT_FRAMES).items():
+                self.frames[f][i], self.rot[f][i] = p, R
             self.rot["pelvis"][i] = d.xmat[1].reshape(3, 3)
         self.mass = float(m.body_subtreemass[1])
-        self._m, self._d = m, d
 
-    def frames_at(self, t: float, eps: float = 1e-3) -> dict[str, tuple[np.ndarray, ...]]:
-        """Contact-frame targets at ``t``: (position [m], velocity [m/s], rotation (3, 3), angular velocity
-        [rad/s], world frame) by forward kinematics of the linearly interpolated configuration, the path the
-        joint-space plan (and its half-node keep-out checks) follows. Interpolating the frames' node positions
+    def _poses(self, frames) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """(position [m], rotation (3, 3)) of ``frames`` in the reference model's current kinematics."""
+        d, out = self._d, {}
+        for f in frames:
+            b, offset = self._frame_ids[f]
+            R = d.xmat[b].reshape(3, 3).copy()
+            out[f] = (d.xpos[b] + R @ offset, R)
+        return out
+
+    def frames_at(self, t: float, frames=tuple(CONTACT_FRAMES), eps: float = 1e-3) -> dict[str, tuple]:
+        """Targets of the contact ``frames`` at ``t``: (position [m], velocity [m/s], rotation (3, 3), angular
+        velocity [rad/s], world frame) by forward kinematics of the linearly interpolated configuration, the path
+        the joint-space plan (and its half-node keep-out checks) follows. Interpolating the frames' node positions
         instead would cut corners the plan goes around."""
 
         def poses(t: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
             self._d.qpos[:] = G1Symbolic.to_mujoco(self.lerp(self.plan.q, t))[0]
             mujoco.mj_kinematics(self._m, self._d)
-            out = {}
-            for f, spec in CONTACT_FRAMES.items():
-                b = self._m.body(spec.body).id
-                R = self._d.xmat[b].reshape(3, 3).copy()
-                out[f] = (self._d.xpos[b] + R @ np.asarray(spec.offset), R)
-            return out
+            return self._poses(frames)
 
         t = min(t, self.plan.t[-1] - eps)
         now, later = poses(t), poses(t + eps)
@@ -200,6 +202,25 @@ class PlanTracker:
         self.offset = {f: np.asarray(spec.offset) for f, spec in CONTACT_FRAMES.items()}
         self.torque_limit = env.torque_limit
         self._frictionloss = m.dof_frictionloss[6:NV_ROBOT].copy()
+        # Eq. (3) on a stance sole as rows C w_local <= h: f_z >= f_min, friction pyramid, CoP within the margin,
+        # torsional friction, and the touchdown cap on f_z (its bound is set per step).
+        g, (X, Y) = self.g, self.g.cop_margin * SOLE_HALF_SIZE
+        self._cone = np.array(
+            [
+                [0, 0, -1, 0, 0, 0],
+                [1, 0, -g.mu, 0, 0, 0],
+                [-1, 0, -g.mu, 0, 0, 0],
+                [0, 1, -g.mu, 0, 0, 0],
+                [0, -1, -g.mu, 0, 0, 0],
+                [0, 0, -X, 0, 1, 0],
+                [0, 0, -X, 0, -1, 0],
+                [0, 0, -Y, 1, 0, 0],
+                [0, 0, -Y, -1, 0, 0],
+                [0, 0, -g.mu * max(X, Y), 0, 0, 1],
+                [0, 0, -g.mu * max(X, Y), 0, 0, -1],
+                [0, 0, 1, 0, 0, 0],
+            ]
+        )
         self.nv = m.nv
         self._M = np.zeros((m.nv, m.nv))
         self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
@@ -305,13 +326,12 @@ class PlanTracker:
             ar = g.swing_kp * _rotation_error(R_ref, d.xmat[bid].reshape(3, 3)) - g.swing_kd * (Jr @ qd)
             task(np.vstack([Jp, Jr]), np.concatenate([a, ar]), g.w_swing)
         # Hands: along the joint-space path (the pick-up's keep-out constraints hold on it at half nodes too).
-        targets = ref.frames_at(t)
+        hands = [h for h in HANDS if h in self.plan.forces]
+        targets = ref.frames_at(t, hands) if hands else {}
         hand_force = {}
         grasping = self._carrying and all(np.abs(self.plan.forces[h][kn]).max() > 1e-3 for h in HANDS)
         palms = {h: self._frame_position(h) for h in HANDS}
-        for h in HANDS:
-            if h not in self.plan.forces:
-                continue
+        for h in hands:
             Jp, Jr = self._jac(h)
             target, v_ref, R_ref, omega_ref = targets[h]
             inward = np.zeros(3)
@@ -353,7 +373,6 @@ class PlanTracker:
         Jcs = []
         eq_A, eq_b = [], []
         ineq_G, ineq_h = [], []
-        X, Y = g.cop_margin * SOLE_HALF_SIZE
         for i, f in enumerate(stance):
             Jp, Jr = self._jac(f)
             Jdp, Jdr = self._jac(f, dot=True)
@@ -368,27 +387,10 @@ class PlanTracker:
             H[sl, sl] += g.w_wrench * np.eye(6)
             r[sl] -= g.w_wrench * w_plan
             R = d.xmat[self.body[f]].reshape(3, 3)
-            # Local wrench = blockdiag(R^T, R^T) w; cone rows C (local) <= 0.
-            C = np.array(
-                [
-                    [0, 0, -1, 0, 0, 0],
-                    [1, 0, -g.mu, 0, 0, 0],
-                    [-1, 0, -g.mu, 0, 0, 0],
-                    [0, 1, -g.mu, 0, 0, 0],
-                    [0, -1, -g.mu, 0, 0, 0],
-                    [0, 0, -X, 0, 1, 0],
-                    [0, 0, -X, 0, -1, 0],
-                    [0, 0, -Y, 1, 0, 0],
-                    [0, 0, -Y, -1, 0, 0],
-                    [0, 0, -g.mu * max(X, Y), 0, 0, 1],
-                    [0, 0, -g.mu * max(X, Y), 0, 0, -1],
-                    [0, 0, 1, 0, 0, 0],
-                ]
-            )
-            T = np.zeros((6, 6))
+            T = np.zeros((6, 6))  # world wrench -> sole-frame wrench
             T[:3, :3], T[3:, 3:] = R.T, R.T
             Gi = np.zeros((12, nx))
-            Gi[:, sl] = C @ T
+            Gi[:, sl] = self._cone @ T
             hi = np.zeros(12)
             hi[0] = -g.f_min
             # A sole that just touched down takes up load gradually: a full share at impact makes it bounce and slide.
@@ -424,7 +426,8 @@ class PlanTracker:
         # Arms: Coulomb friction compensation (the joints' dry friction, MJCF frictionloss 0.3 N m, is a constraint
         # force the dynamics rows above do not see; a wrist asked for less stays put) and, while the hands hold an
         # object, a joint impedance about the plan (the env's PD gains times ``arm_impedance``): acceleration
-        # feedback alone cannot reject an unmodelled contact moment on a light hand. The legs carry torques far
+        # feedback alone cannot reject an unmodelled contact moment on a light hand. Outside grasps it is off: torques
+        # the QP's base rows do not know of upset the balance (the step-up fell with it). The legs carry torques far
         # above the friction; compensating it there (sign flips at standstill) only shakes the stance.
         arms = slice(15, c.NUM_JOINTS)
         v_next = qd[6:][arms] + qdd[6:][arms] * self.env.config.ctrl_dt

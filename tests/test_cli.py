@@ -7,6 +7,7 @@ import pytest
 
 from locoman.cli import main
 from locoman.envs import constants as c
+from locoman.planner_agent.plan import Plan
 
 
 def test_help_lists_commands(capsys):
@@ -58,16 +59,19 @@ def test_prompts(capsys):
     assert "pushing the trolley forward" in capsys.readouterr().out
 
 
-def test_plan_solves_executes_and_renders_the_pickup(tmp_path, capsys):
-    """``locoman plan``: the pick-up solved, saved, executed in physics (no fall, the box carried) and the physics
-    rollout written as a video."""
+def test_plan_solves_executes_and_renders_the_walk(tmp_path, capsys):
+    """``locoman plan --execute --video``: the walk solved and saved, executed in physics (today it falls; the
+    pick-up's execution is tested in test_planner_pickup.py), the exit code saying whether it fell, and the
+    physics rollout written as a 25 fps video up to the fall or the end."""
     pytest.importorskip("casadi")
-    plan, vid = tmp_path / "pickup.npz", tmp_path / "pickup.mp4"
-    args = ["plan", "--primitive", "pickup", "--out", str(plan), "--execute", "--video", str(vid)]
-    assert main([*args, "--width", "96", "--height", "64"]) == 0
+    plan, vid = tmp_path / "walk.npz", tmp_path / "walk.mp4"
+    args = ["plan", "--primitive", "walk", "--out", str(plan), "--execute", "--video", str(vid)]
+    rc = main([*args, "--width", "96", "--height", "64"])
     out = capsys.readouterr().out
-    assert "Solve_Succeeded" in out and "no fall" in out and plan.exists()
-    lift = float(out.split("box up ")[1].split(" cm")[0])
-    assert lift >= 15.0
+    assert "Solve_Succeeded" in out and plan.exists()
+    fell = "fell at " in out
+    assert rc == (1 if fell else 0) and (fell or "no fall" in out)
+    duration = Plan.load(plan).t[-1] + 1.0  # the plan, then 1 s holding its end
+    seconds = float(out.split("fell at ")[1].split(" s")[0]) if fell else duration
     frames = iio.imread(vid)
-    assert frames.shape[1:] == (64, 96, 3) and len(frames) >= 25 * 6  # the 5.7 s plan + 1 s settle at 25 fps
+    assert frames.shape[1:] == (64, 96, 3) and abs(len(frames) - 25 * seconds) <= 3

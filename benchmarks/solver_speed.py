@@ -1,13 +1,17 @@
-"""Solver speed: casadi's SX virtual machine vs compiled C node functions, side by side in one process.
+"""Solver speed: the engine before the speed work, casadi's SX virtual machine now, and compiled C, side by side.
 
-For each primitive: solves with the SX engine (median of ``--repeats``); a cold compiled solve (empty cache:
-code generation and the C compiler included in the build time); warm compiled solves (new optimizers whose node
-functions load from the disk cache, no compiler call; median of ``--repeats``). Reported per engine: build time
-[s], IPOPT time [s], iterations, seconds per IPOPT iteration, objective; and the relative objective difference
-between the engines. The cache is a fresh temporary directory unless ``--cache-dir`` is given (it sets
-``LOCOMAN_CACHE_DIR``). Writes JSON atomically.
+Engines (:class:`locoman.planner_agent.transcription.Engine`): ``baseline`` is ``BASELINE_ENGINE``, the engine as
+issue 13 measured it (SX VM, no merged subexpressions, plain Hessian, MUMPS's automatic ordering, one BLAS thread
+per core); ``vm`` is today's default SX engine (merged subexpressions, symmetric Hessian, QAMD, one BLAS thread);
+``compiled`` the same expressions as C. For each primitive: baseline and vm solves (median of ``--repeats``), one
+cold compiled solve (empty cache: code generation and gcc in the build time), then warm compiled solves, each in a
+new Python process that loads the libraries from the disk cache (median of ``--repeats``). Reported per engine:
+wall time of the solve call [s] (problem construction excluded), build [s], IPOPT [s], iterations, seconds per
+iteration, objective; the speed-ups per iteration of compiled over vm and over baseline; the relative objective
+difference between the engines and whether their iteration counts agree. The cache is a fresh temporary directory
+unless ``--cache-dir`` is given (it sets ``LOCOMAN_CACHE_DIR``). Writes JSON atomically.
 
-    python benchmarks/solver_speed.py [--primitives walk pickup] [--out benchmarks/results/solver_speed.json]
+    python benchmarks/solver_speed.py [--primitives walk pickup step_up] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -28,31 +32,36 @@ import locoman
 from locoman.io import atomic_write
 from locoman.planner_agent import codegen
 from locoman.planner_agent.model import G1Symbolic
-from locoman.planner_agent.primitives import pickup_from_scenario, walk_problem
+from locoman.planner_agent.primitives import pickup_from_scenario, step_up_from_scenario, walk_problem
 from locoman.planner_agent.problem import TrajectoryOptimizer
+from locoman.planner_agent.transcription import BASELINE_ENGINE, Engine
 
-PRIMITIVES = ("walk", "pickup")
+PRIMITIVES = ("walk", "pickup", "step_up")
+ENGINES = {"baseline": BASELINE_ENGINE, "vm": Engine(), "compiled": Engine(compiled=True)}
 
 
-def _solve(name: str, model: G1Symbolic, compiled: bool):
-    """One solve of primitive ``name`` with a new optimizer (nothing built in memory); returns its SolverStats and
-    the wall time [s]."""
-    t0 = time.perf_counter()
+def _problem(name: str, model: G1Symbolic):
+    """The primitive's problem as ``locoman plan --primitive NAME`` builds it on shipped defaults."""
     if name == "walk":
-        problem = walk_problem(model, distance=1.5, turn=0.6)
-    else:
-        import gymnasium
+        return walk_problem(model, distance=1.5, turn=0.6)
+    import gymnasium
 
+    if name == "pickup":
         env = gymnasium.make("G1Trolley-v0").unwrapped
         env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
-        problem = pickup_from_scenario(env, model, avoid_collisions=True)
-    plan = TrajectoryOptimizer(model, compiled=compiled).solve(problem)
-    return plan.solver, time.perf_counter() - t0
+        return pickup_from_scenario(env, model, avoid_collisions=True)
+    env = gymnasium.make("G1BasketRetrieval-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    return step_up_from_scenario(env, model)
 
 
-def _row(stats, wall: float) -> dict:
+def _solve(name: str, model: G1Symbolic, engine: str) -> dict:
+    """One solve of primitive ``name`` with a new optimizer (nothing built in memory)."""
+    problem = _problem(name, model)
+    t0 = time.perf_counter()
+    stats = TrajectoryOptimizer(model, ENGINES[engine]).solve(problem).solver
     return {
-        "wall_s": wall,
+        "wall_s": time.perf_counter() - t0,
         "build_s": stats.build_s,
         "ipopt_s": stats.solve_s,
         "iterations": stats.iterations,
@@ -62,41 +71,56 @@ def _row(stats, wall: float) -> dict:
     }
 
 
-def _median_row(name: str, model: G1Symbolic, compiled: bool, repeats: int) -> dict:
-    """The run of median wall time among ``repeats`` solves (VM and compiled interleaved by the caller)."""
-    rows = sorted((_row(*_solve(name, model, compiled)) for _ in range(repeats)), key=lambda r: r["wall_s"])
-    return {**rows[len(rows) // 2], "repeats": repeats, "wall_s_all": [r["wall_s"] for r in rows]}
+def _warm(name: str) -> dict:
+    """A compiled solve in a new process (this script with ``--warm-one``): only the disk cache is shared."""
+    done = subprocess.run(
+        [sys.executable, __file__, "--warm-one", name], capture_output=True, text=True, check=True, env=os.environ
+    )
+    return json.loads(done.stdout.strip().split("\n")[-1])
+
+
+def _median(rows: list[dict]) -> dict:
+    rows = sorted(rows, key=lambda r: r["wall_s"])
+    return {**rows[len(rows) // 2], "repeats": len(rows), "wall_s_all": [r["wall_s"] for r in rows]}
 
 
 def run(name: str, model: G1Symbolic, repeats: int = 3) -> dict:
-    """VM (median of ``repeats``), compiled with a cold cache (once: it compiles), compiled with the warm cache
-    (median of ``repeats``: every solve is a new optimizer, so only the disk cache is shared)."""
-    vm = _median_row(name, model, False, repeats)
+    """baseline and vm (median of ``repeats``, interleaved), compiled cold (once), compiled warm (median of
+    ``repeats`` new processes)."""
+    runs = {"baseline": [], "vm": []}
+    for _ in range(repeats):
+        for engine in runs:
+            runs[engine].append(_solve(name, model, engine))
+    row = {"primitive": name, **{k: _median(v) for k, v in runs.items()}}
     n0, b0 = codegen.counters["compiled"], len(codegen.builds)
-    cold = _row(*_solve(name, model, True))
+    cold = _solve(name, model, "compiled")
     cold["compiler_runs"] = codegen.counters["compiled"] - n0
     cold["compiles"] = [b._asdict() for b in codegen.builds[b0:]]  # name, C size [bytes], gcc time [s]
-    n0 = codegen.counters["compiled"]
-    warm = _median_row(name, model, True, repeats)
-    warm["compiler_runs"] = codegen.counters["compiled"] - n0
-    return {
-        "primitive": name,
-        "vm": vm,
-        "compiled_cold": cold,
-        "compiled_warm": warm,
-        "speedup_per_iteration": vm["s_per_iteration"] / warm["s_per_iteration"],
-        "objective_rel_diff": abs(warm["objective"] - vm["objective"]) / abs(vm["objective"]),
-        "same_iterations": warm["iterations"] == vm["iterations"],
-    }
+    row["compiled_cold"] = cold
+    row["compiled_warm"] = _median([_warm(name) for _ in range(repeats)])
+    warm, vm, base = row["compiled_warm"], row["vm"], row["baseline"]
+    row["speedup_per_iteration"] = vm["s_per_iteration"] / warm["s_per_iteration"]
+    row["speedup_per_iteration_vs_baseline"] = base["s_per_iteration"] / warm["s_per_iteration"]
+    row["objective_rel_diff"] = abs(warm["objective"] - vm["objective"]) / abs(vm["objective"])
+    row["objective_rel_diff_vs_baseline"] = abs(warm["objective"] - base["objective"]) / abs(base["objective"])
+    row["same_iterations"] = warm["iterations"] == vm["iterations"] == cold["iterations"]
+    row["same_iterations_as_baseline"] = warm["iterations"] == base["iterations"]
+    return row
 
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--primitives", nargs="+", default=["walk"], choices=PRIMITIVES)
+    ap.add_argument("--primitives", nargs="+", default=list(PRIMITIVES), choices=PRIMITIVES)
     ap.add_argument("--repeats", type=int, default=3, help="solves per engine (median reported; cold: one)")
     ap.add_argument("--cache-dir", type=Path, default=None, help="compiled-library cache (default: a fresh one)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "solver_speed.json")
+    ap.add_argument("--warm-one", choices=PRIMITIVES, help=argparse.SUPPRESS)  # one warm solve, JSON on stdout
     args = ap.parse_args(argv)
+    if args.warm_one:
+        n0 = codegen.counters["compiled"]
+        row = _solve(args.warm_one, G1Symbolic(), "compiled")
+        print(json.dumps({**row, "compiler_runs": codegen.counters["compiled"] - n0}))
+        return row
     os.environ[codegen.CACHE_ENV] = str(args.cache_dir or tempfile.mkdtemp(prefix="locoman-cache-"))
     options = codegen.CompileOptions()
     cc = subprocess.run([options.compiler, "--version"], capture_output=True, text=True).stdout.split("\n")[0]
@@ -109,23 +133,26 @@ def main(argv: list[str] | None = None) -> dict:
         "flags": " ".join(options.flags),
         "chunk": options.chunk,
         "cache_dir": os.environ[codegen.CACHE_ENV],
-        "linear_solver": "mumps",
+        "engines": {k: repr(v) for k, v in ENGINES.items()},
         "repeats": args.repeats,
     }
-    print("# solver_speed  " + "  ".join(f"{k}={v}" for k, v in header.items()))
+    print("# solver_speed  " + "  ".join(f"{k}={v}" for k, v in header.items() if k != "engines"))
     model = G1Symbolic()
     rows = [run(p, model, args.repeats) for p in args.primitives]
     print(f"{'primitive':10} {'engine':14} {'wall_s':>8} {'build_s':>8} {'ipopt_s':>8} {'iter':>5} {'s/iter':>7}")
     for r in rows:
-        for engine in ("vm", "compiled_cold", "compiled_warm"):
+        for engine in ("baseline", "vm", "compiled_cold", "compiled_warm"):
             e = r[engine]
             print(
                 f"{r['primitive']:10} {engine:14} {e['wall_s']:8.2f} {e['build_s']:8.2f} {e['ipopt_s']:8.2f} "
                 f"{e['iterations']:5d} {e['s_per_iteration']:7.3f}"
             )
         print(
-            f"{'':10} speedup per iteration {r['speedup_per_iteration']:.2f}x, objective rel. diff "
-            f"{r['objective_rel_diff']:.1e}, same iterations: {r['same_iterations']}"
+            f"{'':10} per iteration: compiled {r['speedup_per_iteration']:.2f}x vm, "
+            f"{r['speedup_per_iteration_vs_baseline']:.2f}x baseline; "
+            f"objective rel. diff {r['objective_rel_diff']:.1e} "
+            f"(vs baseline {r['objective_rel_diff_vs_baseline']:.1e}); same iterations: {r['same_iterations']} "
+            f"(as baseline: {r['same_iterations_as_baseline']})"
         )
     out = {"header": header, "rows": rows}
     atomic_write(args.out, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))

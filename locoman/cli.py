@@ -157,6 +157,7 @@ def _plan(args: argparse.Namespace) -> int:
     model = G1Symbolic()
     from locoman.planner_agent import primitives
     from locoman.planner_agent.problem import TrajectoryOptimizer
+    from locoman.planner_agent.transcription import Engine
 
     if args.task == "trolley":
         return _plan_trolley(args, model)
@@ -175,7 +176,7 @@ def _plan(args: argparse.Namespace) -> int:
         problem = primitives.push_from_scenario(env, model, distance=args.distance or 1.0)
     else:
         problem = primitives.step_up_from_scenario(env, model)
-    plan = TrajectoryOptimizer(model, compiled=args.compiled).solve(problem, verbose=args.verbose)
+    plan = TrajectoryOptimizer(model, Engine(compiled=args.compiled)).solve(problem, verbose=args.verbose)
     plan.scenario = env.scenario.name
     return _report_and_save(args, env, env_id, reset, model, plan, problem.mu)
 
@@ -185,6 +186,7 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
     import gymnasium
 
     from locoman.planner_agent.problem import TrajectoryOptimizer
+    from locoman.planner_agent.transcription import Engine
     from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario
 
     env_id, reset = "G1Trolley-v0", {"box_mass": args.box_mass, "robot_yaw": args.yaw}
@@ -201,7 +203,7 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
             f"  {name}: {s.status} after {s.iterations} iterations, {s.wall_s:.1f} s ({plan.n_nodes} nodes)", flush=True
         )
 
-    opt = TrajectoryOptimizer(model, compiled=args.compiled)
+    opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled))
     results = plan_trolley_scenario(env, opt, subtasks=subtasks, progress=progress)
     done = [r for r in results if r.plan.solver.success]
     if not done:

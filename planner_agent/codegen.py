@@ -58,7 +58,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
@@ -75,11 +76,13 @@ counters = {"compiled": 0, "loaded": 0}
 @dataclass(frozen=True)
 class CompileOptions:
     """How node functions are compiled. ``flags``: C compiler flags; ``chunk``: statements per generated C
-    function (0: casadi's code as generated, one C function with local temporaries)."""
+    function (0: casadi's code as generated, one C function with local temporaries); ``units``: translation units
+    the chunks are spread over, compiled in parallel (default: one per core; see :func:`split_units`)."""
 
     compiler: str = "gcc"
     flags: tuple[str, ...] = ("-O1",)
     chunk: int = 100
+    units: int = field(default_factory=lambda: os.cpu_count() or 1)
 
 
 class BuildRecord(NamedTuple):
@@ -113,14 +116,26 @@ def cache_dir() -> Path:
     return Path(platformdirs.user_cache_dir("locoman")) / "compiled"
 
 
-def cache_key(f: cs.Function, options: CompileOptions) -> str:
-    """sha256 (hex) of what the compiled code of ``f`` depends on."""
+def cache_key(f: cs.Function | str, options: CompileOptions) -> str:
+    """sha256 (hex) of what the compiled code of ``f`` depends on: the function's serialized form, or a ``str``
+    that determines it (see :class:`Deferred`)."""
     h = hashlib.sha256()
-    for part in (cs.__version__, options.compiler, *options.flags, str(options.chunk), sys.platform):
+    settings = (str(options.chunk), str(options.units), sys.platform)
+    for part in (cs.__version__, options.compiler, *options.flags, *settings):
         h.update(part.encode() + b"\0")
     h.update(platform.machine().encode() + b"\0")
-    h.update(f.serialize().encode())
+    h.update((f if isinstance(f, str) else f.serialize()).encode())
     return h.hexdigest()
+
+
+class Deferred(NamedTuple):
+    """A function built only if the cache does not hold it: its ``name``, a ``source`` string that determines it
+    (e.g. the serialized functions it is derived from and how) and ``make()``, which builds it. Saves building
+    derivative expressions that a warm cache already holds compiled."""
+
+    name: str
+    source: str
+    make: Callable[[], cs.Function]
 
 
 def list_cache() -> list[CacheEntry]:
@@ -180,6 +195,57 @@ def split_bodies(source: str, chunk: int) -> str:
     return "\n".join(out)
 
 
+_CHUNK = re.compile(r"^static __attribute__\(\(noinline\)\) void (casadi_f\d+_\d+)\((.*)\) \{$")
+
+
+def _without_exports(lines: list[str]) -> list[str]:
+    """``lines`` without the definitions of exported symbols (``CASADI_SYMBOL_EXPORT`` blocks)."""
+    out, depth = [], 0
+    for line in lines:
+        if depth == 0 and not line.startswith("CASADI_SYMBOL_EXPORT"):
+            out.append(line)
+            continue
+        depth += line.count("{") - line.count("}")
+    return out
+
+
+def split_units(source: str, units: int) -> list[str]:
+    """Spread the chunk functions of :func:`split_bodies`' output over ``units`` C translation units, so that gcc
+    compiles them in parallel: the first unit is the source with the chunks of the other units replaced by their
+    declarations (hidden visibility); each other unit is the source's preamble (without its exported symbols; its
+    internal symbols get a prefix of their own through casadi's ``CODEGEN_PREFIX``) and its share of the chunks.
+    The chunks are ``noinline`` in either case, so the machine code of each is what one unit would hold. Returns
+    ``[source]`` if there are fewer than two chunks per unit."""
+    lines = source.split("\n")
+    chunks = []  # (first line, last line, name, parameters)
+    for i, line in enumerate(lines):
+        m = _CHUNK.match(line)
+        if m:
+            chunks.append((i, lines.index("}", i), m.group(1), m.group(2)))
+    if units < 2 or len(chunks) < 2 * units:
+        return [source]
+    preamble = _without_exports(lines[: chunks[0][0]])
+    share = [chunks[u * len(chunks) // units : (u + 1) * len(chunks) // units] for u in range(units)]
+    hidden, definition = '__attribute__((visibility("hidden")))', '__attribute__((noinline, visibility("hidden")))'
+    moved = {i: (j, name, params) for part in share[1:] for i, j, name, params in part}
+    main, i = [], 0
+    while i < len(lines):
+        if i in moved:
+            j, name, params = moved[i]
+            main.append(f"{hidden} void {name}({params});")
+            i = j + 1
+        else:
+            main.append(lines[i])
+            i += 1
+    out = ["\n".join(main)]
+    for u, part in enumerate(share[1:], start=1):
+        text = [f"#define CASADI_CODEGEN_PREFIX\n#define CODEGEN_PREFIX unit{u}_", *preamble]
+        for i, j, name, params in part:
+            text += [f"{definition} void {name}({params}) {{", *lines[i + 1 : j + 1]]
+        out.append("\n".join(text))
+    return out
+
+
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -195,38 +261,52 @@ def _build(f: cs.Function, options: CompileOptions, so: Path) -> None:
         cg = cs.CodeGenerator(src.name, {"with_header": False, "avoid_stack": options.chunk > 0})
         cg.add(f)
         cg.generate(tmp + os.sep)
+        units = [src.read_text()]
         if options.chunk > 0:
-            src.write_text(split_bodies(src.read_text(), options.chunk))
+            units = split_units(split_bodies(units[0], options.chunk), options.units)
+        paths = [Path(tmp) / f"{f.name()}_{u}.c" for u in range(len(units))]
+        for path, text in zip(paths, units, strict=True):
+            path.write_text(text)
+
+        def run(cmds: list[list[str]]) -> None:
+            procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for cmd in cmds]
+            for cmd, proc in zip(cmds, procs, strict=True):
+                _, err = proc.communicate()
+                if proc.returncode != 0:
+                    raise RuntimeError(f"compiling {f.name()} failed ({' '.join(cmd)}):\n{err[-4000:]}")
 
         def compile_to(out: str) -> None:
-            cmd = [options.compiler, "-shared", "-fPIC", *options.flags, str(src), "-o", out, "-lm"]
-            done = subprocess.run(cmd, capture_output=True, text=True)
-            if done.returncode != 0:
-                raise RuntimeError(f"compiling {f.name()} failed ({' '.join(cmd)}):\n{done.stderr[-4000:]}")
+            objs = [str(p.with_suffix(".o")) for p in paths]
+            cc = [options.compiler, "-fPIC", *options.flags]
+            run([[*cc, "-c", str(p), "-o", o] for p, o in zip(paths, objs, strict=True)])  # units in parallel
+            run([[options.compiler, "-shared", *objs, "-o", out, "-lm"]])
 
         counters["compiled"] += 1
         t0 = time.perf_counter()
         atomic_write(so, compile_to)
-        builds.append(BuildRecord(f.name(), src.stat().st_size, time.perf_counter() - t0))
+        builds.append(BuildRecord(f.name(), sum(p.stat().st_size for p in paths), time.perf_counter() - t0))
     atomic_write(so.with_suffix(".sha256"), lambda out: Path(out).write_text(_sha256(so)))
 
 
-def _load(f: cs.Function, so: Path, opts: dict) -> cs.Function | None:
-    """The library at ``so`` as a casadi external (options ``opts``), or None if it is missing, fails its
-    checksum or its load."""
+def _load(name: str, so: Path, opts: dict) -> cs.Function | None:
+    """Function ``name`` of the library at ``so`` as a casadi external (options ``opts``), or None if the
+    library is missing, fails its checksum or its load."""
     sha = so.with_suffix(".sha256")
     if not (so.is_file() and sha.is_file()) or sha.read_text().strip() != _sha256(so):
         return None
     try:
-        return cs.external(f.name(), str(so), opts)
+        return cs.external(name, str(so), opts)
     except RuntimeError:
         return None
 
 
-def compiled(f: cs.Function, options: CompileOptions | None = None, external: dict | None = None) -> cs.Function:
+def compiled(
+    f: cs.Function | Deferred, options: CompileOptions | None = None, external: dict | None = None
+) -> cs.Function:
     """``f`` compiled to a shared library (from the cache if there, else built and cached) and loaded with
     ``casadi.external`` (its options ``external``): same inputs, outputs and sparsity, native evaluation. The
-    external has no derivatives unless ``external`` enables some (e.g. ``{"enable_fd": True}``)."""
+    external has no derivatives unless ``external`` enables some (e.g. ``{"enable_fd": True}``). A
+    :class:`Deferred` ``f`` is keyed by its source and built only on a cache miss."""
     import filelock
 
     options = options or CompileOptions()
@@ -234,16 +314,17 @@ def compiled(f: cs.Function, options: CompileOptions | None = None, external: di
         raise RuntimeError(f"C compiler {options.compiler!r} not found: install it or use the SX engine")
     d = cache_dir()
     d.mkdir(parents=True, exist_ok=True)
-    key = cache_key(f, options)
+    name = f.name if isinstance(f, Deferred) else f.name()
+    key = cache_key(f.source if isinstance(f, Deferred) else f, options)
     so = d / f"{key}.so"
     with filelock.FileLock(str(d / f"{key}.lock")):
-        ext = _load(f, so, external or {})
+        ext = _load(name, so, external or {})
         if ext is not None:
             counters["loaded"] += 1
             return ext
         so.unlink(missing_ok=True)  # corrupt or half-written: rebuild, never load
-        _build(f, options, so)
-        ext = _load(f, so, external or {})
+        _build(f.make() if isinstance(f, Deferred) else f, options, so)
+        ext = _load(name, so, external or {})
     if ext is None:
-        raise RuntimeError(f"the library built for {f.name()} at {so} does not load")
+        raise RuntimeError(f"the library built for {name} at {so} does not load")
     return ext

@@ -69,7 +69,7 @@ from locoman.planner_agent.costs import TableIWeights
 from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.phases import FOOT_OF, Schedule
 from locoman.planner_agent.plan import Plan, SolverStats
-from locoman.planner_agent.transcription import SolverCache, layout_slices, node_times, node_timesteps
+from locoman.planner_agent.transcription import Engine, SolverCache, layout_slices, node_times, node_timesteps
 from locoman.planner_agent.trolley import NODE0_ROWS, TrolleyModel
 
 SOLES = tuple(FOOT_OF.values())
@@ -320,12 +320,14 @@ class TrajectoryOptimizer:
     is reused for problems with the same structure and active rows per node (footsteps, timing, masses, poses and
     the start configuration are NLP parameters and bounds)."""
 
-    def __init__(self, model: G1Symbolic | None = None, compiled: bool = False):
-        """``compiled``: evaluate the node functions as compiled C (:mod:`codegen`, cached on disk: a first build
-        compiles for minutes, later processes load it) instead of casadi's SX virtual machine."""
+    def __init__(self, model: G1Symbolic | None = None, engine: Engine | None = None):
+        """``engine``: how the NLP is evaluated and solved (:class:`transcription.Engine`; ``Engine(compiled=True)``
+        evaluates the node functions as compiled C, cached on disk: a first build compiles for a minute or more,
+        later processes load it)."""
         self.model = model or G1Symbolic()
+        self.engine = engine or Engine()
         self._stage: dict = {}
-        self._solvers = SolverCache(compiled=compiled)
+        self._solvers = SolverCache(self.engine)
 
     # ---------------------------------------------------------------------------------------------------------
     def stage_functions(self, st: _Structure) -> tuple[cs.Function, cs.Function, dict]:

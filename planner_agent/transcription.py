@@ -15,15 +15,19 @@ grows with the horizon (expanding the whole NLP and differentiating it took ~2.3
 15-node pick-up). Each node may use a subset of the stage rows (``rows``): contact rows only in contact, no
 dynamics rows at node 0. The linearity in ``w_{k-1}`` and the separability are checked when building.
 
-With ``compiled=True`` the five per-node functions are generated to C, compiled and loaded as casadi externals
+With ``Engine(compiled=True)`` the five per-node functions are generated to C, compiled and loaded as casadi externals
 (:mod:`locoman.planner_agent.codegen`, cached on disk), then mapped over the nodes exactly as the SX functions:
 same expressions, native evaluation instead of casadi's SX virtual machine.
 """
 
 from __future__ import annotations
 
+import ctypes
+import os
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import NamedTuple
 
 import casadi as cs
@@ -56,14 +60,21 @@ def node_times(dts: np.ndarray) -> np.ndarray:
 
 
 def ipopt_options(max_iter: int = 300, verbose: bool = False) -> dict:
-    """IPOPT settings shared by the TO problems: MUMPS, adaptive barrier, gradient-based scaling."""
+    """IPOPT settings shared by the TO problems: MUMPS with the QAMD ordering (its factorizations took 1.5 s instead
+    of 2.4 s with MUMPS's automatic choice over the G1 walk's 37 iterations; METIS 2.2 s, PORD 2.2 s, AMF 2.6 s;
+    SPRAL 12.5 s), adaptive barrier, barrier-based bound multipliers, gradient-based scaling."""
     return {
         "ipopt.max_iter": max_iter,
         "ipopt.print_level": 5 if verbose else 0,
         "ipopt.tol": 1e-6,
         "ipopt.constr_viol_tol": 1e-7,
         "ipopt.mu_strategy": "adaptive",
+        # Bound multipliers initialized from the barrier parameter (z = mu / slack) instead of 1: the step-up's first
+        # 90 iterations had Hessian regularizations of 1e3-1e5 and one restoration phase (168 iterations; 78 now),
+        # the walk 37 -> 20 iterations to the same optimum, the pick-up 67 -> 81 to a lower one.
+        "ipopt.bound_mult_init_method": "mu-based",
         "ipopt.linear_solver": "mumps",
+        "ipopt.mumps_pivot_order": 6,  # QAMD
         "ipopt.nlp_scaling_method": "gradient-based",
     }
 
@@ -95,15 +106,61 @@ class NLPResult(NamedTuple):
         )
 
 
+@dataclass(frozen=True)
+class Engine:
+    """How :class:`SeparableNLP` evaluates and solves the NLP.
+
+    compiled: the per-node functions as compiled C (:mod:`codegen`, cached on disk) instead of casadi's SX
+    virtual machine. cse: merge common subexpressions of the stage functions before differentiating them (adam's
+    kinematics repeat a lot: the G1 walk's node Hessian has 0.90 M SX instructions instead of 1.46 M).
+    symmetric_hessian: build the Hessian with casadi's symmetric Jacobian mode (0.57 M instead of 0.90 M; the same
+    matrix up to rounding, not the same bits). blas_threads: threads of the BLAS under MUMPS (casadi's OpenBLAS;
+    its default, one per core, competes with the node evaluations mapped over ``threads`` and spends ~4 s of
+    system time per walk solve). ipopt: IPOPT options over :func:`ipopt_options` (name without ``ipopt.``).
+    """
+
+    compiled: bool = False
+    cse: bool = True
+    symmetric_hessian: bool = True
+    blas_threads: int = 1
+    ipopt: tuple[tuple[str, object], ...] = ()
+    compile_options: codegen.CompileOptions = codegen.CompileOptions()
+
+    def options(self, max_iter: int = 300, verbose: bool = False) -> dict:
+        """The nlpsol options: :func:`ipopt_options` with this engine's overrides."""
+        return {**ipopt_options(max_iter, verbose), **{f"ipopt.{k}": v for k, v in self.ipopt}}
+
+
+#: The engine as it was before the speed work (issue 13's "today"): SX VM, no merged subexpressions, the plain
+#: Hessian, MUMPS's automatic ordering and one BLAS thread per core. Benchmarks measure against it.
+BASELINE_ENGINE = Engine(
+    cse=False,
+    symmetric_hessian=False,
+    blas_threads=os.cpu_count() or 1,
+    ipopt=(("mumps_pivot_order", 7), ("bound_mult_init_method", "constant")),
+)
+
+
+def set_blas_threads(n: int) -> None:
+    """Set the thread count of the OpenBLAS that casadi's MUMPS uses (``libcasadi-tp-openblas``), if loaded. The
+    wheel ships that library as copies, not links, so the one to set is the copy mapped into this process."""
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = {line.split()[-1] for line in fh if "libcasadi-tp-openblas" in line}
+    except OSError:  # not Linux: the soname IPOPT links to
+        paths = {str(Path(cs.__file__).parent / "libcasadi-tp-openblas.so.0")}
+    for path in paths:
+        if Path(path).is_file():
+            ctypes.CDLL(path).openblas_set_num_threads(int(n))
+
+
 class SeparableNLP:
     """IPOPT solver for ``min sum_k l(w_k, p_k)`` s.t. ``lbg <= g(w_k, w_{k-1}, p_k)[rows_k] <= ubg``, bounds.
 
     stage_cost: ``(w (nw,), p (np,)) -> scalar``; stage_constraints: ``(w, w_prev, p) -> (ng,)``, linear in
-    ``w_prev`` (node 0 gets ``w_prev = 0``); rows: per node, the indices of the stage rows that apply there.
-    compiled: evaluate the per-node functions as compiled C (``compile_options``; libraries cached on disk)
-    instead of in casadi's SX virtual machine. symmetric_hessian: differentiate the Lagrangian's gradient with
-    casadi's symmetric Jacobian mode: the same Hessian up to rounding with ~24% fewer SX instructions
-    for the G1 (faster in the VM and to compile), but not the same floating-point results as the default.
+    ``w_prev`` (node 0 gets ``w_prev = 0``); rows: per node, the indices of the stage rows that apply there;
+    options: nlpsol options (e.g. :meth:`Engine.options`); engine: how the node functions are built and
+    evaluated (:class:`Engine`; its ``ipopt`` overrides are for callers that build ``options`` from it).
     """
 
     def __init__(
@@ -114,9 +171,7 @@ class SeparableNLP:
         options: dict | None = None,
         name: str = "separable_nlp",
         threads: int = 1,
-        compiled: bool = False,
-        compile_options: codegen.CompileOptions | None = None,
-        symmetric_hessian: bool = False,
+        engine: Engine | None = None,
     ):
         self.nw = stage_cost.size1_in(0)
         self.np = stage_cost.size1_in(1)
@@ -124,31 +179,44 @@ class SeparableNLP:
         self.N = len(rows)
         N, nw, ng = self.N, self.nw, self.ng
         self.active = np.concatenate([k * ng + np.asarray(r, dtype=int) for k, r in enumerate(rows)])
+        self.engine = engine = engine or Engine()
         w, wp, p = cs.SX.sym("w", nw), cs.SX.sym("wp", nw), cs.SX.sym("p", self.np)
-        sigma, lam = cs.SX.sym("sigma"), cs.SX.sym("lam", ng)
         l_expr, g_expr = stage_cost(w, p), stage_constraints(w, wp, p)
         # The structure this class relies on: g linear in w_prev, no cross-node second derivatives.
-        lag = sigma * l_expr + cs.dot(lam, g_expr)
         if cs.jacobian(cs.jacobian(g_expr, wp), cs.vertcat(w, wp)).nnz() != 0:
             raise ValueError("stage constraints must be linear in w_prev (no products with node k's variables)")
-        grad_w = cs.gradient(lag, w)
-        hess = cs.triu(cs.jacobian(grad_w, w, {"symmetric": True}) if symmetric_hessian else cs.jacobian(grad_w, w))
-        mode = ("thread", threads) if threads > 1 else ("serial",)
+        if engine.cse:
+            l_expr, g_expr = cs.cse(l_expr), cs.cse(g_expr)
+        sigma, lam = cs.SX.sym("sigma"), cs.SX.sym("lam", ng)
         opts = {"cse": True}  # shared kinematics subexpressions: faster g and Jacobian evaluations
-        jac = [g_expr, cs.jacobian(g_expr, w), cs.jacobian(g_expr, wp)]
-        nodes = [
-            cs.Function("l", [w, p], [l_expr, cs.gradient(l_expr, w)], opts),
-            cs.Function("g", [w, wp, p], jac, opts),
-            cs.Function("h", [w, wp, p, sigma, lam], [hess]),  # cse: slower to build, no faster
+
+        def hessian() -> cs.Function:
+            grad_w = cs.gradient(sigma * l_expr + cs.dot(lam, g_expr), w)
+            H = cs.jacobian(grad_w, w, {"symmetric": True}) if engine.symmetric_hessian else cs.jacobian(grad_w, w)
+            return cs.Function("h", [w, wp, p, sigma, lam], [cs.triu(H)])  # cse: slower to build, no faster
+
+        makers = {
+            "l": lambda: cs.Function("l", [w, p], [l_expr, cs.gradient(l_expr, w)], opts),
+            "g": lambda: cs.Function("g", [w, wp, p], [g_expr, cs.jacobian(g_expr, w), cs.jacobian(g_expr, wp)], opts),
+            "h": hessian,
             # Values alone (IPOPT also asks for f and g without derivatives, e.g. in its line search).
-            cs.Function("l0", [w, p], [l_expr], opts),
-            cs.Function("g0", [w, wp, p], [g_expr], opts),
-        ]
-        if compiled:
-            # casadi builds an ``nlp_grad`` from f0/g0 (for multipliers IPOPT does not need): finite differences
-            # make the value externals differentiable for that; the iterations use the oracles only.
-            ext = [{}, {}, {}, {"enable_fd": True}, {"enable_fd": True}]
-            nodes = [codegen.compiled(F, compile_options, e) for F, e in zip(nodes, ext, strict=True)]
+            "l0": lambda: cs.Function("l0", [w, p], [l_expr], opts),
+            "g0": lambda: cs.Function("g0", [w, wp, p], [g_expr], opts),
+        }
+        if engine.compiled:
+            # Keyed by the stage functions and the engine's derivative settings: a warm cache loads the five
+            # libraries without building the derivative expressions. casadi builds an ``nlp_grad`` from l0/g0
+            # (for multipliers IPOPT does not need): finite differences make those two differentiable for that.
+            how = f"cse={engine.cse} symmetric={engine.symmetric_hessian}"
+            source = "\0".join((stage_cost.serialize(), stage_constraints.serialize(), how))
+            ext = {n: {"enable_fd": True} if n in ("l0", "g0") else {} for n in makers}
+            nodes = [
+                codegen.compiled(codegen.Deferred(n, f"{n}\0{source}", make), engine.compile_options, ext[n])
+                for n, make in makers.items()
+            ]
+        else:
+            nodes = [make() for make in makers.values()]
+        mode = ("thread", threads) if threads > 1 else ("serial",)
         F_l, F_g, F_h, F_l0, F_g0 = (F.map(N, *mode) for F in nodes)
 
         x, P = cs.MX.sym("x", nw * N), cs.MX.sym("p", self.np * N)
@@ -202,6 +270,7 @@ class SeparableNLP:
         if np.shape(P) != (self.np, self.N):
             raise ValueError(f"P has shape {np.shape(P)}, expected {(self.np, self.N)}")
         vec = lambda a: np.asarray(a, float).ravel(order="F")  # noqa: E731
+        set_blas_threads(self.engine.blas_threads)
         sol = self.solver(x0=vec(W0), lbx=vec(lbw), ubx=vec(ubw), lbg=lbg, ubg=ubg, p=vec(P))
         g = np.array(sol["g"]).ravel()
         viol = float(np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0))) if len(g) else 0.0
@@ -212,10 +281,10 @@ class SeparableNLP:
 class SolverCache:
     """Built :class:`SeparableNLP` s keyed by problem structure (stage functions, active rows per node, IPOPT
     settings): solves that differ only in parameters, bounds and initial guess reuse one (building is most of a
-    first solve's time). compiled: the default engine of :meth:`solve` (compiled C node functions, else SX)."""
+    first solve's time). engine: how they are built and evaluated (:class:`Engine`)."""
 
-    def __init__(self, compiled: bool = False):
-        self.compiled = compiled
+    def __init__(self, engine: Engine | None = None):
+        self.engine = engine or Engine()
         self._built: dict = {}
 
     def __len__(self) -> int:
@@ -235,20 +304,17 @@ class SolverCache:
         max_iter: int = 300,
         verbose: bool = False,
         threads: int = 2,
-        compiled: bool | None = None,
     ) -> tuple[np.ndarray, SolverStats]:
         """Solve with the solver of ``structure`` (hashable: what the stage functions depend on) and these
         ``node_rows``, building it on first use. ``stages``: (stage cost, stage constraints, {"lb", "ub"} of
         the stage rows); ``W0`` is clipped into the bounds. Returns IPOPT's last iterate (nw, N) and the stats,
-        with the set-up time counted from ``t_start`` (``time.perf_counter``). ``compiled``: the engine (None: the
-        cache's default)."""
+        with the set-up time counted from ``t_start`` (``time.perf_counter``)."""
         F_l, F_g, info = stages
-        compiled = self.compiled if compiled is None else compiled
         rows_key = tuple(np.asarray(r).tobytes() for r in node_rows)
-        key = (structure, rows_key, max_iter, verbose, threads, compiled)
+        key = (structure, rows_key, max_iter, verbose, threads)
         if key not in self._built:
-            opts = ipopt_options(max_iter, verbose)
-            self._built[key] = SeparableNLP(F_l, F_g, node_rows, opts, name=name, threads=threads, compiled=compiled)
+            opts = self.engine.options(max_iter, verbose)
+            self._built[key] = SeparableNLP(F_l, F_g, node_rows, opts, name, threads, self.engine)
         lbg = np.concatenate([info["lb"][r] for r in node_rows])
         ubg = np.concatenate([info["ub"][r] for r in node_rows])
         t_solve = time.perf_counter()

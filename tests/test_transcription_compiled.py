@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from locoman.planner_agent import codegen
-from locoman.planner_agent.transcription import SeparableNLP, ipopt_options
+from locoman.planner_agent.transcription import Engine, SeparableNLP, ipopt_options
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs a C compiler")
 
@@ -39,7 +39,7 @@ def pendulum_stages():
 
 def solve(compiled: bool):
     F_l, F_g, rows = pendulum_stages()
-    nlp = SeparableNLP(F_l, F_g, rows, ipopt_options(100), compiled=compiled)
+    nlp = SeparableNLP(F_l, F_g, rows, ipopt_options(100), engine=Engine(compiled=compiled))
     P = np.tile([[0.3], [np.pi]], (1, N))
     W0 = np.zeros((3, N))
     lbw, ubw = np.full((3, N), -10.0), np.full((3, N), 10.0)
@@ -51,7 +51,7 @@ def solve(compiled: bool):
 def test_compiled_engine_matches_the_vm():
     ref, res = solve(False), solve(True)
     assert ref.stats["success"] and res.stats["success"]
-    assert res.stats["iter_count"] == ref.stats["iter_count"] > 5
+    assert res.stats["iter_count"] == ref.stats["iter_count"] >= 4
     np.testing.assert_allclose(res.W, ref.W, rtol=0, atol=1e-9)
     assert abs(res.f - ref.f) <= 1e-9 * max(1.0, abs(ref.f))
 
@@ -124,7 +124,22 @@ def test_walk_compiled_matches_vm(monkeypatch):
     model = G1Symbolic()
     plans = []
     for compiled in (False, True):
-        plans.append(TrajectoryOptimizer(model, compiled=compiled).solve(walk_problem(model)))
+        plans.append(TrajectoryOptimizer(model, Engine(compiled=compiled)).solve(walk_problem(model)))
     ref, res = (p.solver for p in plans)
     assert res.iterations == ref.iterations
     assert abs(res.objective - ref.objective) <= 1e-6 * abs(ref.objective)
+
+
+def test_parallel_units_give_the_same_function():
+    """A function's chunks spread over three translation units compiled in parallel: the same values as the SX
+    function, and as the one-unit build, to the bit."""
+    x = cs.SX.sym("x", 4)
+    expr = cs.vertcat(cs.sin(x[0]) * x[1] ** 2, cs.fmin(x[2], x[3]) * cs.exp(x[0]), cs.sqrt(cs.sumsqr(x)))
+    F = cs.Function("f_units", [x], [expr, cs.jacobian(expr, x)])
+    split = codegen.compiled(F, codegen.CompileOptions(chunk=3, units=3))
+    whole = codegen.compiled(F, codegen.CompileOptions(chunk=3, units=1))
+    point = [0.3, -1.2, 0.7, 2.0]
+    for a, b, ref in zip(split(point), whole(point), F(point), strict=True):
+        assert np.array_equal(np.array(a), np.array(b))
+        np.testing.assert_allclose(np.array(a), np.array(ref), rtol=1e-14, atol=1e-14)
+    assert len(codegen.split_units(codegen.split_bodies(_generated(F), 3), 3)) == 3

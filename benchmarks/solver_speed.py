@@ -37,7 +37,13 @@ from locoman.planner_agent.problem import TrajectoryOptimizer
 from locoman.planner_agent.transcription import BASELINE_ENGINE, Engine
 
 PRIMITIVES = ("walk", "pickup", "step_up")
-ENGINES = {"baseline": BASELINE_ENGINE, "vm": Engine(), "compiled": Engine(compiled=True)}
+ENGINES = {
+    "baseline": BASELINE_ENGINE,
+    "vm": Engine(),
+    "compiled": Engine(compiled=True),
+    "fatrop": Engine(solver="fatrop"),
+}
+FATROP_MAX_ITER = 100
 
 
 def _problem(name: str, model: G1Symbolic):
@@ -55,11 +61,11 @@ def _problem(name: str, model: G1Symbolic):
     return step_up_from_scenario(env, model)
 
 
-def _solve(name: str, model: G1Symbolic, engine: str) -> dict:
+def _solve(name: str, model: G1Symbolic, engine: str, max_iter: int = 300) -> dict:
     """One solve of primitive ``name`` with a new optimizer (nothing built in memory)."""
     problem = _problem(name, model)
     t0 = time.perf_counter()
-    stats = TrajectoryOptimizer(model, ENGINES[engine]).solve(problem).solver
+    stats = TrajectoryOptimizer(model, ENGINES[engine]).solve(problem, max_iter=max_iter).solver
     return {
         "wall_s": time.perf_counter() - t0,
         "build_s": stats.build_s,
@@ -68,6 +74,7 @@ def _solve(name: str, model: G1Symbolic, engine: str) -> dict:
         "s_per_iteration": stats.solve_s / max(stats.iterations, 1),
         "objective": stats.objective,
         "status": stats.status,
+        "violation": stats.constraint_violation,
     }
 
 
@@ -84,7 +91,7 @@ def _median(rows: list[dict]) -> dict:
     return {**rows[len(rows) // 2], "repeats": len(rows), "wall_s_all": [r["wall_s"] for r in rows]}
 
 
-def run(name: str, model: G1Symbolic, repeats: int = 3) -> dict:
+def run(name: str, model: G1Symbolic, repeats: int = 3, fatrop: bool = False) -> dict:
     """baseline and vm (median of ``repeats``, interleaved), compiled cold (once), compiled warm (median of
     ``repeats`` new processes)."""
     runs = {"baseline": [], "vm": []}
@@ -105,6 +112,33 @@ def run(name: str, model: G1Symbolic, repeats: int = 3) -> dict:
     row["objective_rel_diff_vs_baseline"] = abs(warm["objective"] - base["objective"]) / abs(base["objective"])
     row["same_iterations"] = warm["iterations"] == vm["iterations"] == cold["iterations"]
     row["same_iterations_as_baseline"] = warm["iterations"] == base["iterations"]
+    if fatrop:  # one run, capped: it does not converge
+        row["fatrop"] = {**_solve(name, model, "fatrop", FATROP_MAX_ITER), "max_iter": FATROP_MAX_ITER}
+    return row
+
+
+def run_s2(model: G1Symbolic, mass: float, yaw: float, seed: int) -> dict:
+    """One S2 cell (``benchmarks/scenarios.py``'s subtask chain from the env's reset state) with the baseline and
+    the vm engine, one run each: per subtask status, iterations and wall time [s], and the cell's wall time."""
+    import gymnasium
+
+    from locoman.planner_agent.trolley_scenario import plan_trolley_scenario
+
+    row = {"box_mass": mass, "robot_yaw": yaw, "seed": seed}
+    for engine in ("baseline", "vm"):
+        env = gymnasium.make("G1Trolley-v0").unwrapped
+        env.reset(seed=seed, options={"box_mass": mass, "robot_yaw": yaw})
+        t0 = time.perf_counter()
+        results = plan_trolley_scenario(env, TrajectoryOptimizer(model, ENGINES[engine]))
+        row[engine] = {
+            "wall_s": time.perf_counter() - t0,
+            "subtasks": [
+                {"name": r.name, "status": r.plan.solver.status, "iterations": r.plan.solver.iterations,
+                 "wall_s": r.plan.solver.wall_s, "objective": r.plan.solver.objective}
+                for r in results
+            ],
+        }  # fmt: skip
+    row["speedup"] = row["baseline"]["wall_s"] / row["vm"]["wall_s"]
     return row
 
 
@@ -114,6 +148,22 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeats", type=int, default=3, help="solves per engine (median reported; cold: one)")
     ap.add_argument("--cache-dir", type=Path, default=None, help="compiled-library cache (default: a fresh one)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "solver_speed.json")
+    ap.add_argument(
+        "--fatrop",
+        nargs="*",
+        default=["walk"],
+        choices=PRIMITIVES,
+        help=f"primitives also solved with Fatrop (SX engine, at most {FATROP_MAX_ITER} iterations; default: walk)",
+    )
+    ap.add_argument(
+        "--s2",
+        nargs=3,
+        type=float,
+        metavar=("MASS", "YAW", "SEED"),
+        default=[5.0, 0.6, 0],
+        help="the S2 cell timed with the baseline and vm engines (box mass [kg], robot yaw [rad], reset seed)",
+    )
+    ap.add_argument("--no-s2", action="store_true", help="skip the S2 cell")
     ap.add_argument("--warm-one", choices=PRIMITIVES, help=argparse.SUPPRESS)  # one warm solve, JSON on stdout
     args = ap.parse_args(argv)
     if args.warm_one:
@@ -138,14 +188,17 @@ def main(argv: list[str] | None = None) -> dict:
     }
     print("# solver_speed  " + "  ".join(f"{k}={v}" for k, v in header.items() if k != "engines"))
     model = G1Symbolic()
-    rows = [run(p, model, args.repeats) for p in args.primitives]
+    rows = [run(p, model, args.repeats, p in args.fatrop) for p in args.primitives]
     print(f"{'primitive':10} {'engine':14} {'wall_s':>8} {'build_s':>8} {'ipopt_s':>8} {'iter':>5} {'s/iter':>7}")
     for r in rows:
-        for engine in ("baseline", "vm", "compiled_cold", "compiled_warm"):
+        for engine in ("baseline", "vm", "compiled_cold", "compiled_warm", "fatrop"):
+            if engine not in r:
+                continue
             e = r[engine]
             print(
                 f"{r['primitive']:10} {engine:14} {e['wall_s']:8.2f} {e['build_s']:8.2f} {e['ipopt_s']:8.2f} "
-                f"{e['iterations']:5d} {e['s_per_iteration']:7.3f}"
+                f"{e['iterations']:5d} {e['s_per_iteration']:7.3f}  {e['status']}, objective {e['objective']:.6f}, "
+                f"violation {e['violation']:.1e}"
             )
         print(
             f"{'':10} per iteration: compiled {r['speedup_per_iteration']:.2f}x vm, "
@@ -155,6 +208,13 @@ def main(argv: list[str] | None = None) -> dict:
             f"(as baseline: {r['same_iterations_as_baseline']})"
         )
     out = {"header": header, "rows": rows}
+    if not args.no_s2:
+        mass, yaw, seed = args.s2
+        out["s2"] = s2 = run_s2(model, mass, yaw, int(seed))
+        for engine in ("baseline", "vm"):
+            steps = ", ".join(f"{t['name']} {t['iterations']} it {t['wall_s']:.0f} s" for t in s2[engine]["subtasks"])
+            print(f"S2 {mass} kg yaw {yaw} {engine:9} {s2[engine]['wall_s']:7.1f} s  ({steps})")
+        print(f"S2 speed-up {s2['speedup']:.2f}x")
     atomic_write(args.out, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
     return out
 

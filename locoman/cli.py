@@ -176,7 +176,8 @@ def _plan(args: argparse.Namespace) -> int:
         problem = primitives.push_from_scenario(env, model, distance=args.distance or 1.0)
     else:
         problem = primitives.step_up_from_scenario(env, model)
-    plan = TrajectoryOptimizer(model, Engine(compiled=args.compiled)).solve(problem, verbose=args.verbose)
+    engine = Engine(compiled=args.compiled, solver=args.solver)
+    plan = TrajectoryOptimizer(model, engine).solve(problem, verbose=args.verbose)
     plan.scenario = env.scenario.name
     return _report_and_save(args, env, env_id, reset, model, plan, problem.mu)
 
@@ -203,7 +204,7 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
             f"  {name}: {s.status} after {s.iterations} iterations, {s.wall_s:.1f} s ({plan.n_nodes} nodes)", flush=True
         )
 
-    opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled))
+    opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled, solver=args.solver))
     results = plan_trolley_scenario(env, opt, subtasks=subtasks, progress=progress)
     done = [r for r in results if r.plan.solver.success]
     if not done:
@@ -301,6 +302,7 @@ def _cache(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from locoman.envs import constants as c
     from locoman.envs.registration import ENV_IDS
+    from locoman.planner_agent.transcription import SOLVERS
 
     ap = argparse.ArgumentParser(
         prog="locoman",
@@ -411,6 +413,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="evaluate the NLP's node functions as compiled C (cached on disk, see `locoman cache`: the first "
         "build compiles for minutes, later runs load it)",
+    )
+    p.add_argument(
+        "--solver",
+        default="ipopt",
+        choices=SOLVERS,
+        help="NLP solver: ipopt (MUMPS; the reference) or fatrop (casadi's plugin, a Riccati recursion over the "
+        "nodes; SX engine only, measured not to converge on the G1 problems: see benchmarks/solver_speed.py)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_plan)

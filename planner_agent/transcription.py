@@ -106,6 +106,10 @@ class NLPResult(NamedTuple):
         )
 
 
+#: The NLP solvers an :class:`Engine` may use.
+SOLVERS = ("ipopt", "fatrop")
+
+
 @dataclass(frozen=True)
 class Engine:
     """How :class:`SeparableNLP` evaluates and solves the NLP.
@@ -117,6 +121,8 @@ class Engine:
     matrix up to rounding, not the same bits). blas_threads: threads of the BLAS under MUMPS (casadi's OpenBLAS;
     its default, one per core, competes with the node evaluations mapped over ``threads`` and spends ~4 s of
     system time per walk solve). ipopt: IPOPT options over :func:`ipopt_options` (name without ``ipopt.``).
+    solver: ``"ipopt"`` (the reference) or ``"fatrop"`` (:mod:`fatrop`: measured not to converge on the G1
+    problems; SX engine only).
     """
 
     compiled: bool = False
@@ -125,10 +131,27 @@ class Engine:
     blas_threads: int = 1
     ipopt: tuple[tuple[str, object], ...] = ()
     compile_options: codegen.CompileOptions = codegen.CompileOptions()
+    solver: str = "ipopt"
+
+    def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise ValueError(f"unknown solver {self.solver!r}; valid: {list(SOLVERS)}")
 
     def options(self, max_iter: int = 300, verbose: bool = False) -> dict:
-        """The nlpsol options: :func:`ipopt_options` with this engine's overrides."""
+        """The nlpsol options: :func:`ipopt_options` with this engine's overrides, or Fatrop's."""
+        if self.solver == "fatrop":
+            from locoman.planner_agent.fatrop import fatrop_options
+
+            return fatrop_options(max_iter, verbose)
         return {**ipopt_options(max_iter, verbose), **{f"ipopt.{k}": v for k, v in self.ipopt}}
+
+    def nlp(self, *args, **kwargs):
+        """The solver class of this engine built with ``args``: :class:`SeparableNLP` or :class:`fatrop.FatropNLP`."""
+        if self.solver == "fatrop":
+            from locoman.planner_agent.fatrop import FatropNLP
+
+            return FatropNLP(*args, **kwargs, engine=self)
+        return SeparableNLP(*args, **kwargs, engine=self)
 
 
 #: The engine as it was before the speed work (issue 13's "today"): SX VM, no merged subexpressions, the plain
@@ -152,6 +175,20 @@ def set_blas_threads(n: int) -> None:
     for path in paths:
         if Path(path).is_file():
             ctypes.CDLL(path).openblas_set_num_threads(int(n))
+
+
+def node_expressions(stage_cost: cs.Function, stage_constraints: cs.Function, engine: Engine):
+    """(w, w_prev, p, l, g): symbols and the node's cost and constraint expressions, checked for the structure the
+    node-separable solvers rely on (g linear in w_prev: no cross-node second derivatives), with common
+    subexpressions merged if ``engine.cse``."""
+    nw, npar = stage_cost.size1_in(0), stage_cost.size1_in(1)
+    w, wp, p = cs.SX.sym("w", nw), cs.SX.sym("wp", nw), cs.SX.sym("p", npar)
+    l_expr, g_expr = stage_cost(w, p), stage_constraints(w, wp, p)
+    if cs.jacobian(cs.jacobian(g_expr, wp), cs.vertcat(w, wp)).nnz() != 0:
+        raise ValueError("stage constraints must be linear in w_prev (no products with node k's variables)")
+    if engine.cse:
+        l_expr, g_expr = cs.cse(l_expr), cs.cse(g_expr)
+    return w, wp, p, l_expr, g_expr
 
 
 class SeparableNLP:
@@ -180,13 +217,7 @@ class SeparableNLP:
         N, nw, ng = self.N, self.nw, self.ng
         self.active = np.concatenate([k * ng + np.asarray(r, dtype=int) for k, r in enumerate(rows)])
         self.engine = engine = engine or Engine()
-        w, wp, p = cs.SX.sym("w", nw), cs.SX.sym("wp", nw), cs.SX.sym("p", self.np)
-        l_expr, g_expr = stage_cost(w, p), stage_constraints(w, wp, p)
-        # The structure this class relies on: g linear in w_prev, no cross-node second derivatives.
-        if cs.jacobian(cs.jacobian(g_expr, wp), cs.vertcat(w, wp)).nnz() != 0:
-            raise ValueError("stage constraints must be linear in w_prev (no products with node k's variables)")
-        if engine.cse:
-            l_expr, g_expr = cs.cse(l_expr), cs.cse(g_expr)
+        w, wp, p, l_expr, g_expr = node_expressions(stage_cost, stage_constraints, engine)
         sigma, lam = cs.SX.sym("sigma"), cs.SX.sym("lam", ng)
         opts = {"cse": True}  # shared kinematics subexpressions: faster g and Jacobian evaluations
 
@@ -314,7 +345,7 @@ class SolverCache:
         key = (structure, rows_key, max_iter, verbose, threads)
         if key not in self._built:
             opts = self.engine.options(max_iter, verbose)
-            self._built[key] = SeparableNLP(F_l, F_g, node_rows, opts, name, threads, self.engine)
+            self._built[key] = self.engine.nlp(F_l, F_g, node_rows, opts, name, threads)
         lbg = np.concatenate([info["lb"][r] for r in node_rows])
         ubg = np.concatenate([info["ub"][r] for r in node_rows])
         t_solve = time.perf_counter()

@@ -143,3 +143,23 @@ def test_parallel_units_give_the_same_function():
         assert np.array_equal(np.array(a), np.array(b))
         np.testing.assert_allclose(np.array(a), np.array(ref), rtol=1e-14, atol=1e-14)
     assert len(codegen.split_units(codegen.split_bodies(_generated(F), 3), 3)) == 3
+
+
+def test_fatrop_layout_solves_the_same_problem():
+    """Engine(solver="fatrop"): the reversed, states-first layout solves the pendulum to IPOPT's solution."""
+    F_l, F_g, rows = pendulum_stages()
+    P = np.tile([[0.3], [np.pi]], (1, N))
+    lbw, ubw = np.full((3, N), -10.0), np.full((3, N), 10.0)
+    lbw[2], ubw[2] = -6.0, 6.0
+    zeros = np.zeros(sum(len(r) for r in rows))
+    res = {}
+    for solver in ("ipopt", "fatrop"):
+        engine = Engine(solver=solver)
+        res[solver] = engine.nlp(F_l, F_g, rows, engine.options(100)).solve(np.zeros((3, N)), lbw, ubw, zeros, zeros, P)
+    assert res["fatrop"].stats["success"] and res["fatrop"].violation < 1e-8
+    np.testing.assert_allclose(res["fatrop"].W, res["ipopt"].W, atol=1e-6)
+    assert abs(res["fatrop"].f - res["ipopt"].f) < 1e-6 * abs(res["ipopt"].f)
+    with pytest.raises(ValueError, match="valid"):
+        Engine(solver="snopt")
+    with pytest.raises(ValueError, match="SX virtual machine only"):
+        Engine(solver="fatrop", compiled=True).nlp(F_l, F_g, rows)

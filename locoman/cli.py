@@ -177,7 +177,7 @@ def _plan(args: argparse.Namespace) -> int:
     else:
         problem = primitives.step_up_from_scenario(env, model)
     engine = Engine(compiled=args.compiled, solver=args.solver)
-    plan = TrajectoryOptimizer(model, engine).solve(problem, verbose=args.verbose)
+    plan = TrajectoryOptimizer(model, engine).solve(problem, max_iter=args.max_iter, verbose=args.verbose)
     plan.scenario = env.scenario.name
     return _report_and_save(args, env, env_id, reset, model, plan, problem.mu)
 
@@ -198,14 +198,28 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
         f"S2 from the reset state ({args.box_mass} kg, yaw {args.yaw} rad): subtasks {', '.join(subtasks)}", flush=True
     )
 
+    from tqdm import tqdm
+
+    bars: dict[str, tqdm] = {}
+
+    def on_iteration(it):  # one bar per subtask: IPOPT iterations, objective, constraint violation
+        if it.problem not in bars:
+            bars[it.problem] = tqdm(total=args.max_iter, desc=f"  {it.problem}", unit="it", leave=False)
+        bars[it.problem].update(1)
+        bars[it.problem].set_postfix(objective=f"{it.objective:.4g}", violation=f"{it.violation:.1e}")
+
     def progress(name, plan):
+        if name in bars:
+            bars.pop(name).close()
         s = plan.solver
         print(
             f"  {name}: {s.status} after {s.iterations} iterations, {s.wall_s:.1f} s ({plan.n_nodes} nodes)", flush=True
         )
 
     opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled, solver=args.solver))
-    results = plan_trolley_scenario(env, opt, subtasks=subtasks, progress=progress)
+    results = plan_trolley_scenario(
+        env, opt, subtasks=subtasks, progress=progress, max_iter=args.max_iter, on_iteration=on_iteration
+    )
     done = [r for r in results if r.plan.solver.success]
     if not done:
         print("no subtask converged: nothing to save")
@@ -380,6 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["approach", "pickup", "carry", "place", "to_handle", "push"],
         help="--task: the last subtask to plan",
     )
+    p.add_argument("--max-iter", type=int, default=300, help="IPOPT iterations per problem (subtask) at most")
     p.add_argument(
         "--primitive",
         default="pickup",

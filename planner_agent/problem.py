@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import casadi as cs
@@ -69,7 +70,14 @@ from locoman.planner_agent.costs import TableIWeights
 from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.phases import FOOT_OF, Schedule
 from locoman.planner_agent.plan import Plan, SolverStats
-from locoman.planner_agent.transcription import Engine, SolverCache, layout_slices, node_times, node_timesteps
+from locoman.planner_agent.transcription import (
+    Engine,
+    Iteration,
+    SolverCache,
+    layout_slices,
+    node_times,
+    node_timesteps,
+)
 from locoman.planner_agent.trolley import NODE0_ROWS, TrolleyModel
 
 SOLES = tuple(FOOT_OF.values())
@@ -603,10 +611,12 @@ class TrajectoryOptimizer:
         verbose: bool = False,
         warm_start: Plan | None = None,
         threads: int = 2,
+        progress: Callable[[Iteration], None] | None = None,
     ) -> Plan:
         """Solve ``prob``; returns the plan (IPOPT's last iterate, with its status, if it did not converge).
         ``warm_start``: a plan of the same problem (node count and contact frames) whose trajectories are the
-        initial guess instead of the problem's."""
+        initial guess instead of the problem's; ``progress``: called after each IPOPT iteration with a
+        :class:`transcription.Iteration` (problem name, iteration, objective, violation)."""
         t0 = time.perf_counter()
         st = _Structure.of(prob)
         stages = self.stage_functions(st)
@@ -618,7 +628,7 @@ class TrajectoryOptimizer:
             else self.initial_guess(prob, info, P)
         )
         W, stats = self._solvers.solve(
-            st, stages, node_rows, W0, lbw, ubw, P, t0, prob.name, max_iter, verbose, threads
+            st, stages, node_rows, W0, lbw, ubw, P, t0, prob.name, max_iter, verbose, threads, progress
         )
         return self._unpack(prob, info, W, stats)
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 import ctypes
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -104,6 +104,56 @@ class NLPResult(NamedTuple):
             t_solve - t_start,
             t_end - t_solve,
         )
+
+
+class Iteration(NamedTuple):
+    """One solver iteration, as a progress callback receives it: the ``problem``'s name, the ``iteration`` (0: the
+    initial point), the ``objective`` and the ``violation`` (largest bound violation of a constraint row)."""
+
+    problem: str
+    iteration: int
+    objective: float
+    violation: float
+
+
+class IterationCallback(cs.Callback):
+    """casadi's ``iteration_callback`` for an NLP with ``nx`` variables and ``ng`` rows: after each iteration it
+    calls ``report`` (an :class:`Iteration` -> None; None: nothing) with the row bounds of the current solve
+    (:meth:`start`). Never stops the solver."""
+
+    def __init__(self, name: str, nx: int, ng: int):
+        cs.Callback.__init__(self)
+        self.problem, self.nx, self.ng = name, nx, ng
+        self.report, self.lbg, self.ubg, self.count = None, np.zeros(ng), np.zeros(ng), 0
+        self.construct(f"{name}_iterations", {})
+
+    def start(self, report, lbg: np.ndarray, ubg: np.ndarray) -> None:
+        self.report, self.lbg, self.ubg, self.count = report, np.asarray(lbg), np.asarray(ubg), 0
+
+    def get_n_in(self):
+        return cs.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return cs.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        sizes = {"f": 1, "x": self.nx, "lam_x": self.nx, "g": self.ng, "lam_g": self.ng}
+        n = sizes.get(cs.nlpsol_out(i), 0)
+        return cs.Sparsity.dense(n, 1) if n else cs.Sparsity(0, 0)
+
+    def eval(self, arg):
+        if self.report is not None:
+            g = np.array(arg[cs.nlpsol_out().index("g")]).ravel()
+            viol = float(np.max(np.maximum(self.lbg - g, 0) + np.maximum(g - self.ubg, 0))) if len(g) else 0.0
+            self.report(Iteration(self.problem, self.count, float(arg[cs.nlpsol_out().index("f")]), viol))
+        self.count += 1
+        return [0]
 
 
 #: The NLP solvers an :class:`Engine` may use.
@@ -279,7 +329,9 @@ class SeparableNLP:
             ),
         }
         # calc_lam_p: the multipliers of the parameters P, unused (and through finite differences when compiled).
-        opts = {"print_time": False, "calc_lam_p": False, **(options or {}), **oracles}
+        self.iterations = IterationCallback(name, nw * N, len(self.active))
+        opts = {"print_time": False, "calc_lam_p": False, "iteration_callback": self.iterations, **(options or {})}
+        opts.update(oracles)
         f0, g0 = cs.sum2(F_l0(W, Pm)), cs.vec(F_g0(W, W_prev, Pm))[self.active]
         self.solver = cs.nlpsol(name, "ipopt", {"x": x, "f": f0, "g": g0, "p": P}, opts)
 
@@ -291,9 +343,11 @@ class SeparableNLP:
         lbg: np.ndarray,
         ubg: np.ndarray,
         P: np.ndarray,
+        progress: Callable[[Iteration], None] | None = None,
     ) -> NLPResult:
         """Solve from the initial guess ``W0`` (nw, N) with bounds ``lbw``/``ubw`` (nw, N), active-row bounds
-        ``lbg``/``ubg`` and parameters ``P`` (np, N). IPOPT's last iterate is returned whatever its status."""
+        ``lbg``/``ubg`` and parameters ``P`` (np, N); ``progress`` is called after each IPOPT iteration. IPOPT's
+        last iterate is returned whatever its status."""
         shape = (self.nw, self.N)
         for name, a in (("W0", W0), ("lbw", lbw), ("ubw", ubw)):
             if np.shape(a) != shape:
@@ -302,6 +356,7 @@ class SeparableNLP:
             raise ValueError(f"P has shape {np.shape(P)}, expected {(self.np, self.N)}")
         vec = lambda a: np.asarray(a, float).ravel(order="F")  # noqa: E731
         set_blas_threads(self.engine.blas_threads)
+        self.iterations.start(progress, lbg, ubg)
         sol = self.solver(x0=vec(W0), lbx=vec(lbw), ubx=vec(ubw), lbg=lbg, ubg=ubg, p=vec(P))
         g = np.array(sol["g"]).ravel()
         viol = float(np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0))) if len(g) else 0.0
@@ -335,11 +390,13 @@ class SolverCache:
         max_iter: int = 300,
         verbose: bool = False,
         threads: int = 2,
+        progress: Callable[[Iteration], None] | None = None,
     ) -> tuple[np.ndarray, SolverStats]:
         """Solve with the solver of ``structure`` (hashable: what the stage functions depend on) and these
         ``node_rows``, building it on first use. ``stages``: (stage cost, stage constraints, {"lb", "ub"} of
         the stage rows); ``W0`` is clipped into the bounds. Returns IPOPT's last iterate (nw, N) and the stats,
-        with the set-up time counted from ``t_start`` (``time.perf_counter``)."""
+        with the set-up time counted from ``t_start`` (``time.perf_counter``); ``progress``: called per iteration
+        (IPOPT; Fatrop does not report iterations)."""
         F_l, F_g, info = stages
         rows_key = tuple(np.asarray(r).tobytes() for r in node_rows)
         key = (structure, rows_key, max_iter, verbose, threads)
@@ -349,5 +406,7 @@ class SolverCache:
         lbg = np.concatenate([info["lb"][r] for r in node_rows])
         ubg = np.concatenate([info["ub"][r] for r in node_rows])
         t_solve = time.perf_counter()
-        res = self._built[key].solve(np.clip(W0, lbw, ubw), lbw, ubw, lbg, ubg, P)
+        nlp = self._built[key]
+        extra = {"progress": progress} if isinstance(nlp, SeparableNLP) else {}
+        res = nlp.solve(np.clip(W0, lbw, ubw), lbw, ubw, lbg, ubg, P, **extra)
         return res.W, res.solver_stats(t_start, t_solve, time.perf_counter())

@@ -41,6 +41,7 @@ from locoman.planner_agent.primitives import (
     walk_to,
 )
 from locoman.planner_agent.problem import ObjectSpec, TrajectoryOptimizer, WholeBodyProblem
+from locoman.planner_agent.transcription import Iteration
 from locoman.tasks.spec import TrolleyObject
 
 SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
@@ -82,11 +83,12 @@ def plan_trolley_scenario(
     subtasks: tuple[str, ...] = SUBTASKS,
     progress: Callable[[str, Plan], None] | None = None,
     max_iter: int = 300,
+    on_iteration: Callable[[Iteration], None] | None = None,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed; ``progress(name,
-    plan)`` is called after each subtask. A subtask that does not converge ends the chain (its plan, with the
-    solver's status, is the last one returned)."""
+    plan)`` is called after each subtask, ``on_iteration`` after each IPOPT iteration. A subtask that does not
+    converge ends the chain (its plan, with the solver's status, is the last one returned)."""
     unknown = [s for s in subtasks if s not in SUBTASKS]
     if unknown or list(subtasks) != list(SUBTASKS[: len(subtasks)]):
         raise ValueError(f"subtasks must be a prefix of {list(SUBTASKS)}, got {list(subtasks)}")
@@ -103,7 +105,7 @@ def plan_trolley_scenario(
 
     def solve(name: str, problem: WholeBodyProblem) -> bool:
         nonlocal q
-        plan = opt.solve(problem, max_iter=max_iter)
+        plan = opt.solve(problem, max_iter=max_iter, progress=on_iteration)
         plan.scenario = env.scenario.name
         out.append(SubtaskResult(name, problem, plan))
         if progress is not None:

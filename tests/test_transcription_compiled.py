@@ -163,3 +163,21 @@ def test_fatrop_layout_solves_the_same_problem():
         Engine(solver="snopt")
     with pytest.raises(ValueError, match="SX virtual machine only"):
         Engine(solver="fatrop", compiled=True).nlp(F_l, F_g, rows)
+
+
+def test_progress_reports_every_iteration():
+    """The per-iteration callback: the initial point and each IPOPT iteration, ending at the returned iterate."""
+    F_l, F_g, rows = pendulum_stages()
+    nlp = SeparableNLP(F_l, F_g, rows, ipopt_options(100), name="pendulum")
+    P = np.tile([[0.3], [np.pi]], (1, N))
+    lbw, ubw = np.full((3, N), -10.0), np.full((3, N), 10.0)
+    zeros = np.zeros(sum(len(r) for r in rows))
+    seen = []
+    res = nlp.solve(np.zeros((3, N)), lbw, ubw, zeros, zeros, P, progress=seen.append)
+    assert [it.iteration for it in seen] == list(range(res.stats["iter_count"] + 1))
+    assert {it.problem for it in seen} == {"pendulum"}
+    assert seen[0].objective == pytest.approx(N * np.pi**2)  # the initial point: at rest, hanging down
+    assert seen[-1].violation < 1e-6 and seen[-1].objective < seen[0].objective - 5.0
+    assert seen[-1].objective == pytest.approx(res.f, rel=1e-12)
+    nlp.solve(np.zeros((3, N)), lbw, ubw, zeros, zeros, P)  # no callback: nothing reported
+    assert len(seen) == res.stats["iter_count"] + 1

@@ -47,6 +47,7 @@ COLLISION_SPHERES = (
     *((f"{s}_wrist_roll_link", (0.0, 0.0, 0.0), 0.035) for s in ("left", "right")),
     *((f"{s}_wrist_yaw_link", (0.0, 0.0, 0.0), 0.035) for s in ("left", "right")),
     ("torso_link", (0.03, 0.0, 0.15), 0.12),
+    ("torso_link", (0.008, 0.0, 0.385), 0.09),  # the head (its mesh: centre z 0.385, half sizes 0.07 0.078 0.104)
     ("pelvis", (0.0, 0.0, -0.05), 0.11),
 )
 

@@ -80,6 +80,13 @@ def sole_footsteps(model: G1Symbolic, q: np.ndarray) -> tuple[Footstep, Footstep
     return out[0], out[1]
 
 
+def sole_midpoint(model: G1Symbolic, q: np.ndarray) -> Pose2D:
+    """The soles' midpoint (x, y [m]) and mean heading [rad] in configuration ``q``: where :func:`walk_to` starts."""
+    left, right = sole_footsteps(model, q)
+    xy = 0.5 * (np.array(left.pos[:2]) + right.pos[:2])
+    return Pose2D(float(xy[0]), float(xy[1]), float(np.mean(np.unwrap([left.yaw, right.yaw]))))
+
+
 def sole_ik_guess(schedule: Schedule, q0: np.ndarray, hands=None) -> np.ndarray:
     """(N, 35) per node a whole-body IK pose with the soles at their footsteps or on the swing profile (bent knees,
     arms as in ``q0``, base yaw the mean of the footsteps'), node 0 at ``q0``. ``hands``: ``k -> {hand: (palm
@@ -144,8 +151,7 @@ def walk_to(
     left, right = sole_footsteps(model, q0)
     width = float(np.hypot(*(np.array(left.pos[:2]) - right.pos[:2])))
     z = float(np.mean([left.pos[2], right.pos[2]]))
-    here = Pose2D(*(0.5 * (np.array(left.pos[:2]) + right.pos[:2])), float(np.mean(np.unwrap([left.yaw, right.yaw]))))
-    start_pose = here
+    here = start_pose = sole_midpoint(model, q0)
     legs = []
     for target in (*via, goal):  # long legs off the current heading: turn to face it, walk, turn to its heading
         heading = float(np.arctan2(target.y - here.y, target.x - here.x))
@@ -282,6 +288,21 @@ def step_up_from_scenario(
     return step_up_problem(model, height=box.size[2], box_x=box_x, depth=box.size[0], start=start, onto=onto, **kw)
 
 
+def table_obstacles(env, margin: float = 0.03, legs: bool = True) -> tuple[Obstacle, ...]:
+    """The scenario's tables as eq. (11) obstacles, grown by ``margin`` [m] on every side: each top for the arms,
+    torso and palms; with ``legs``, the volume under it (top and legs, down to the floor) for the feet and shins."""
+    out = []
+    for obj in env.scenario.objects:
+        if isinstance(obj, TableObject):
+            half = np.asarray(obj.top_size) / 2 + margin
+            top = (*obj.pos, obj.height - obj.top_size[2] / 2)
+            out.append(Obstacle(obj.name, top, tuple(half), ("upper_body", "palms")))
+            if legs:
+                volume = (*np.asarray(obj.top_size[:2]) / 2 + margin, obj.height / 2 + margin)
+                out.append(Obstacle(f"{obj.name}_volume", (*obj.pos, obj.height / 2), volume, ("feet", "shins")))
+    return tuple(out)
+
+
 def pickup_from_scenario(
     env,
     model: G1Symbolic | None = None,
@@ -365,11 +386,7 @@ def pickup_from_scenario(
     guess += [q_lifted] * n_hold
 
     obstacles = [Obstacle(box.name, tuple(centre), tuple(np.asarray(box.size) / 2), ("upper_body", "palms"), box.name)]
-    for obj in env.scenario.objects:
-        if isinstance(obj, TableObject):
-            half = np.asarray(obj.top_size) / 2 + table_margin
-            top = (*obj.pos, obj.height - obj.top_size[2] / 2)
-            obstacles.append(Obstacle(obj.name, top, tuple(half), ("upper_body", "palms")))
+    obstacles += list(table_obstacles(env, table_margin, legs=False))
     settings = {
         "objects": (
             ObjectSpec(

@@ -22,6 +22,7 @@ trolley's rear corner through a waypoint beside the handle.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import NamedTuple
@@ -38,9 +39,11 @@ from locoman.planner_agent.primitives import (
     pickup_from_scenario,
     push_from_scenario,
     sole_footsteps,
+    sole_midpoint,
+    table_obstacles,
     walk_to,
 )
-from locoman.planner_agent.problem import ObjectSpec, TrajectoryOptimizer, WholeBodyProblem
+from locoman.planner_agent.problem import ObjectSpec, TrajectoryOptimizer, WholeBodyProblem, WholeBodyWeights
 from locoman.planner_agent.transcription import Iteration
 from locoman.tasks.spec import TrolleyObject
 
@@ -56,6 +59,12 @@ CARRY = {
     "grip_mu": 0.7,
     "wrist_torque_max": 4.0,
 }
+
+
+# Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without
+# it the carry twisted the waist to its limits and lifted the box through the head (15 cm into the torso link).
+CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture)
+CARRY_BACK_OFF = 0.3  # [m] straight back from the table before turning (walk_to's longest leg walked directly)
 
 
 class SubtaskResult(NamedTuple):
@@ -118,9 +127,10 @@ def plan_trolley_scenario(
     platform = Obstacle(
         f"{trolley.name}_platform", (*t_pos, trolley.platform_height / 2), tuple(half + 0.03), ("feet", "shins")
     )
+    tables = table_obstacles(env)  # tops for the arms and torso, volumes for the legs
     if "approach" in subtasks:
         goal = Pose2D(float(box_pos[0] - standoff), float(box_pos[1]), _yaw(env, box_body.name))
-        if not solve("approach", walk_to(model, q, goal, name="approach")):
+        if not solve("approach", walk_to(model, q, goal, obstacles=tables, name="approach")):
             return out
     if "pickup" not in subtasks:
         return out
@@ -129,7 +139,7 @@ def plan_trolley_scenario(
     box = _box_state(out[-1].plan, out[-1].problem.objects[0])
     grips = tuple(s for s in out[-1].problem.schedule.phases[-1].contacts if s.obj == box.name)
     keep_out = out[-1].problem.obstacles  # the box (moving with it) and the table top, for the arms and torso
-    carried = (ObjectSupport(box.name, "carried"),)
+    carried = (ObjectSupport(box.name, "carried", box.centre[2]),)  # at the height it was lifted to
     common = {"weights": PICKUP_WEIGHTS, "arm_range": None, "mu": 0.4}
     # Placing stance: beside the trolley's right side, facing it (a quarter turn left from the pick-up).
     place_yaw = t_yaw + math.pi / 2
@@ -137,17 +147,23 @@ def plan_trolley_scenario(
     place_xy = t_pos + R_t @ [0.0, box_local_y]
     stance = place_xy + R_t @ [0.0, -standoff]
     if "carry" in subtasks:
+        # Back away from the table first (straight back, CARRY_BACK_OFF), then turn to the trolley: a turn at the
+        # pick-up stance swept the box over the table and the path to the trolley clipped the table's corner leg.
+        here = sole_midpoint(model, q)
+        back_xy = np.array([here.x, here.y]) - CARRY_BACK_OFF * np.array([math.cos(here.yaw), math.sin(here.yaw)])
+        back = Pose2D(*back_xy, here.yaw)
         problem = walk_to(
             model,
             q,
             Pose2D(*stance, place_yaw),
+            via=(back,),
             hands=grips,
             supports=carried,
             objects=(box,),
-            obstacles=(*keep_out, platform),
+            obstacles=(*keep_out, *(t for t in tables if "feet" in t.parts), platform),
             name="carry",
             **CARRY,
-            **common,
+            **{**common, "weights": CARRY_WEIGHTS},
         )
         if not solve("carry", problem):
             return out
@@ -160,7 +176,7 @@ def plan_trolley_scenario(
     box_obstacle = Obstacle(box.name, box.centre, tuple(np.asarray(box.size) / 2), ("upper_body", "palms"), box.name)
     sched = Schedule(
         (
-            double_support(8 * 0.25, 8, left, right, "lower", grips, carried),
+            double_support(8 * 0.25, 8, left, right, "lower", grips, (ObjectSupport(box.name, "carried", deck[2]),)),
             double_support(3 * 0.2, 3, left, right, "set_down", grips, (on_deck,)),
             double_support(4 * 0.2, 4, left, right, "release", (), (on_deck,)),
         )
@@ -175,7 +191,9 @@ def plan_trolley_scenario(
         cop_margin=0.6,
         base_rate=5.0,
         name="place",
-        **common,
+        grip_mu=CARRY["grip_mu"],  # the carry's grip and wrist limits: it ends at them (node 0 of the place)
+        wrist_torque_max=CARRY["wrist_torque_max"],
+        **{**common, "weights": CARRY_WEIGHTS},
     )
     if not solve("place", place):
         return out

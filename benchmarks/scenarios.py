@@ -1,13 +1,12 @@
-"""S2 (trolley pushing) planned from the env's reset state on the paper's grid: box mass x initial robot yaw.
-
-Per cell the env is reset (``seed``, with its pose randomization), :func:`trolley_scenario.plan_trolley_scenario`
-solves the subtasks in order (approach, pickup, carry, place, to_handle, push), each from where the previous one
-ended, until one does not converge. Recorded per subtask: status, iterations, wall time, nodes; for the chained
-plan of the converged subtasks: eq. (1) residual, stance drift, friction / CoP use, joint-torque use (inverse
-dynamics against the G1 limits; for a cell the torque limits do not allow, the measured ratio says by how much),
-penetration per timestep (100 Hz; max and mean per shooting node, per category), the trolley's rear-axle lateral
-speed, and the env's own predicates at the chained plan's last node (kinematic replay). Cells are written to the
-JSON one by one (atomically) and a rerun skips the cells already there (``--fresh`` to redo them).
+"""S2 (trolley pushing) planned from the env's reset state on the paper's grid: box mass x initial robot yaw. Per cell
+the env is reset (``seed``, with its pose randomization), :func:`trolley_scenario.plan_trolley_scenario` solves the
+subtasks in order (approach, pickup, carry, place, to_handle, push), each from where the previous one ended, until
+one does not converge or ``--until``'s subtask is planned. Recorded per subtask: status, iterations, wall time,
+nodes; for the chained plan of the converged subtasks: eq. (1) residual, stance drift, friction / CoP use, joint-
+torque use (inverse dynamics against the G1 limits; for a cell the torque limits do not allow, the measured ratio
+says by how much), penetration per timestep (100 Hz; max and mean per shooting node, per category), the trolley's
+rear-axle lateral speed, and the env's own predicates at the chained plan's last node (kinematic replay). Cells are
+written to the JSON one by one (atomically) and a rerun skips the cells already there (``--fresh`` to redo them).
 
     python benchmarks/scenarios.py [--masses 2.5 5.0 7.5] [--yaws 0 0.6 -0.6 1.2 -1.2] [--out ...]
 """
@@ -45,17 +44,18 @@ from locoman.planner_agent.trolley import rear_axle_lateral_speed  # noqa: E402
 from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario  # noqa: E402
 
 
-def run_cell(opt: TrajectoryOptimizer, mass: float, yaw: float, seed: int) -> dict:
+def run_cell(opt: TrajectoryOptimizer, mass: float, yaw: float, seed: int, until: str = SUBTASKS[-1]) -> dict:
     env = gymnasium.make("G1Trolley-v0").unwrapped
     reset = {"box_mass": mass, "robot_yaw": yaw}
     env.reset(seed=seed, options=reset)
     t0 = time.perf_counter()
-    results = plan_trolley_scenario(env, opt)
+    results = plan_trolley_scenario(env, opt, subtasks=SUBTASKS[: SUBTASKS.index(until) + 1])
     wall = time.perf_counter() - t0
     row = {
         "box_mass": mass,
         "robot_yaw": yaw,
         "seed": seed,
+        "until": until,
         "wall_s": wall,
         "subtasks": [
             {
@@ -112,6 +112,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=0, help="reset seed (pose randomization)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "scenarios.json")
     ap.add_argument("--fresh", action="store_true", help="redo cells already in --out")
+    ap.add_argument("--until", default=SUBTASKS[-1], choices=SUBTASKS, help="the last subtask planned per cell")
     args = ap.parse_args(argv)
     previous = json.loads(args.out.read_text()) if args.out.exists() and not args.fresh else {"rows": []}
     rows = previous["rows"]
@@ -129,7 +130,7 @@ def main(argv: list[str] | None = None) -> dict:
     for mass, yaw in tqdm(cells, desc="S2 cells", file=sys.stdout):
         if any(r["box_mass"] == mass and r["robot_yaw"] == yaw and r["seed"] == args.seed for r in rows):
             continue  # resume: done in an earlier run
-        rows.append(run_cell(opt, mass, yaw, args.seed))
+        rows.append(run_cell(opt, mass, yaw, args.seed, args.until))
         out = {"header": header, "rows": rows}
         atomic_write(args.out, lambda p, out=out: Path(p).write_text(json.dumps(out, indent=2)))
         r = rows[-1]

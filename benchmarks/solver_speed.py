@@ -117,19 +117,23 @@ def run(name: str, model: G1Symbolic, repeats: int = 3, fatrop: bool = False) ->
     return row
 
 
+S2_SUBTASKS = ("approach", "pickup", "carry", "place")  # the ones that converge today
+
+
 def run_s2(model: G1Symbolic, mass: float, yaw: float, seed: int) -> dict:
-    """One S2 cell (``benchmarks/scenarios.py``'s subtask chain from the env's reset state) with the baseline and
-    the vm engine, one run each: per subtask status, iterations and wall time [s], and the cell's wall time."""
+    """One S2 cell (``benchmarks/scenarios.py``'s subtask chain from the env's reset state, :data:`S2_SUBTASKS`)
+    with the baseline and the vm engine, one run each: per subtask status, iterations and wall time [s], and the
+    cell's wall time."""
     import gymnasium
 
     from locoman.planner_agent.trolley_scenario import plan_trolley_scenario
 
-    row = {"box_mass": mass, "robot_yaw": yaw, "seed": seed}
+    row = {"box_mass": mass, "robot_yaw": yaw, "seed": seed, "subtasks": list(S2_SUBTASKS)}
     for engine in ("baseline", "vm"):
         env = gymnasium.make("G1Trolley-v0").unwrapped
         env.reset(seed=seed, options={"box_mass": mass, "robot_yaw": yaw})
         t0 = time.perf_counter()
-        results = plan_trolley_scenario(env, TrajectoryOptimizer(model, ENGINES[engine]))
+        results = plan_trolley_scenario(env, TrajectoryOptimizer(model, ENGINES[engine]), subtasks=S2_SUBTASKS)
         row[engine] = {
             "wall_s": time.perf_counter() - t0,
             "subtasks": [

@@ -115,6 +115,7 @@ def sole_ik_guess(schedule: Schedule, q0: np.ndarray, hands=None) -> np.ndarray:
         qpos = res.qpos
         out[k] = G1Symbolic.from_mujoco(qpos)
     out[0] = q0
+    out[:, 5] = np.unwrap(out[:, 5])  # the base yaw continuous from q0's (the IK's is wrapped to (-pi, pi])
     return out
 
 

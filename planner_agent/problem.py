@@ -687,7 +687,7 @@ class TrajectoryOptimizer:
             lbw[WI[f"p_{o.name}"], 0] = ubw[WI[f"p_{o.name}"], 0] = o.centre
             lbw[WI[f"r_{o.name}"], 0] = ubw[WI[f"r_{o.name}"], 0] = [o.yaw, 0.0]
             lbw[WI[f"v_{o.name}"], 0] = ubw[WI[f"v_{o.name}"], 0] = 0.0
-        node_rows = []
+        node_rows, yaw_ref = [], float(prob.q0[5])
         for k in range(N):
             i = phase_of[k]
             ph, first = sched.phases[i], k == starts[i]
@@ -738,8 +738,9 @@ class TrajectoryOptimizer:
                     stays = [s.frame for s in nxt.contacts if s.frame in SOLES]
                     if len(stays) == 1:
                         rows.append(groups[f"capture_{stays[0]}"])
-            yaws = [targets[f][k][0].yaw for f in SOLES]
-            P[PI["yaw_ref"], k] = float(np.mean(np.unwrap(yaws)))
+            yaw = float(np.mean(np.unwrap([targets[f][k][0].yaw for f in SOLES])))
+            yaw_ref = yaw + 2 * np.pi * np.round((yaw_ref - yaw) / (2 * np.pi))  # continuous: no 2 pi jumps
+            P[PI["yaw_ref"], k] = yaw_ref
             P[PI["base_height_ref"], k] = prob.base_height + float(np.mean(support))
             # Hands and objects.
             hands_on = [s for s in ph.contacts if s.frame in HANDS]

@@ -204,20 +204,43 @@ def plan_trolley_scenario(
         behind = t_pos + R_t @ [handle - 0.30, 0.0]
         corner = t_pos + R_t @ [handle - 0.35, -trolley.platform_size[1] / 2 - 0.30]
         obstacles = (platform, Obstacle(box.name, box.centre, tuple(np.asarray(box.size) / 2), ("feet", "shins")))
+        # The corner waypoint faces the next leg (along the trolley's side): one quarter turn there, not a half turn
+        # and back (39 footsteps, 300 iterations without converging when it faced the trolley's heading).
+        corner_pose = Pose2D(*corner, t_yaw + math.pi / 2)
+        # First a step back from the platform (the placing stance has the toes at its edge: a turn there cannot
+        # place its footsteps clear of it).
+        here = sole_midpoint(model, q)
+        away = Pose2D(*(np.array([here.x, here.y]) - R_t @ [0.0, 0.15]), here.yaw)
         problem = walk_to(
-            model, q, Pose2D(*behind, t_yaw), via=(Pose2D(*corner, t_yaw),), obstacles=obstacles, name="to_handle"
+            model, q, Pose2D(*behind, t_yaw), via=(away, corner_pose), obstacles=obstacles, name="to_handle"
         )
         if not solve("to_handle", problem):
             return out
-    if "push" in subtasks:
-        solve("push", push_from_scenario(env, model, distance=distance, q_start=q))
+    if "push" in subtasks and solve("push", push_from_scenario(env, model, distance=distance, q_start=q)):
+        # The push plans the trolley, not the box on its deck: the chained plan carries the box with the deck
+        # (:func:`chain`'s riders; its friction on the deck during the push is not part of the TO).
+        out[-1].plan.parameters["riders"] = {box.name: trolley.name}
+    return out
+
+
+def _ride(pose: np.ndarray, carrier: np.ndarray) -> np.ndarray:
+    """(N, 6) poses (x, y, z [m], roll, pitch, yaw [rad]) of an object at ``pose`` on ``carrier``'s node 0 that
+    moves with the carrier's planar motion ``carrier`` (N, 6): fixed in its frame."""
+    rot = lambda a: np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])  # noqa: E731
+    rel = rot(-carrier[0, 5]) @ (pose[:2] - carrier[0, :2])
+    out = np.tile(pose, (len(carrier), 1))
+    for k, c_ in enumerate(carrier):
+        out[k, :2] = c_[:2] + rot(c_[5]) @ rel
+        out[k, 5] = pose[5] + c_[5] - carrier[0, 5]
     return out
 
 
 def chain(results: list[SubtaskResult]) -> Plan:
     """The subtask plans as one plan: times shifted, each later subtask's first node (the previous one's last,
     at rest) dropped; wrenches of frames a subtask does not use are zero; an object a subtask does not plan keeps
-    its pose (where the previous subtask left it, else where the first subtask that moves it finds it)."""
+    its pose (where the previous subtask left it, else where the first subtask that moves it finds it), unless the
+    subtask's plan lists it in ``parameters["riders"]`` (object -> a planned object it rests on, e.g. the box on
+    the pushed trolley): then it moves with that one."""
     frames = sorted({f for r in results for f in r.plan.forces})
     objects = sorted({o for r in results for o in r.plan.objects})
     t, q, v, h, forces, moments, objs, phases = [], [], [], [], {}, {}, {}, []
@@ -233,10 +256,15 @@ def chain(results: list[SubtaskResult]) -> Plan:
         for f in frames:
             forces.setdefault(f, []).append(p.forces.get(f, np.zeros((p.n_nodes, 3)))[s:])
             moments.setdefault(f, []).append(p.moments.get(f, np.zeros((p.n_nodes, 3)))[s:])
+        riders = p.parameters.get("riders", {})
         for o in objects:
             if o in p.objects:
                 last[o] = p.objects[o][-1]
                 objs.setdefault(o, []).append(p.objects[o][s:])
+            elif o in riders:  # rigidly on a moving object of this subtask
+                track = _ride(last[o], p.objects[riders[o]])
+                last[o] = track[-1]
+                objs.setdefault(o, []).append(track[s:])
             else:
                 objs.setdefault(o, []).append(np.tile(last[o], (n, 1)))
         for name, a, b in p.phases:

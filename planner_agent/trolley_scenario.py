@@ -64,6 +64,10 @@ CARRY = {
 # Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without
 # it the carry twisted the waist to its limits and lifted the box through the head (15 cm into the torso link).
 CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture)
+# A box resting on a surface sits this deep in it: MuJoCo's soft contact holds the 5 kg S2 box 0.64 mm into the
+# deck at rest (measured); at exactly zero distance a kinematic replay has no contact, and the env's box_on_trolley
+# (the box touching the platform) is false.
+REST_DEPTH = 0.001  # [m]
 CARRY_BACK_OFF = 0.3  # [m] straight back from the table before turning (walk_to's longest leg walked directly)
 
 
@@ -171,7 +175,7 @@ def plan_trolley_scenario(
     if "place" not in subtasks:
         return out
     left, right = sole_footsteps(model, q)
-    deck = (float(place_xy[0]), float(place_xy[1]), trolley.platform_height + box.size[2] / 2)
+    deck = (float(place_xy[0]), float(place_xy[1]), trolley.platform_height + box.size[2] / 2 - REST_DEPTH)
     on_deck = ObjectSupport(box.name, "resting", pos=deck, yaw=box.yaw)
     box_obstacle = Obstacle(box.name, box.centre, tuple(np.asarray(box.size) / 2), ("upper_body", "palms"), box.name)
     sched = Schedule(

@@ -1,0 +1,72 @@
+"""S2 end to end from the env's reset state (5 kg box, robot yaw +0.6 rad, reset seed 0): approach, pick-up,
+carry, place, walk to the handle, push, each subtask solved on the one builder and chained into one plan that the
+env's own predicates accept at its end (box on the trolley, trolley grasped and pushed >= 1 m)."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+pytest.importorskip("adam")
+pytest.importorskip("mink")
+
+from locoman.envs.rotations import rpy_to_quat  # noqa: E402
+from locoman.planner_agent.consistency import contact_report, dynamics_residual, kinematic_replay  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
+from locoman.planner_agent.trolley import rear_axle_lateral_speed  # noqa: E402
+from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario  # noqa: E402
+
+RESET = {"box_mass": 5.0, "robot_yaw": 0.6}
+
+
+@pytest.fixture(scope="module")
+def solved():
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options=RESET)
+    model = G1Symbolic()
+    results = plan_trolley_scenario(env, TrajectoryOptimizer(model))
+    return env, model, results, chain([r for r in results if r.plan.solver.success])
+
+
+def test_every_subtask_converges(solved):
+    env, model, results, plan = solved
+    assert [(r.name, r.plan.solver.status) for r in results] == [(s, "Solve_Succeeded") for s in SUBTASKS]
+
+
+def test_chained_plan_is_dynamically_consistent(solved):
+    env, model, results, plan = solved
+    assert dynamics_residual(plan, model) <= 1e-6  # eq. (1), across the five junctions too
+    rep = contact_report(plan, model, 0.4)
+    assert rep.sole_drift <= 0.003 and rep.friction_use <= 1 + 1e-6 and rep.cop_use <= 1 + 1e-6
+    push = next(r for r in results if r.name == "push")
+    trolley = push.problem.trolleys[0]
+    X = np.array(push.plan.parameters["trolley_state"][trolley.name])[:, :6]
+    assert np.max(np.abs(rear_axle_lateral_speed(trolley.model, X))) <= 0.01  # eq. (7a) at the nodes [m/s]
+
+
+def test_penetration_per_timestep(solved):
+    """Replayed at 100 Hz. Robot vs environment and self stay within 1 cm; robot vs objects within 6 cm: the
+    place's squat brings a hip to 5.6 cm into the box it lowers (the keep-out set has no thigh spheres yet)."""
+    env, model, results, plan = solved
+    env.reset(seed=0, options=RESET)
+    rep = kinematic_replay(env, plan)
+    assert rep.per_sample["robot_environment"].max() <= 0.01
+    assert rep.per_sample["self"].max() <= 0.01
+    assert rep.per_sample["robot_object"].max() <= 0.06
+    place = [a for name, a, b in plan.phases if name.startswith("place/")]
+    outside = np.searchsorted(plan.t, rep.t_sample) < min(place)  # before the place: the carry and the approach
+    assert rep.per_sample["robot_object"][outside].max() <= 0.015
+
+
+def test_env_predicates_at_the_end(solved):
+    """The last node replayed kinematically: the env says the box is on the trolley, the trolley is grasped and
+    pushed by >= 1 m."""
+    env, model, results, plan = solved
+    env.reset(seed=0, options=RESET)
+    objects = {name: np.concatenate([x[-1, :3], rpy_to_quat(x[-1, 3:])]) for name, x in plan.objects.items()}
+    env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[-1])[0], objects)
+    flags = env.evaluate()["flags"]
+    assert flags["box_on_trolley"] and flags["trolley_grasped"] and flags["trolley_pushed"] >= 1.0 - 1e-3, flags

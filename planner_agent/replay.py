@@ -11,11 +11,14 @@ from locoman.planner_agent.model import G1Symbolic
 from locoman.planner_agent.plan import Plan
 
 
-def replay_frames(env, plan: Plan, fps: float = 25.0, camera: str = "track") -> list[np.ndarray]:
-    """RGB frames of ``plan`` (robot and objects) linearly interpolated at ``fps`` and rendered by ``env``."""
+def replay_frames(
+    env, plan: Plan, fps: float = 25.0, camera: str = "track", times: np.ndarray | None = None
+) -> list[np.ndarray]:
+    """RGB frames of ``plan`` (robot and objects) linearly interpolated at ``fps`` (or at ``times`` [s]) and
+    rendered by ``env``."""
     d = env.data
     adr = env.object_qpos_addresses
-    times = np.arange(0.0, plan.t[-1] + 1e-9, 1.0 / fps)
+    times = np.arange(0.0, plan.t[-1] + 1e-9, 1.0 / fps) if times is None else np.asarray(times, float)
     frames = []
     for t in times:
         q = np.array([np.interp(t, plan.t, plan.q[:, i]) for i in range(plan.q.shape[1])])

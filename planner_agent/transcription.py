@@ -166,11 +166,12 @@ class Engine:
 
     compiled: the per-node functions as compiled C (:mod:`codegen`, cached on disk) instead of casadi's SX
     virtual machine. cse: merge common subexpressions of the stage functions before differentiating them (adam's
-    kinematics repeat a lot: the G1 walk's node Hessian has 0.90 M SX instructions instead of 1.46 M).
-    symmetric_hessian: build the Hessian with casadi's symmetric Jacobian mode (0.57 M instead of 0.90 M; the same
-    matrix up to rounding, not the same bits). blas_threads: threads of the BLAS under MUMPS (casadi's OpenBLAS;
-    its default, one per core, competes with the node evaluations mapped over ``threads`` and spends ~4 s of
-    system time per walk solve). ipopt: IPOPT options over :func:`ipopt_options` (name without ``ipopt.``).
+    kinematics repeat a lot: the G1 walk's node Hessian has 0.90 M SX instructions instead of 1.46 M,
+    ``benchmarks/hessian_size.py``). symmetric_hessian: build the Hessian with casadi's symmetric Jacobian mode
+    (0.57 M instead of 0.90 M; the same matrix up to rounding, not the same bits). blas_threads: threads of the
+    BLAS under MUMPS (casadi's OpenBLAS; its default, one per core, competes with the node evaluations mapped over
+    ``threads``: seen as seconds of system time in IPOPT's timing statistics). ipopt: IPOPT options over
+    :func:`ipopt_options` (name without ``ipopt.``).
     solver: ``"ipopt"`` (the reference) or ``"fatrop"`` (:mod:`fatrop`: measured not to converge on the G1
     problems; SX engine only).
     """

@@ -62,7 +62,7 @@ CARRY = {
 
 
 # Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without
-# it the carry twisted the waist to its limits and lifted the box through the head (15 cm into the torso link).
+# it the carry twisted the waist to its limits and lifted the box through the head (14.5 cm into the torso link).
 CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture)
 # A box resting on a surface sits this deep in it: MuJoCo's soft contact holds the 5 kg S2 box 0.64 mm into the
 # deck at rest (measured); at exactly zero distance a kinematic replay has no contact, and the env's box_on_trolley
@@ -209,7 +209,7 @@ def plan_trolley_scenario(
         corner = t_pos + R_t @ [handle - 0.35, -trolley.platform_size[1] / 2 - 0.30]
         obstacles = (platform, Obstacle(box.name, box.centre, tuple(np.asarray(box.size) / 2), ("feet", "shins")))
         # The corner waypoint faces the next leg (along the trolley's side): one quarter turn there, not a half turn
-        # and back (39 footsteps, 300 iterations without converging when it faced the trolley's heading).
+        # and back (26 footsteps instead of 39 when it faced the trolley's heading).
         corner_pose = Pose2D(*corner, t_yaw + math.pi / 2)
         # First a step back from the platform (the placing stance has the toes at its edge: a turn there cannot
         # place its footsteps clear of it).

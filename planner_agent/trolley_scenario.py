@@ -62,11 +62,11 @@ CARRY = {
 
 
 # Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without
-# it the carry twisted the waist to its limits and lifted the box through the head (14.5 cm into the torso link).
+# it the carry twisted the waist to its limits and lifted the box through the head (found in the kinematic replay).
 CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture)
-# A box resting on a surface sits this deep in it: MuJoCo's soft contact holds the 5 kg S2 box 0.64 mm into the
-# deck at rest (measured); at exactly zero distance a kinematic replay has no contact, and the env's box_on_trolley
-# (the box touching the platform) is false.
+# A box resting on a surface sits this deep in it, about as deep as MuJoCo's soft contact holds the 5 kg S2 box at
+# rest (under a millimetre in a settling rollout); at exactly zero distance a kinematic replay has no contact, and
+# the env's box_on_trolley (the box touching the platform) is false.
 REST_DEPTH = 0.001  # [m]
 CARRY_BACK_OFF = 0.3  # [m] straight back from the table before turning (walk_to's longest leg walked directly)
 

@@ -158,3 +158,21 @@ def test_step_up_on_s1_box(model, optimizer, tmp_path):
     assert np.abs(np.array(heights[-1][1])).max() < 0.01  # back on the floor
     box_shift = np.linalg.norm(rollout.object_positions["box"][-1] - rollout.object_positions["box"][0])
     assert box_shift < 0.01  # stood on, not kicked
+
+
+def test_heading_references_are_continuous_across_pi(model, optimizer):
+    """A walk whose heading crosses +-pi (turning from 2.9 to 3.5 rad, i.e. to -2.78 wrapped): the per-node base yaw
+    reference and the IK warm start's base yaw follow it without a 2 pi jump (one cost Table I's base-pose term
+    1e2 * (2 pi)^2 per node)."""
+    from locoman.planner_agent.phases import Pose2D
+    from locoman.planner_agent.primitives import standing_q0, walk_to
+    from locoman.planner_agent.problem import _Structure
+
+    q0 = standing_q0(model, yaw=2.9)
+    problem = walk_to(model, q0, Pose2D(-0.3, 0.05, 3.5 - 2 * np.pi))
+    info = optimizer.stage_functions(_Structure.of(problem))[2]
+    _, P, _, _ = optimizer._nodes(problem, info)
+    yaw_ref = P[info["P"]["yaw_ref"]].ravel()
+    for yaws in (yaw_ref, problem.q_guess[:, 5]):
+        assert np.max(np.abs(np.diff(yaws))) < 0.5
+        assert abs(yaws[0] - 2.9) < 0.1 and abs(yaws[-1] - 3.5) < 0.1  # ends at 3.5, not at -2.78

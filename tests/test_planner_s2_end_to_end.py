@@ -48,8 +48,9 @@ def test_chained_plan_is_dynamically_consistent(solved):
 
 
 def test_penetration_per_timestep(solved):
-    """Replayed at 100 Hz. Robot vs environment and self stay within 1 cm; robot vs objects within 6 cm: the
-    place's squat brings a hip to 5.6 cm into the box it lowers (the keep-out set has no thigh spheres yet)."""
+    """Replayed at 100 Hz. Robot vs environment and self stay within 1 cm; robot vs objects within 6 cm, and within
+    1.5 cm before the place, whose squat brings a hip into the box it lowers (the keep-out set has no thigh spheres
+    yet; ``benchmarks/scenarios.py`` reports the depth, short of the issue's 1 cm)."""
     env, model, results, plan = solved
     env.reset(seed=0, options=RESET)
     rep = kinematic_replay(env, plan)

@@ -149,9 +149,10 @@ class FatropNLP:
         f0, g0 = cs.sum2(F_l0(W, Pm)), cs.vec(F_g0(W, W_prev, Pm))[prow_l]
         self.solver = cs.nlpsol(name, "fatrop", {"x": x, "f": f0, "g": g0, "p": P}, opts)
 
-    def solve(self, W0, lbw, ubw, lbg, ubg, P) -> NLPResult:
+    def solve(self, W0, lbw, ubw, lbg, ubg, P, progress=None) -> NLPResult:
         """As :meth:`transcription.SeparableNLP.solve`: the last iterate (nw, N) whatever the status, the active
-        rows' values in SeparableNLP's order and their largest bound violation."""
+        rows' values in SeparableNLP's order and their largest bound violation. ``progress`` is accepted for the
+        common interface and not called (no iteration callback is wired to Fatrop)."""
         vec = lambda a: np.asarray(a, float).ravel(order="F")  # noqa: E731
         x0, lbx, ubx = (vec(a)[self.px] for a in (W0, lbw, ubw))
         s = self.active_sign

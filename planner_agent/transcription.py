@@ -125,6 +125,7 @@ class IterationCallback(cs.Callback):
         cs.Callback.__init__(self)
         self.problem, self.nx, self.ng = name, nx, ng
         self.report, self.lbg, self.ubg, self.count = None, np.zeros(ng), np.zeros(ng), 0
+        self._f, self._g = cs.nlpsol_out().index("f"), cs.nlpsol_out().index("g")
         self.construct(f"{name}_iterations", {})
 
     def start(self, report, lbg: np.ndarray, ubg: np.ndarray) -> None:
@@ -149,9 +150,9 @@ class IterationCallback(cs.Callback):
 
     def eval(self, arg):
         if self.report is not None:
-            g = np.array(arg[cs.nlpsol_out().index("g")]).ravel()
+            g = np.array(arg[self._g]).ravel()
             viol = float(np.max(np.maximum(self.lbg - g, 0) + np.maximum(g - self.ubg, 0))) if len(g) else 0.0
-            self.report(Iteration(self.problem, self.count, float(arg[cs.nlpsol_out().index("f")]), viol))
+            self.report(Iteration(self.problem, self.count, float(arg[self._f]), viol))
         self.count += 1
         return [0]
 
@@ -407,7 +408,5 @@ class SolverCache:
         lbg = np.concatenate([info["lb"][r] for r in node_rows])
         ubg = np.concatenate([info["ub"][r] for r in node_rows])
         t_solve = time.perf_counter()
-        nlp = self._built[key]
-        extra = {"progress": progress} if isinstance(nlp, SeparableNLP) else {}
-        res = nlp.solve(np.clip(W0, lbw, ubw), lbw, ubw, lbg, ubg, P, **extra)
+        res = self._built[key].solve(np.clip(W0, lbw, ubw), lbw, ubw, lbg, ubg, P, progress)
         return res.W, res.solver_stats(t_start, t_solve, time.perf_counter())

@@ -50,8 +50,12 @@ COMMON_SECTIONS = """
     restore the physics and the task bookkeeping.
 
     ## Episode End
-    *terminated*: the robot fell (pelvis below 0.45 m or torso tilted more than 1 rad), the state became
-    non-finite, or the task succeeded (``EnvConfig.terminate_on_success``, default True).
+    *terminated*: a failure, named in ``info["failure"]`` (``""`` while none; ``tasks.predicates.FAILURES``):
+    ``"fallen"`` (pelvis below 0.45 m, torso tilted more than 1 rad, or a non-finite state; also
+    ``info["fallen"]``), ``"box_dropped"`` (the box, once picked up, on the floor with no palm on it away from a
+    placement target, or tipped over by more than 0.5 rad), ``"trolley_tipped"`` (S2: tilted more than 0.5 rad),
+    ``"trolley_stuck"`` (S2: grasped but not advanced 1 cm in ``EnvConfig.stuck_s`` = 5 s before the push is
+    done); or the task succeeded (``EnvConfig.terminate_on_success``, default True).
     *truncated*: the time limit, 3000 steps (60 s) via ``max_episode_steps``.
 
     ## Rendering

@@ -55,7 +55,10 @@ class EnvConfig:
     robot_pos_noise / object_pos_noise: half-width of the uniform xy noise on reset [m];
     robot_yaw_noise / object_yaw_noise: half-width of the uniform yaw noise on reset [rad] (robot: added to the
     requested or sampled initial yaw only when ``randomize_poses``);
-    terminate_on_success: end the episode (terminated=True) once ``info['success']`` holds.
+    terminate_on_success: end the episode (terminated=True) once ``info['success']`` holds;
+    stuck_s: S2 only: a grasped trolley that has not been pushed a further ``tasks.predicates.STUCK_DISTANCE``
+    along its heading for this long [s] (before the push is done) is stuck: ``info['failure'] = "trolley_stuck"``
+    ends the episode; 0 disables it.
     """
 
     ctrl_dt: float = c.CTRL_DT
@@ -66,6 +69,7 @@ class EnvConfig:
     object_pos_noise: float = 0.02
     object_yaw_noise: float = 0.05
     terminate_on_success: bool = True
+    stuck_s: float = 5.0
     reward: RewardWeights = field(default_factory=RewardWeights)
 
     @property
@@ -88,6 +92,7 @@ class EnvState:
     initial_object_rot: dict[str, np.ndarray]
     box_mass: float
     robot_yaw: float
+    push_mark: tuple[float, float] = (0.0, 0.0)  # the trolley-stuck check's last advance (time [s], distance [m])
 
 
 class G1LocoManipEnv(gymnasium.Env):
@@ -143,6 +148,7 @@ class G1LocoManipEnv(gymnasium.Env):
         self._robot_yaw = 0.0
         self._initial_pos: dict[str, np.ndarray] = {}
         self._initial_rot: dict[str, np.ndarray] = {}
+        self._push_mark = (0.0, 0.0)
 
     # ----------------------------------------------------------------------------------------------------------
     # Model bookkeeping (done once).
@@ -379,7 +385,8 @@ class G1LocoManipEnv(gymnasium.Env):
         self._progress[:] = 0.0
         self._prev_action = np.zeros(self.action_space.shape)
         flags = self._evaluate_flags()
-        info = self._info(flags, {}, fallen=False, success=P.success(self.scenario, flags))
+        self._push_mark = (0.0, 0.0)  # (time [s], pushed distance [m]) when the trolley last advanced
+        info = self._info(flags, {}, failure="", success=P.success(self.scenario, flags))
         return self._observation(), info
 
     def _draw_option(self, key: str, value, grid_values: tuple[float, ...], positive: bool = False) -> float:
@@ -420,11 +427,12 @@ class G1LocoManipEnv(gymnasium.Env):
         finite = math.isfinite(self.data.qpos.sum() + self.data.qvel.sum())
         flags = self._evaluate_flags() if finite else {k: 0.0 for k in self._predicates}
         fallen = (not finite) or self._fallen()
+        failure = "fallen" if fallen else self._failure(flags)
         success = P.success(self.scenario, flags)
         terms = self._reward_terms(action, fallen, success)
         reward = float(sum(terms.values()))
-        info = self._info(flags, terms, fallen, success)
-        terminated = fallen or (self.config.terminate_on_success and success)
+        info = self._info(flags, terms, failure, success)
+        terminated = bool(failure) or (self.config.terminate_on_success and success)
         self._prev_action = action
         obs = self._observation() if finite else np.zeros(self.observation_space.shape, dtype=np.float32)
         return obs, reward, terminated, False, info
@@ -495,6 +503,23 @@ class G1LocoManipEnv(gymnasium.Env):
         tilt = math.acos(max(-1.0, min(1.0, torso_z)))
         return d.xpos[self._pelvis][2] < c.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT or tilt > c.MAX_TORSO_TILT
 
+    def _failure(self, flags: dict[str, float]) -> str:
+        """The first of ``tasks.predicates.FAILURES`` (after ``fallen``, checked by the caller) that holds, or ""."""
+        sc, snap, progress = self.scenario, self._snap, dict(zip(self._predicates, self._progress, strict=True))
+        if P.box_dropped(sc, snap, bool(progress.get("box_picked", 0.0))):
+            return "box_dropped"
+        if "trolley_pushed" not in flags:
+            return ""
+        if P.tilt(snap, "trolley") > P.TIP_ANGLE:
+            return "trolley_tipped"
+        now, pushed = float(self.data.time), flags["trolley_pushed"]
+        pushing = progress["trolley_grasped"] and not progress["trolley_pushed"]
+        if not pushing or pushed > self._push_mark[1] + P.STUCK_DISTANCE:
+            self._push_mark = (now, max(pushed, self._push_mark[1]))
+        elif self.config.stuck_s > 0 and now - self._push_mark[0] > self.config.stuck_s:
+            return "trolley_stuck"
+        return ""
+
     @property
     def stage(self) -> int:
         """Index of the first subtask not yet achieved (== number of subtasks when all are done)."""
@@ -516,14 +541,15 @@ class G1LocoManipEnv(gymnasium.Env):
         terms.update(self._stage_reward_terms(self.stage, self._snap))
         return terms
 
-    def _info(self, flags: dict[str, float], terms: dict[str, float], fallen: bool, success: bool) -> dict[str, Any]:
+    def _info(self, flags: dict[str, float], terms: dict[str, float], failure: str, success: bool) -> dict[str, Any]:
         return {
             **{k: float(v) for k, v in flags.items()},
             "flags": dict(flags),
             "progress": dict(zip(self._predicates, self._progress.tolist(), strict=True)),
             "stage": self.stage,
             "success": bool(success),
-            "fallen": bool(fallen),
+            "fallen": failure == "fallen",
+            "failure": failure,
             "reward_terms": terms,
             "box_mass": self._box_mass,
             "robot_yaw": self._robot_yaw,
@@ -571,6 +597,7 @@ class G1LocoManipEnv(gymnasium.Env):
             initial_object_rot={k: v.copy() for k, v in self._initial_rot.items()},
             box_mass=self._box_mass,
             robot_yaw=self._robot_yaw,
+            push_mark=self._push_mark,
         )
 
     def set_state(self, state: EnvState) -> None:
@@ -589,6 +616,7 @@ class G1LocoManipEnv(gymnasium.Env):
         self._prev_action = state.prev_action.copy()
         self._initial_pos = {k: v.copy() for k, v in state.initial_object_pos.items()}
         self._initial_rot = {k: v.copy() for k, v in state.initial_object_rot.items()}
+        self._push_mark = state.push_mark
 
     def set_robot_configuration(self, qpos_robot: np.ndarray, object_pos: dict[str, np.ndarray] | None = None) -> None:
         """Teleport the robot (qpos (36,): base pos, quat wxyz, 29 joints) and optionally objects (pos (3,) or

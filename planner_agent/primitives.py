@@ -203,15 +203,22 @@ def walk_problem(
     nodes_per_double_support: int = 1,
     start_duration: float = 0.3,
     nodes_at_start: int = 3,
+    q0: np.ndarray | None = None,
     **kw,
 ) -> WholeBodyProblem:
     """Walk ``distance`` [m] forward while turning ``turn`` [rad] to a target base pose, on footsteps from
     ``phases.plan_footsteps`` (heading from the start yaw towards the goal); steps of ``step_duration`` [s]
-    separated by double support of ``double_support_duration`` [s], after ``start_duration`` [s] standing."""
+    separated by double support of ``double_support_duration`` [s], after ``start_duration`` [s] standing.
+    ``q0``: the start configuration (at rest, soles flat; e.g. an env's reset state), else standing at the origin
+    facing +x; distance and turn are taken from its soles' midpoint and heading."""
+    q0 = standing_q0(model) if q0 is None else np.asarray(q0, float)
+    start = sole_midpoint(model, q0)
+    heading = np.array([np.cos(start.yaw), np.sin(start.yaw)])
+    x, y = np.array([start.x, start.y]) + distance * heading
     return walk_to(
         model,
-        standing_q0(model),
-        Pose2D(distance, 0.0, turn),
+        q0,
+        Pose2D(float(x), float(y), start.yaw + turn),
         max_step=max_step,
         step_duration=step_duration,
         nodes_per_step=nodes_per_step,

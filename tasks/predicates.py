@@ -233,6 +233,30 @@ def subtask_predicates(scenario: Scenario) -> dict[str, Predicate]:
     raise KeyError(f"no predicates for scenario {s.name!r}; valid: ['basket_retrieval', 'trolley']")
 
 
+FAILURES: tuple[str, ...] = ("fallen", "box_dropped", "trolley_tipped", "trolley_stuck")
+TIP_ANGLE = 0.5  # [rad] an object whose z axis leans further from the world's has tipped over
+STUCK_DISTANCE = 0.01  # [m] a grasped trolley that advances less than this for EnvConfig.stuck_s is stuck
+
+
+def tilt(snap: SceneSnapshot, name: str) -> float:
+    """Angle between ``name``'s z axis and the world's [rad]."""
+    return math.acos(max(-1.0, min(1.0, float(snap.object_rot[name][2, 2]))))
+
+
+def box_dropped(scenario: Scenario, snap: SceneSnapshot, picked: bool) -> bool:
+    """The manipulated box, once picked up (``picked``: the latched ``box_picked`` flag), touches the floor with
+    neither palm on it, away from any floor placement target (S1 places it on the floor in front of the shelf;
+    S2 never puts it on the floor), or has tipped over (:data:`TIP_ANGLE`)."""
+    name = scenario.manipulated_box
+    if not picked:
+        return False
+    if tilt(snap, name) > TIP_ANGLE:
+        return True
+    if not snap.touching(name, "floor") or snap.touches_any(name, HANDS):
+        return False
+    return not any(t.target is not None and placed_at(snap, t.target) for t in scenario.subtasks)
+
+
 def done_threshold(scenario: Scenario, name: str) -> float:
     """The predicate value from which subtask ``name`` counts as achieved (distances use the scenario's
     targets, booleans 0.5)."""

@@ -126,7 +126,52 @@ def test_fall_terminates_without_truncation(env_id):
         _, _, terminated, truncated, info = env.step(np.zeros(c.NUM_JOINTS))
         if terminated:
             break
-    assert terminated and not truncated and info["fallen"]
+    assert terminated and not truncated and info["fallen"] and info["failure"] == "fallen"
+
+
+def _latched(env, *subtasks: str):
+    """``env``'s state with the named subtask flags latched (as if they had been achieved)."""
+    state = env.unwrapped.get_state()
+    for name in subtasks:
+        state.progress[env.unwrapped.scenario.subtask_names.index(name)] = 1.0
+    env.unwrapped.set_state(state)
+
+
+def _zero_step(env):
+    return env.step(np.zeros(env.action_space.shape))
+
+
+def test_dropped_box_terminates(env_id):
+    env = make(env_id)
+    env.reset(seed=0, options={"randomize_poses": False})
+    u = env.unwrapped
+    box = u.scenario.manipulated_box
+    u.set_robot_configuration(u.data.qpos[: c.NQ_ROBOT].copy(), {box: [0.5, -1.5, 0.2, 1, 0, 0, 0]})
+    for _ in range(30):  # not picked up yet: a box on the floor is no failure
+        _, _, terminated, _, info = _zero_step(env)
+    assert not terminated and info["failure"] == ""
+    _latched(env, "box_picked")
+    _, _, terminated, _, info = _zero_step(env)
+    assert terminated and info["failure"] == "box_dropped" and not info["fallen"]
+
+
+def test_tipped_and_stuck_trolley_terminate():
+    env = make("G1Trolley-v0", config=EnvConfig(stuck_s=0.5))
+    env.reset(seed=0, options={"randomize_poses": False})
+    _latched(env, "trolley_grasped")
+    steps = 0
+    while steps < 40:  # 0.8 s at 50 Hz: the grasped trolley has not moved for 0.5 s by step 26
+        _, _, terminated, _, info = _zero_step(env)
+        steps += 1
+        if terminated:
+            break
+    assert info["failure"] == "trolley_stuck" and 0.5 <= steps * 0.02 <= 0.6
+    env.reset(seed=0, options={"randomize_poses": False})
+    u = env.unwrapped
+    tilted = [*u.data.xpos[u.model.body("trolley").id][:2], 0.3, np.cos(0.4), np.sin(0.4), 0, 0]  # 0.8 rad roll
+    u.set_robot_configuration(u.data.qpos[: c.NQ_ROBOT].copy(), {"trolley": tilted})
+    _, _, terminated, _, info = _zero_step(env)
+    assert terminated and info["failure"] == "trolley_tipped"
 
 
 def test_time_limit_truncates(env_id):

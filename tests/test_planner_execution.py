@@ -29,9 +29,16 @@ def test_actions_follow_the_plan():
     times, actions = plan_to_actions(plan, 0.02)
     assert actions.shape == (len(times), 87) and times[-1] == pytest.approx(1.0)
     elbow = c.JOINT_NAMES.index("left_elbow_joint")
-    np.testing.assert_allclose(actions[:, elbow], np.interp(times, plan.t, plan.q[:, 6 + elbow]))
-    np.testing.assert_allclose(actions[:, 29 + elbow], np.interp(times, plan.t, plan.v[:, 6 + elbow]))
-    assert np.all(np.isfinite(actions))
+    # The planned elbow ramp is linear, 1.28 -> 0.8 rad over 1 s: the resampled targets lie on that line and its
+    # rate is -0.48 rad/s throughout; the other joints hold the stand pose.
+    np.testing.assert_allclose(actions[:, elbow], 1.28 - 0.48 * times, atol=1e-12)
+    np.testing.assert_allclose(actions[:, 29 + elbow], -0.48, atol=1e-12)
+    others = np.arange(c.NUM_JOINTS) != elbow
+    np.testing.assert_allclose(actions[:, :29][:, others], np.tile(c.STAND_JOINT_POS[others], (len(times), 1)))
+    # The feed-forward holds the forearm against gravity: its moment about the elbow grows as the forearm straightens
+    # towards the horizontal (measured: -0.21 -> -0.89 N m).
+    tau_elbow = actions[:, 58 + elbow]
+    assert tau_elbow[0] < -0.1 and tau_elbow[-1] < tau_elbow[0] - 0.4 and np.all(np.isfinite(actions))
 
 
 def test_open_loop_pd_tracking_of_a_slow_arm_motion():

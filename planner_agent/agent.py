@@ -1,0 +1,246 @@
+"""The planner as an agent: plans from an env's reset state, then returns the env's action at every step.
+
+The design card's shape: "the LDM-keyframe TO planner acts as an agent producing open-loop actions, allowing
+comparison with RL baselines and reuse as demonstration generator". :class:`PlannerAgent` runs inside the
+*registered* envs, built by ``gymnasium.make`` (use :func:`make_env` for the control mode and rate each mode
+needs), through gymnasium's normal loop::
+
+    env = make_env("G1Trolley-v0", mode="tracked")
+    agent = PlannerAgent("walk", mode="tracked")
+    obs, info = env.reset(seed=0)
+    agent.reset(env)                        # plans (or loads the cached plan of this reset state)
+    while True:
+        action, _ = agent.predict(obs)      # stable-baselines3's signature: evaluation treats it like a policy
+        obs, reward, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+
+It is a model-based agent and reads *privileged* state: ``reset`` plans from the env's exact reset state (robot
+configuration, object poses, the box mass), and in ``tracked`` mode the whole-body QP reads the measured MuJoCo
+state (``env.unwrapped.data``: joint and base state, contact forces) at every step. It never teleports the robot:
+the plan starts from the reset configuration.
+
+Modes:
+
+* ``open_loop``: the plan resampled into the env's ``pd_ff`` actions at its control rate (50 Hz):
+  ``execution.plan_to_actions``, joint targets, rates and the inverse-dynamics torques. Nothing corrects the
+  floating base; this is what the design card names, and it falls (``benchmarks/execution.py`` reports when).
+* ``tracked``: ``tracking.PlanTracker``, the whole-body QP, closes the loop at the physics rate (torque control,
+  500 Hz).
+
+After the plan ends the agent holds its last state (open loop: the last action; tracked: the final reference).
+
+Tasks (what is planned from the reset): ``walk`` (the walk primitive: ``distance`` [m] forward along the reset
+heading, turning ``turn`` [rad]; either env) and ``trolley`` (scenario S2 from ``G1Trolley-v0``'s reset, its
+subtasks up to ``until``: ``"carry"`` is walk to the box, pick it up and carry it to the trolley; ``"push"`` the
+whole scenario). Plans are cached in ``cache_dir`` (default ``~/.cache/locoman/plans``) under a key of the task,
+its settings and the reset state, so an evaluation grid plans each cell once.
+
+A plan that did not converge (IPOPT's status in :attr:`PlannerAgent.plan_status`) is still executed: the solver's
+last iterate is a full trajectory; the agent says so (a warning, and ``plan_converged`` is False). A fall ends
+the episode through the env's own termination (``info["fallen"]``, ``info["failure"]``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from locoman.envs import constants as c
+from locoman.planner_agent.plan import Plan
+
+MODES: tuple[str, ...] = ("open_loop", "tracked")
+TASKS: tuple[str, ...] = ("walk", "trolley")
+CONTROL_MODE = {"open_loop": "pd_ff", "tracked": "torque"}
+
+
+def default_cache_dir() -> Path:
+    """Where plans are cached: ``$LOCOMAN_PLAN_CACHE``, else ``~/.cache/locoman/plans``."""
+    return Path(os.environ.get("LOCOMAN_PLAN_CACHE", Path.home() / ".cache" / "locoman" / "plans"))
+
+
+def make_env(env_id: str, mode: str = "tracked", **kwargs):
+    """``gymnasium.make(env_id, ...)`` with the control mode and rate that ``mode`` needs: ``open_loop`` the
+    ``pd_ff`` mode at the env's 50 Hz; ``tracked`` the ``torque`` mode at the physics rate (``EnvConfig.ctrl_dt =
+    sim_dt``, 500 Hz), with the episode's step limit scaled to keep the registered duration (60 s)."""
+    import gymnasium
+
+    from locoman.envs.base_env import EnvConfig
+    from locoman.envs.registration import MAX_EPISODE_STEPS
+
+    _check("mode", mode, MODES)
+    cfg = kwargs.pop("config", None) or EnvConfig()
+    if mode == "tracked":
+        steps = MAX_EPISODE_STEPS.get(env_id)
+        if steps is not None:
+            kwargs.setdefault("max_episode_steps", round(steps * cfg.ctrl_dt / cfg.sim_dt))
+        cfg = dataclasses.replace(cfg, ctrl_dt=cfg.sim_dt)
+    return gymnasium.make(env_id, control_mode=CONTROL_MODE[mode], config=cfg, **kwargs)
+
+
+def _check(what: str, value, valid) -> None:
+    if value not in valid:
+        raise ValueError(f"unknown {what} {value!r}; valid: {list(valid)}")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """What the agent plans and how it executes it (see the module docstring).
+
+    distance, turn: the walk task's forward distance [m] and heading change [rad];
+    until: the trolley task's last subtask (``trolley_scenario.SUBTASKS``);
+    max_iter: IPOPT iterations per problem at most;
+    problem: extra ``problem.WholeBodyProblem`` settings of the walk task, as (name, value) pairs.
+    """
+
+    distance: float = 1.5
+    turn: float = 0.6
+    until: str = "push"
+    max_iter: int = 300
+    problem: tuple[tuple[str, object], ...] = ()
+
+
+class PlannerAgent:
+    """The keyframe-guided TO planner as an agent (see the module docstring)."""
+
+    def __init__(
+        self,
+        task: str = "walk",
+        mode: str = "tracked",
+        config: AgentConfig | None = None,
+        plan: Plan | str | os.PathLike | None = None,
+        cache_dir: str | os.PathLike | None = None,
+        optimizer=None,
+        gains=None,
+    ):
+        """``plan``: execute this plan (or plan file) instead of planning (it must start at the reset state);
+        ``cache_dir``: the plan cache (``None``: :func:`default_cache_dir`; ``False``: no cache); ``optimizer``: a
+        ``problem.TrajectoryOptimizer`` to reuse (its NLPs stay built across cells); ``gains``: the tracker's
+        ``tracking.TrackingGains``."""
+        _check("task", task, TASKS)
+        _check("mode", mode, MODES)
+        self.task, self.mode = task, mode
+        self.config = config or AgentConfig()
+        if task == "trolley":
+            from locoman.planner_agent.trolley_scenario import SUBTASKS
+
+            _check("until (a subtask of S2)", self.config.until, SUBTASKS)
+        self._given = Plan.load(plan) if isinstance(plan, str | os.PathLike) else plan
+        self.cache_dir = None if cache_dir is False else Path(cache_dir or default_cache_dir())
+        self._optimizer, self.gains = optimizer, gains
+        self.plan: Plan | None = None
+        self.plan_status = ""
+        self.plan_converged = False
+        self.plan_cached = False
+        self._env = None
+        self._step = 0
+
+    # -- planning ------------------------------------------------------------------------------------------------
+    def reset(self, env) -> Plan:
+        """Plan from ``env``'s current (reset) state, or load the cached plan of that state; set up execution."""
+        u = env.unwrapped
+        if u.control_mode != CONTROL_MODE[self.mode]:
+            raise ValueError(
+                f"mode {self.mode!r} acts in control_mode {CONTROL_MODE[self.mode]!r}, the env has "
+                f"{u.control_mode!r}: build it with planner_agent.agent.make_env(env_id, mode={self.mode!r})"
+            )
+        if self.mode == "tracked" and not np.isclose(u.config.ctrl_dt, u.config.sim_dt):
+            raise ValueError("tracked mode steps at the physics rate (ctrl_dt = sim_dt): use make_env(..., 'tracked')")
+        if self.task == "trolley" and u.scenario.name != "trolley":
+            raise ValueError(f"task 'trolley' plans G1Trolley-v0, the env is scenario {u.scenario.name!r}")
+        self._env, self._step = u, 0
+        self.plan = self._given if self._given is not None else self._cached_plan(u)
+        s = self.plan.solver
+        self.plan_status, self.plan_converged = s.status, bool(s.success)
+        if not self.plan_converged:
+            warnings.warn(
+                f"the {self.task} plan did not converge ({s.status}, violation {s.constraint_violation:.1e}): "
+                "executing the solver's last iterate",
+                stacklevel=2,
+            )
+        if self.mode == "open_loop":
+            from locoman.planner_agent.execution import plan_to_actions
+
+            self._actions = plan_to_actions(self.plan, u.config.ctrl_dt)[1].astype(np.float32)
+        else:
+            from locoman.planner_agent.tracking import PlanTracker
+
+            self._tracker = PlanTracker(u, self.plan, self.gains)
+        return self.plan
+
+    def _key(self, env) -> str:
+        d = env.data
+        state = {
+            "task": self.task,
+            "config": dataclasses.asdict(self.config),
+            "qpos": np.round(d.qpos, 5).tolist(),  # robot and objects, 10 um / 1e-5 rad
+            "box_mass": round(float(env._box_mass), 6),
+            "scenario": env.scenario.name,
+        }
+        if self.task == "walk":  # the walk does not depend on the objects or the box
+            state["qpos"] = state["qpos"][: c.NQ_ROBOT]
+            state.pop("box_mass"), state.pop("scenario")
+        return hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest()[:16]
+
+    def _cached_plan(self, env) -> Plan:
+        path = None if self.cache_dir is None else self.cache_dir / f"{self.task}-{self._key(env)}.npz"
+        if path is not None and path.exists():
+            self.plan_cached = True
+            return Plan.load(path)
+        self.plan_cached = False
+        plan = self._solve(env)
+        if path is not None:
+            plan.save(path)
+        return plan
+
+    def _solve(self, env) -> Plan:
+        from locoman.planner_agent.model import G1Symbolic
+        from locoman.planner_agent.problem import TrajectoryOptimizer
+
+        cfg = self.config
+        if self._optimizer is None:
+            self._optimizer = TrajectoryOptimizer(G1Symbolic())
+        opt = self._optimizer
+        if self.task == "walk":
+            from locoman.planner_agent.primitives import walk_problem
+
+            q0 = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
+            problem = walk_problem(opt.model, distance=cfg.distance, turn=cfg.turn, q0=q0, **dict(cfg.problem))
+            plan = opt.solve(problem, max_iter=cfg.max_iter)
+        else:
+            from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario
+
+            subtasks = SUBTASKS[: SUBTASKS.index(cfg.until) + 1]
+            plan = chain(plan_trolley_scenario(env, opt, subtasks=subtasks, max_iter=cfg.max_iter))
+        plan.scenario = env.scenario.name
+        return plan
+
+    # -- acting --------------------------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Time since the reset [s]."""
+        return self._step * self._env.config.ctrl_dt
+
+    def act(self, obs: np.ndarray | None = None) -> np.ndarray:
+        """The env's action for the current step (``obs`` is not needed: the agent reads the privileged state)."""
+        if self._env is None:
+            raise RuntimeError("call agent.reset(env) after env.reset() before acting")
+        if self.mode == "open_loop":
+            action = self._actions[min(self._step, len(self._actions) - 1)]
+        else:
+            tau = self._tracker.torques(min(self.time, float(self.plan.t[-1])))
+            action = (tau / self._env.torque_limit).astype(np.float32)
+        self._step += 1
+        return action
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """stable-baselines3's ``policy.predict``: ``(action, state)``; the agent is deterministic and keeps no
+        recurrent state."""
+        return self.act(observation), state

@@ -92,16 +92,23 @@ def _check(what: str, value, valid) -> None:
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """What the agent plans and how it executes it (see the module docstring).
+    """What the agent plans and how (see the module docstring).
 
     distance, turn: the walk task's forward distance [m] and heading change [rad];
+    step_duration [s], max_step [m], cop_margin (fraction of the sole patch, eq. (3)): the walks of every task
+    (the trolley task's approach and to_handle; its carry takes the CoP margin only), made for execution: shorter steps than ``walk_problem``'s 0.6 s (the capture point diverges as e^(omega t) over a
+    single support), and a CoP kept within 30 % of the patch, which leaves the tracker the rest to correct with
+    (``benchmarks/execution.py`` measures it; with the full patch the tracked walk falls in its first steps);
     until: the trolley task's last subtask (``trolley_scenario.SUBTASKS``);
     max_iter: IPOPT iterations per problem at most;
-    problem: extra ``problem.WholeBodyProblem`` settings of the walk task, as (name, value) pairs.
+    problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
     """
 
     distance: float = 1.5
     turn: float = 0.6
+    step_duration: float = 0.5
+    max_step: float = 0.25
+    cop_margin: float = 0.3
     until: str = "push"
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
@@ -123,7 +130,7 @@ class PlannerAgent:
         """``plan``: execute this plan (or plan file) instead of planning (it must start at the reset state);
         ``cache_dir``: the plan cache (``None``: :func:`default_cache_dir`; ``False``: no cache); ``optimizer``: a
         ``problem.TrajectoryOptimizer`` to reuse (its NLPs stay built across cells); ``gains``: the tracker's
-        ``tracking.TrackingGains``."""
+        ``tracking.TrackingGains`` (default ``tracking.WALKING_GAINS``: every task starts with a walk)."""
         _check("task", task, TASKS)
         _check("mode", mode, MODES)
         self.task, self.mode = task, mode
@@ -170,16 +177,27 @@ class PlannerAgent:
 
             self._actions = plan_to_actions(self.plan, u.config.ctrl_dt)[1].astype(np.float32)
         else:
-            from locoman.planner_agent.tracking import PlanTracker
+            from locoman.planner_agent.tracking import WALKING_GAINS, PlanTracker
 
-            self._tracker = PlanTracker(u, self.plan, self.gains)
+            self._tracker = PlanTracker(u, self.plan, self.gains or WALKING_GAINS)
         return self.plan
+
+    def _walking(self) -> dict:
+        """The walk settings of the plan (see :class:`AgentConfig`)."""
+        cfg = self.config
+        return {"step_duration": cfg.step_duration, "max_step": cfg.max_step, "cop_margin": cfg.cop_margin}
 
     def _key(self, env) -> str:
         d = env.data
+        cfg = self.config
+        settings = {"walking": self._walking(), "max_iter": cfg.max_iter}
+        if self.task == "walk":
+            settings |= {"distance": cfg.distance, "turn": cfg.turn, "problem": [list(p) for p in cfg.problem]}
+        else:
+            settings["until"] = cfg.until
         state = {
             "task": self.task,
-            "config": dataclasses.asdict(self.config),
+            "settings": settings,
             "qpos": np.round(d.qpos, 5).tolist(),  # robot and objects, 10 um / 1e-5 rad
             "box_mass": round(float(env._box_mass), 6),
             "scenario": env.scenario.name,
@@ -212,13 +230,15 @@ class PlannerAgent:
             from locoman.planner_agent.primitives import walk_problem
 
             q0 = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
-            problem = walk_problem(opt.model, distance=cfg.distance, turn=cfg.turn, q0=q0, **dict(cfg.problem))
+            settings = self._walking() | dict(cfg.problem)
+            problem = walk_problem(opt.model, distance=cfg.distance, turn=cfg.turn, q0=q0, **settings)
             plan = opt.solve(problem, max_iter=cfg.max_iter)
         else:
             from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario
 
             subtasks = SUBTASKS[: SUBTASKS.index(cfg.until) + 1]
-            plan = chain(plan_trolley_scenario(env, opt, subtasks=subtasks, max_iter=cfg.max_iter))
+            results = plan_trolley_scenario(env, opt, subtasks=subtasks, max_iter=cfg.max_iter, walking=self._walking())
+            plan = chain(results)
         plan.scenario = env.scenario.name
         return plan
 
@@ -244,3 +264,62 @@ class PlannerAgent:
         """stable-baselines3's ``policy.predict``: ``(action, state)``; the agent is deterministic and keeps no
         recurrent state."""
         return self.act(observation), state
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode of :func:`run_episode`: how it ended and what it cost.
+
+    steps, sim_s: env steps and simulated time [s]; wall_s: the loop's wall time [s] (planning excluded: the agent
+    was reset before); act_s: median wall time of one ``predict`` call [s]; failure: the env's ``info["failure"]``
+    at the end ("" if none); success: ``info["success"]``; truncated: the time limit or ``max_s`` ended it;
+    base: the pelvis pose at the end (x, y [m], yaw [rad]); info: the env's last info.
+    """
+
+    steps: int
+    sim_s: float
+    wall_s: float
+    act_s: float
+    failure: str
+    success: bool
+    truncated: bool
+    base: tuple[float, float, float]
+    info: dict
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second of the control loop."""
+        return self.sim_s / max(self.wall_s, 1e-9)
+
+
+def run_episode(env, agent, obs, max_s: float | None = None) -> Episode:
+    """Step ``env`` (already reset, ``obs`` its observation) with ``agent.predict`` through gymnasium's loop until
+    it terminates, truncates, or ``max_s`` [s] of simulated time have passed."""
+    import time
+
+    u = env.unwrapped
+    steps, act, info = 0, [], {}
+    terminated = truncated = False
+    limit = np.inf if max_s is None else round(max_s / u.config.ctrl_dt)
+    t0 = time.perf_counter()
+    while steps < limit:
+        a0 = time.perf_counter()
+        action, _ = agent.predict(obs, deterministic=True)
+        act.append(time.perf_counter() - a0)
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        if terminated or truncated:
+            break
+    wall = time.perf_counter() - t0
+    R = u.data.xmat[u._pelvis].reshape(3, 3)
+    return Episode(
+        steps=steps,
+        sim_s=steps * u.config.ctrl_dt,
+        wall_s=wall,
+        act_s=float(np.median(act)) if act else 0.0,
+        failure=str(info.get("failure", "")),
+        success=bool(info.get("success", False)),
+        truncated=bool(truncated or (steps >= limit and not terminated)),
+        base=(float(u.data.qpos[0]), float(u.data.qpos[1]), float(np.arctan2(R[1, 0], R[0, 0]))),
+        info=info,
+    )

@@ -91,6 +91,18 @@ class TrackingGains:
     arm_impedance: float = 1.0  # joint PD on the arms at this fraction of the env's gains (constants.KP, KD)
     squeeze: float = 0.0  # extra internal grasp force per hand on top of the plan's grip [N]
     grasp_depth: float = 0.01  # hand targets this far into the object along the palm line [m]
+    # Walking (WALKING_GAINS): horizontal CoM feedback by the DCM law p_des = p_ref + (1 + k/omega)(xi - xi_ref),
+    # a = omega^2 (c - p_des), i.e. kp = omega (omega + k), kd = omega + k with omega = sqrt(g / CoM height above the
+    # stance soles): about 26 s^-2 and 6.8 s^-1 at k = 3 (com_kp, com_kd, 200 and 28, saturate the CoP of a
+    # dynamic walk at millimetre errors and roll the stance foot). None: com_kp, com_kd in x and y too.
+    com_dcm_k: float | None = None
+    swing_spline: bool = False  # swing soles on a clamped cubic spline through their nodes, landing on time (below)
+
+
+# Dynamic walks: the DCM gains and the spline swings. The quasi-static plans (the step-up, the pick-up) keep the
+# stiff CoM gains and the node-interpolated swings: with either walking setting the step-up falls (measured:
+# tests/test_planner_locomotion.py), its CoM drifting off the box and its feet landing early on the box's edge.
+WALKING_GAINS = TrackingGains(com_dcm_k=3.0, swing_spline=True)
 
 
 class TrackingRollout(NamedTuple):
@@ -197,6 +209,7 @@ class PlanTracker:
     def __init__(self, env, plan: Plan, gains: TrackingGains | None = None):
         self.env, self.plan, self.g = env, plan, gains or TrackingGains()
         self.ref = _Reference(plan)
+        self._swings = {f: self._swing_splines(f) for f in SOLES} if self.g.swing_spline else {f: [] for f in SOLES}
         m = env.model
         self.body = {f: m.body(spec.body).id for f, spec in CONTACT_FRAMES.items()}
         self.offset = {f: np.asarray(spec.offset) for f, spec in CONTACT_FRAMES.items()}
@@ -229,6 +242,33 @@ class PlanTracker:
         self._touched = {f: bool(plan.forces[f][min(1, plan.n_nodes - 1)][2] > self.g.contact_force) for f in SOLES}
         self._touchdown_t = dict.fromkeys(SOLES, -np.inf)
         self._carrying = any(np.abs(plan.forces.get(h, np.zeros((1, 3)))).max() > 1e-3 for h in HANDS)
+
+    def _swing_splines(self, f: str) -> list[tuple[float, float, object]]:
+        """(t_start, t_end, spline) of each swing of sole ``f``: a clamped cubic spline (zero velocity at lift-off
+        and touchdown) through the swing's node positions, its last node moved onto the footstep (position and
+        attitude in the reference), so that the sole lands when the plan starts loading it. (The plan still has it
+        3-5 cm up there, landing a whole double-support interval late and, along the interpolated nodes, at
+        0.3 m/s: the other foot then slid.)"""
+        from scipy.interpolate import CubicSpline
+
+        ref, t = self.ref, self.plan.t
+        unloaded = self.plan.forces[f][:, 2] <= self.g.contact_force
+        out, k, n = [], 1, self.plan.n_nodes
+        while k < n:
+            if not unloaded[k]:
+                k += 1
+                continue
+            first = k
+            while k + 1 < n and unloaded[k + 1]:
+                k += 1
+            if k + 1 < n:  # node k is the last swing node, k + 1 the touchdown: land at t_k
+                ref.frames[f][k], ref.rot[f][k] = ref.frames[f][k + 1], ref.rot[f][k + 1]
+            nodes = np.arange(first - 1, k + 1)
+            out.append(
+                (float(t[first - 1]), float(t[k]), CubicSpline(t[nodes], ref.frames[f][nodes], bc_type="clamped"))
+            )
+            k += 1
+        return out
 
     def _jac(self, frame_or_body, point=None, dot=False) -> tuple[np.ndarray, np.ndarray]:
         m, d = self.env.model, self.env.data
@@ -304,7 +344,11 @@ class PlanTracker:
         # Re-anchor the CoM to where the stance soles really are (a footstep landed off by a centimetre would
         # otherwise put the planned CoM that far off the support).
         com_ref[:2] += np.mean([self._frame_position(f)[:2] - ref.frames[f][kn][:2] for f in stance], axis=0)
-        a_com = f_net / ref.mass + g.com_kp * (com_ref - com) + g.com_kd * (com_v_ref - com_v)
+        kp, kd = np.full(3, g.com_kp), np.full(3, g.com_kd)
+        w = np.sqrt(9.81 / max(com[2] - np.mean([self._frame_position(f)[2] for f in stance]), 0.3))  # LIPM [1/s]
+        if g.com_dcm_k is not None:  # horizontal: the DCM law's gains
+            kp[:2], kd[:2] = w * (w + g.com_dcm_k), w + g.com_dcm_k
+        a_com = f_net / ref.mass + kp * (com_ref - com) + kd * (com_v_ref - com_v)
         task(Jc, a_com, g.w_com)
         # Pelvis orientation.
         _, Jr = self._jac(1, d.xpos[1])
@@ -317,11 +361,14 @@ class PlanTracker:
                 continue
             Jp, Jr = self._jac(f)
             bid, p = self.body[f], self._frame_position(f)
-            p_ref, v_ref = ref.lerp(ref.frames[f], t), ref.rate(ref.frames[f], t)
+            p_ref, v_ref, a_ff = ref.lerp(ref.frames[f], t), ref.rate(ref.frames[f], t), np.zeros(3)
+            for t0, t1, spline in self._swings[f]:
+                if t0 <= t <= t1:
+                    p_ref, v_ref, a_ff = spline(t), spline(t, 1), spline(t, 2)
             if f in late:  # planned down but not touching yet: keep descending over the footstep
                 p_ref = ref.frames[f][kn] - np.array([0.0, 0.0, 0.01])
                 v_ref = np.array([0.0, 0.0, -g.touchdown_speed])
-            a = g.swing_kp * (p_ref - p) + g.swing_kd * (v_ref - Jp @ qd)
+            a = a_ff + g.swing_kp * (p_ref - p) + g.swing_kd * (v_ref - Jp @ qd)
             R_ref = ref.rot[f][k + 1]
             ar = g.swing_kp * _rotation_error(R_ref, d.xmat[bid].reshape(3, 3)) - g.swing_kd * (Jr @ qd)
             task(np.vstack([Jp, Jr]), np.concatenate([a, ar]), g.w_swing)

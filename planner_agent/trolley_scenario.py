@@ -97,11 +97,16 @@ def plan_trolley_scenario(
     progress: Callable[[str, Plan], None] | None = None,
     max_iter: int = 300,
     on_iteration: Callable[[Iteration], None] | None = None,
+    walking: dict | None = None,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed; ``progress(name,
     plan)`` is called after each subtask, ``on_iteration`` after each IPOPT iteration. A subtask that does not
-    converge ends the chain (its plan, with the solver's status, is the last one returned)."""
+    converge ends the chain (its plan, with the solver's status, is the last one returned). ``walking``: settings
+    of ``primitives.walk_to`` (e.g. ``step_duration``, ``max_step``, ``cop_margin``) for the empty-handed walks
+    (approach, to_handle); its ``cop_margin`` also for the carry (whose steps are :data:`CARRY`'s)."""
+    walking = dict(walking or {})
+    carrying = {"cop_margin": walking["cop_margin"]} if "cop_margin" in walking else {}
     unknown = [s for s in subtasks if s not in SUBTASKS]
     if unknown or list(subtasks) != list(SUBTASKS[: len(subtasks)]):
         raise ValueError(f"subtasks must be a prefix of {list(SUBTASKS)}, got {list(subtasks)}")
@@ -134,7 +139,7 @@ def plan_trolley_scenario(
     tables = table_obstacles(env)  # tops for the arms and torso, volumes for the legs
     if "approach" in subtasks:
         goal = Pose2D(float(box_pos[0] - standoff), float(box_pos[1]), _yaw(env, box_body.name))
-        if not solve("approach", walk_to(model, q, goal, obstacles=tables, name="approach")):
+        if not solve("approach", walk_to(model, q, goal, obstacles=tables, name="approach", **walking)):
             return out
     if "pickup" not in subtasks:
         return out
@@ -167,6 +172,7 @@ def plan_trolley_scenario(
             obstacles=(*keep_out, *(t for t in tables if "feet" in t.parts), platform),
             name="carry",
             **CARRY,
+            **carrying,
             **{**common, "weights": CARRY_WEIGHTS},
         )
         if not solve("carry", problem):
@@ -216,7 +222,7 @@ def plan_trolley_scenario(
         here = sole_midpoint(model, q)
         away = Pose2D(*(np.array([here.x, here.y]) - R_t @ [0.0, 0.15]), here.yaw)
         problem = walk_to(
-            model, q, Pose2D(*behind, t_yaw), via=(away, corner_pose), obstacles=obstacles, name="to_handle"
+            model, q, Pose2D(*behind, t_yaw), via=(away, corner_pose), obstacles=obstacles, name="to_handle", **walking
         )
         if not solve("to_handle", problem):
             return out

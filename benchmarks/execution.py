@@ -1,0 +1,169 @@
+"""Execution in physics: the planner agent in the registered envs, open loop and tracked, from the env's reset.
+
+Cases (each planned once from its reset state by ``PlannerAgent``, the plan cached in ``--cache``, by default
+the agent's cache):
+
+* ``walk``: the walk primitive (1.5 m forward along the reset heading, turning 0.6 rad) in
+  ``G1BasketRetrieval-v0`` reset with ``robot_yaw`` 0 and the pose noise, ``--seeds`` resets. Per mode: the
+  failure ("" none), when, and the pelvis's final position and heading error against the plan's end (target:
+  within 10 cm / 0.1 rad, no fall) after ``SETTLE_S`` of holding.
+* ``push``: the tracked walk with a push on the pelvis (``envs.disturbances.PelvisPush``, 0.1 s, forwards and
+  sideways along the reset heading, at the first single support's middle): the largest force of ``--forces``
+  [N] survived (no fall, ending within the walk's tolerances).
+* ``carry`` / ``s2``: scenario S2 (``G1Trolley-v0``, 5 kg, yaw 0.6) planned up to the carry (walk to the box,
+  pick it up, carry it to the trolley) and whole (the box onto the trolley, the push): tracked and open loop,
+  the failure, the subtasks reached (the env's latched flags) and ``info["success"]``.
+
+Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
+of the control loop; planning excluded) on this machine. Writes JSON.
+
+    python benchmarks/execution.py [--cases walk push carry s2] [--seeds 3] [--out benchmarks/results/execution.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import casadi  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+import locoman  # noqa: E402
+from locoman.envs.disturbances import PelvisPush  # noqa: E402
+from locoman.io import atomic_write  # noqa: E402
+from locoman.planner_agent.agent import (  # noqa: E402
+    AgentConfig,
+    PlannerAgent,
+    default_cache_dir,
+    make_env,
+    run_episode,
+)
+
+SETTLE_S = 1.0  # [s] held after the plan's end before the final pose is measured
+WALK_TOLERANCE = (0.10, 0.10)  # [m], [rad]: the issue's target for the walk's end
+CASES = ("walk", "push", "carry", "s2")
+
+
+def _wrap(a: float) -> float:
+    return float(np.arctan2(np.sin(a), np.cos(a)))
+
+
+def _walk_episode(mode: str, seed: int, cache: Path, force=None) -> dict:
+    env = make_env("G1BasketRetrieval-v0", mode)
+    agent = PlannerAgent("walk", mode, cache_dir=cache)
+    if force is not None:
+        env = PelvisPush(env, force, start_s=0.0)
+    obs, _ = env.reset(seed=seed, options={"robot_yaw": 0.0})
+    plan = agent.reset(env)
+    if force is not None:  # the push acts in the middle of the first single support
+        name, a, b = next(p for p in plan.phases if p[0].startswith("step"))
+        env.start_s = float(0.5 * (plan.t[a] + plan.t[b]))
+    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S)
+    yaw_end = float(plan.q[-1, 5])
+    pos_err = float(np.hypot(ep.base[0] - plan.q[-1, 0], ep.base[1] - plan.q[-1, 1]))
+    yaw_err = abs(_wrap(ep.base[2] - yaw_end))
+    reached = not ep.failure and pos_err <= WALK_TOLERANCE[0] and yaw_err <= WALK_TOLERANCE[1]
+    return {
+        "mode": mode,
+        "seed": seed,
+        "failure": ep.failure,
+        "end_s": ep.sim_s,
+        "plan_s": float(plan.t[-1]),
+        "plan_status": agent.plan_status,
+        "final_position_error_m": pos_err,
+        "final_yaw_error_rad": yaw_err,
+        "reached": reached,
+        "act_ms": 1000 * ep.act_s,
+        "real_time_factor": ep.real_time_factor,
+    }
+
+
+def run_walk(seeds: int, cache: Path) -> list[dict]:
+    return [_walk_episode(mode, s, cache) for mode in ("open_loop", "tracked") for s in range(seeds)]
+
+
+def run_push(forces: list[float], cache: Path) -> list[dict]:
+    rows = []
+    for direction, axis in (("front", np.array([1.0, 0.0, 0.0])), ("side", np.array([0.0, 1.0, 0.0]))):
+        for f in forces:
+            r = _walk_episode("tracked", 0, cache, force=f * axis)
+            rows.append({"direction": direction, "force_n": f, **r})
+    return rows
+
+
+def _scenario_episode(mode: str, until: str, cache: Path) -> dict:
+    env = make_env("G1Trolley-v0", mode)
+    agent = PlannerAgent("trolley", mode, config=AgentConfig(until=until), cache_dir=cache)
+    obs, _ = env.reset(seed=0, options={"box_mass": 5.0, "robot_yaw": 0.6})
+    plan = agent.reset(env)
+    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S)
+    return {
+        "mode": mode,
+        "until": until,
+        "plan_status": agent.plan_status,
+        "plan_subtasks": plan.parameters.get("subtasks"),
+        "plan_s": float(plan.t[-1]),
+        "failure": ep.failure,
+        "end_s": ep.sim_s,
+        "subtasks_reached": [k for k, v in ep.info.get("progress", {}).items() if v > 0.5],
+        "success": ep.success,
+        "act_ms": 1000 * ep.act_s,
+        "real_time_factor": ep.real_time_factor,
+    }
+
+
+def run_scenario(until: str, cache: Path) -> list[dict]:
+    return [_scenario_episode(mode, until, cache) for mode in ("open_loop", "tracked")]
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--seeds", type=int, default=3, help="walk: resets (pose noise) per mode")
+    ap.add_argument("--forces", type=float, nargs="+", default=[20.0, 40.0, 60.0, 80.0, 120.0], help="push: [N]")
+    ap.add_argument("--cache", type=Path, default=default_cache_dir(), help="plan cache (default: %(default)s)")
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "execution.json")
+    args = ap.parse_args(argv)
+    header = {
+        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
+        "python": sys.version.split()[0],
+        "casadi": casadi.__version__,
+        "mujoco": mujoco.__version__,
+        "locoman": locoman.__version__,
+        "seeds": args.seeds,
+        "settle_s": SETTLE_S,
+    }
+    print("# execution  " + "  ".join(f"{k}={v}" for k, v in header.items()), flush=True)
+    out: dict = {"header": header}
+    path = args.out
+    if path.exists():  # resume: keep the cases this run does not redo
+        out = {**json.loads(path.read_text()), "header": header}
+
+    def save():
+        atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2)))
+
+    runs = {
+        "walk": lambda: run_walk(args.seeds, args.cache),
+        "push": lambda: run_push(args.forces, args.cache),
+        "carry": lambda: run_scenario("carry", args.cache),
+        "s2": lambda: run_scenario("push", args.cache),
+    }
+    for case in args.cases:
+        out[case] = runs[case]()
+        for r in out[case]:
+            shown = (f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in r.items())
+            print(f"  {case}: " + ", ".join(shown), flush=True)
+        save()
+    print(f"wrote {path}")
+    return out
+
+
+if __name__ == "__main__":
+    main()

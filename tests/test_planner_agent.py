@@ -1,0 +1,63 @@
+"""PlannerAgent in the registered envs: planning from the reset state, the plan cache, gymnasium's loop through
+the SB3-style ``predict``, the env's failure termination, and bad arguments."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+pytest.importorskip("adam")
+
+from locoman.envs import constants as c  # noqa: E402
+from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env, run_episode  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+
+ENV = "G1BasketRetrieval-v0"
+RESET = {"robot_yaw": 0.6, "randomize_poses": True}  # a turned start with the reset's pose noise
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("plans")
+
+
+def test_bad_arguments_raise(cache):
+    with pytest.raises(ValueError, match="unknown task 'dance'.*'walk'"):
+        PlannerAgent("dance")
+    with pytest.raises(ValueError, match="unknown mode 'closed'.*'tracked'"):
+        PlannerAgent("walk", mode="closed")
+    with pytest.raises(ValueError, match="until.*'carry'"):
+        PlannerAgent("trolley", config=AgentConfig(until="fly"))
+    env = gymnasium.make(ENV)  # position control: neither mode's
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="control_mode 'torque'.*make_env"):
+        PlannerAgent("walk", "tracked", cache_dir=cache).reset(env)
+    with pytest.raises(ValueError, match="scenario 'basket_retrieval'"):
+        PlannerAgent("trolley", "open_loop", cache_dir=cache).reset(make_env(ENV, "open_loop"))
+    with pytest.raises(RuntimeError, match="reset"):
+        PlannerAgent("walk").act(None)
+
+
+def test_open_loop_episode_plans_from_the_reset_and_ends_by_the_envs_termination(cache):
+    env = make_env(ENV, "open_loop")
+    obs, _ = env.reset(seed=1, options=RESET)
+    reset_q = G1Symbolic.from_mujoco(env.unwrapped.data.qpos[: c.NQ_ROBOT].copy())
+    agent = PlannerAgent("walk", "open_loop", cache_dir=cache)
+    plan = agent.reset(env)
+    assert agent.plan_converged and not agent.plan_cached
+    np.testing.assert_allclose(plan.q[0], reset_q, atol=1e-6)  # the plan starts where the env is: no teleport
+    goal_yaw = 0.6 + AgentConfig().turn
+    assert abs(np.arctan2(np.sin(plan.q[-1, 5] - goal_yaw), np.cos(plan.q[-1, 5] - goal_yaw))) < 0.05
+    ep = run_episode(env, agent, obs)
+    # Open loop nothing corrects the floating base: it falls in the first steps, and the env's own termination
+    # ends the episode with the failure named.
+    assert ep.failure == "fallen" and not ep.truncated and ep.sim_s < plan.t[-1]
+    # The same reset state again: the plan comes from the cache, identical.
+    obs, _ = env.reset(seed=1, options=RESET)
+    again = PlannerAgent("walk", "open_loop", cache_dir=cache)
+    np.testing.assert_array_equal(again.reset(env).q, plan.q)
+    assert again.plan_cached
+    action, state = again.predict(obs, None, np.array([True]), deterministic=True)
+    assert state is None and env.action_space.contains(action)

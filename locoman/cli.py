@@ -170,8 +170,12 @@ def _plan(args: argparse.Namespace) -> int:
     env.reset(seed=args.seed, options=reset)
     if args.primitive == "pickup":
         problem = primitives.pickup_from_scenario(env, model, avoid_collisions=not args.no_collisions)
-    elif args.primitive == "walk":
-        problem = primitives.walk_problem(model, distance=args.distance or 1.5, turn=args.turn)
+    elif args.primitive == "walk":  # planned as the agent executes it (AgentConfig: step timing, CoP margin)
+        from locoman.planner_agent.agent import AgentConfig
+
+        cfg = AgentConfig()
+        walking = {"step_duration": cfg.step_duration, "max_step": cfg.max_step, "cop_margin": cfg.cop_margin}
+        problem = primitives.walk_problem(model, distance=args.distance or 1.5, turn=args.turn, **walking)
     elif args.primitive == "push":
         problem = primitives.push_from_scenario(env, model, distance=args.distance or 1.0)
     else:
@@ -271,7 +275,7 @@ def _report_and_save(args, env, env_id: str, reset: dict, model, plan, mu: float
     print(f"wrote {out}" + ("" if s.success else " (IPOPT did not converge: the last iterate is kept)"))
     frames, fell = [], False
     if args.execute:  # closed loop in physics: the whole-body tracking QP at 500 Hz
-        from locoman.planner_agent.tracking import track, tracking_env
+        from locoman.planner_agent.tracking import WALKING_GAINS, track, tracking_env
 
         tenv = tracking_env(env_id, width=args.width, height=args.height)
         tenv.reset(seed=args.seed, options=reset)
@@ -281,7 +285,8 @@ def _report_and_save(args, env, env_id: str, reset: dict, model, plan, mu: float
                 frames.append(e.render_camera(args.camera))
 
         print("executing in physics (tracking QP, torque control at 500 Hz) ...", flush=True)
-        r = track(tenv, plan, monitor=monitor)
+        walks = getattr(args, "primitive", None) == "walk" or args.task == "trolley"  # dynamic walks: WALKING_GAINS
+        r = track(tenv, plan, gains=WALKING_GAINS if walks else None, monitor=monitor)
         fell = r.fell
         carried = "".join(
             f"; {n} up {100 * (r.object_positions[n][-1, 2] - r.object_positions[n][0, 2]):.1f} cm at the end"

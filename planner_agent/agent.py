@@ -96,9 +96,10 @@ class AgentConfig:
 
     distance, turn: the walk task's forward distance [m] and heading change [rad];
     step_duration [s], max_step [m], cop_margin (fraction of the sole patch, eq. (3)): the walks of every task
-    (the trolley task's approach and to_handle; its carry takes the CoP margin only), made for execution: shorter steps than ``walk_problem``'s 0.6 s (the capture point diverges as e^(omega t) over a
-    single support), and a CoP kept within 30 % of the patch, which leaves the tracker the rest to correct with
-    (``benchmarks/execution.py`` measures it; with the full patch the tracked walk falls in its first steps);
+    (the trolley task's approach and to_handle; its carry takes the CoP margin only), made for execution: steps
+    shorter than ``walk_problem``'s 0.6 s (the capture point diverges as e^(omega t) over a single support) and a
+    CoP within 30 % of the patch, which leaves the tracker the rest to correct with (measured: with the full
+    patch, or with 0.6 s steps, the tracked walk falls; ``benchmarks/execution.py``);
     until: the trolley task's last subtask (``trolley_scenario.SUBTASKS``);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.

@@ -60,19 +60,17 @@ def test_prompts(capsys):
 
 
 def test_plan_solves_executes_and_renders_the_walk(tmp_path, capsys):
-    """``locoman plan --execute --video``: the walk solved and saved, executed in physics (today it falls; the
-    pick-up's execution is tested in test_planner_pickup.py), the exit code saying whether it fell, and the
-    physics rollout written as a 25 fps video up to the fall or the end."""
+    """``locoman plan --execute --video``: the walk solved and saved, executed in physics by the tracking QP
+    without a fall (exit code 0), and the physics rollout written as a 25 fps video of the plan and the second
+    of holding after it."""
     pytest.importorskip("casadi")
     plan, vid = tmp_path / "walk.npz", tmp_path / "walk.mp4"
     args = ["plan", "--primitive", "walk", "--out", str(plan), "--execute", "--video", str(vid)]
     rc = main([*args, "--width", "96", "--height", "64"])
     out = capsys.readouterr().out
     assert "Solve_Succeeded" in out and plan.exists()
-    fell = "fell at " in out
-    assert rc == (1 if fell else 0) and (fell or "no fall" in out)
-    duration = Plan.load(plan).t[-1] + 1.0  # the plan, then 1 s holding its end
-    seconds = float(out.split("fell at ")[1].split(" s")[0]) if fell else duration
+    assert rc == 0 and "no fall" in out, out
+    seconds = Plan.load(plan).t[-1] + 1.0  # the plan, then 1 s holding its end
     frames = iio.imread(vid)
     assert frames.shape[1:] == (64, 96, 3) and abs(len(frames) - 25 * seconds) <= 3
 

@@ -15,7 +15,9 @@ from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env, run
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 
 ENV = "G1BasketRetrieval-v0"
-RESET = {"robot_yaw": 0.6, "randomize_poses": True}  # a turned start with the reset's pose noise
+# A turned start with the reset's pose noise; the walk (1.5 m along the start heading, then 0.6 rad more) stays
+# clear of the S1 box and shelf (at +0.6 rad it would end on the box: the walk task plans no obstacles).
+RESET = {"robot_yaw": -0.6, "randomize_poses": True}
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +50,7 @@ def test_open_loop_episode_plans_from_the_reset_and_ends_by_the_envs_termination
     plan = agent.reset(env)
     assert agent.plan_converged and not agent.plan_cached
     np.testing.assert_allclose(plan.q[0], reset_q, atol=1e-6)  # the plan starts where the env is: no teleport
-    goal_yaw = 0.6 + AgentConfig().turn
+    goal_yaw = -0.6 + AgentConfig().turn
     assert abs(np.arctan2(np.sin(plan.q[-1, 5] - goal_yaw), np.cos(plan.q[-1, 5] - goal_yaw))) < 0.05
     ep = run_episode(env, agent, obs)
     # Open loop nothing corrects the floating base: it falls in the first steps, and the env's own termination
@@ -61,3 +63,19 @@ def test_open_loop_episode_plans_from_the_reset_and_ends_by_the_envs_termination
     assert again.plan_cached
     action, state = again.predict(obs, None, np.array([True]), deterministic=True)
     assert state is None and env.action_space.contains(action)
+
+
+def test_tracked_walk_from_the_reset_reaches_its_goal_through_gymnasiums_loop(cache):
+    """The issue's walk figure, in the default run: tracked from the env's reset (no teleport), through
+    ``predict`` and gymnasium's loop, 1.5 m + 0.6 rad, no fall, ending within 10 cm / 0.1 rad of the plan's end."""
+    env = make_env(ENV, "tracked")
+    obs, _ = env.reset(seed=1, options=RESET)
+    agent = PlannerAgent("walk", "tracked", cache_dir=cache)  # the open-loop test's plan, from the cache
+    plan = agent.reset(env)
+    assert agent.plan_cached
+    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + 1.0)
+    assert ep.failure == "" and ep.truncated  # ended by max_s, not by a fall
+    assert np.hypot(ep.base[0] - plan.q[-1, 0], ep.base[1] - plan.q[-1, 1]) < 0.10
+    assert abs(np.arctan2(np.sin(ep.base[2] - plan.q[-1, 5]), np.cos(ep.base[2] - plan.q[-1, 5]))) < 0.10
+    walked = np.hypot(ep.base[0] - plan.q[0, 0], ep.base[1] - plan.q[0, 1])
+    assert walked > 1.3  # it really walked (the plan's 1.5 m are between the soles' midpoints)

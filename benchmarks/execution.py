@@ -4,9 +4,13 @@ Cases (each planned once from its reset state by ``PlannerAgent``, the plan cach
 the agent's cache):
 
 * ``walk``: the walk primitive (1.5 m forward along the reset heading, turning 0.6 rad) in
-  ``G1BasketRetrieval-v0`` reset with ``robot_yaw`` 0 and the pose noise, ``--seeds`` resets. Per mode: the
+  ``G1BasketRetrieval-v0`` reset with the pose noise, ``--seeds`` resets at the headings ``WALK_YAWS``. Per mode: the
   failure ("" none), when, and the pelvis's final position and heading error against the plan's end (target:
   within 10 cm / 0.1 rad, no fall) after ``SETTLE_S`` of holding.
+* ``ablation``: the tracked walk (seed 0) with the plan's walk settings or the tracker's gains changed one at a
+  time from the agent's (``AgentConfig``: 0.5 s steps of at most 0.25 m, CoP within 30 % of the sole;
+  ``tracking.WALKING_GAINS``): ``walk_problem``'s 0.6 s steps, the full sole patch, and the tracker's default
+  (stiff CoM, node-interpolated swing) gains.
 * ``push``: the tracked walk with a push on the pelvis (``envs.disturbances.PelvisPush``, 0.1 s, forwards and
   sideways along the reset heading, at the first single support's middle): the largest force of ``--forces``
   [N] survived (no fall, ending within the walk's tolerances).
@@ -17,12 +21,13 @@ the agent's cache):
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
 
-    python benchmarks/execution.py [--cases walk push carry s2] [--seeds 3] [--out benchmarks/results/execution.json]
+    python benchmarks/execution.py [--cases walk ablation push carry s2] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -45,22 +50,23 @@ from locoman.planner_agent.agent import (  # noqa: E402
     make_env,
     run_episode,
 )
+from locoman.planner_agent.tracking import WALKING_GAINS, TrackingGains  # noqa: E402
 
 SETTLE_S = 1.0  # [s] held after the plan's end before the final pose is measured
 WALK_TOLERANCE = (0.10, 0.10)  # [m], [rad]: the issue's target for the walk's end
-CASES = ("walk", "push", "carry", "s2")
+CASES = ("walk", "ablation", "push", "carry", "s2")
 
 
 def _wrap(a: float) -> float:
     return float(np.arctan2(np.sin(a), np.cos(a)))
 
 
-def _walk_episode(mode: str, seed: int, cache: Path, force=None) -> dict:
+def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
     env = make_env("G1BasketRetrieval-v0", mode)
-    agent = PlannerAgent("walk", mode, cache_dir=cache)
+    agent = PlannerAgent("walk", mode, config=config, cache_dir=cache, gains=gains)
     if force is not None:
         env = PelvisPush(env, force, start_s=0.0)
-    obs, _ = env.reset(seed=seed, options={"robot_yaw": 0.0})
+    obs, _ = env.reset(seed=seed, options={"robot_yaw": yaw})
     plan = agent.reset(env)
     if force is not None:  # the push acts in the middle of the first single support
         name, a, b = next(p for p in plan.phases if p[0].startswith("step"))
@@ -73,6 +79,7 @@ def _walk_episode(mode: str, seed: int, cache: Path, force=None) -> dict:
     return {
         "mode": mode,
         "seed": seed,
+        "robot_yaw": yaw,
         "failure": ep.failure,
         "end_s": ep.sim_s,
         "plan_s": float(plan.t[-1]),
@@ -85,8 +92,35 @@ def _walk_episode(mode: str, seed: int, cache: Path, force=None) -> dict:
     }
 
 
+WALK_YAWS = (0.0, -0.6, -1.2, 0.3)  # [rad] reset headings whose walks stay clear of the S1 box and shelf
+
+
 def run_walk(seeds: int, cache: Path) -> list[dict]:
-    return [_walk_episode(mode, s, cache) for mode in ("open_loop", "tracked") for s in range(seeds)]
+    """Resets ``seed`` = 0 .. seeds - 1 at the headings :data:`WALK_YAWS` in turn (the pose noise is a translation,
+    under which physics and plan are invariant: the heading is what varies the rollout)."""
+    rows = []
+    for mode in ("open_loop", "tracked"):
+        for s in range(seeds):
+            rows.append(_walk_episode(mode, s, cache, yaw=WALK_YAWS[s % len(WALK_YAWS)]))
+    return rows
+
+
+ABLATIONS = {
+    "agent (0.5 s steps, CoP 30 %, WALKING_GAINS)": ({}, None),
+    "0.6 s steps of 0.3 m": ({"step_duration": 0.6, "max_step": 0.3}, None),
+    "CoP on the full sole": ({"cop_margin": 1.0}, None),
+    "the tracker's default gains": ({}, TrackingGains()),
+    "no DCM gains": ({}, dataclasses.replace(WALKING_GAINS, com_dcm_k=None)),
+    "no swing splines": ({}, dataclasses.replace(WALKING_GAINS, swing_spline=False)),
+}
+
+
+def run_ablation(cache: Path) -> list[dict]:
+    rows = []
+    for name, (settings, gains) in ABLATIONS.items():
+        r = _walk_episode("tracked", 0, cache, config=AgentConfig(**settings), gains=gains)
+        rows.append({"variant": name, **r})
+    return rows
 
 
 def run_push(forces: list[float], cache: Path) -> list[dict]:
@@ -126,7 +160,7 @@ def run_scenario(until: str, cache: Path) -> list[dict]:
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
-    ap.add_argument("--seeds", type=int, default=3, help="walk: resets (pose noise) per mode")
+    ap.add_argument("--seeds", type=int, default=4, help="walk: resets per mode (headings WALK_YAWS in turn)")
     ap.add_argument("--forces", type=float, nargs="+", default=[20.0, 40.0, 60.0, 80.0, 120.0], help="push: [N]")
     ap.add_argument("--cache", type=Path, default=default_cache_dir(), help="plan cache (default: %(default)s)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "execution.json")
@@ -151,6 +185,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     runs = {
         "walk": lambda: run_walk(args.seeds, args.cache),
+        "ablation": lambda: run_ablation(args.cache),
         "push": lambda: run_push(args.forces, args.cache),
         "carry": lambda: run_scenario("carry", args.cache),
         "s2": lambda: run_scenario("push", args.cache),

@@ -27,15 +27,15 @@ the CoM target is shifted by where the stance soles really landed. On the arms, 
 (MJCF ``frictionloss``) is compensated, and while the hands hold an object a joint impedance about the plan
 (``arm_impedance``) rejects the contact moments that acceleration feedback cannot on a light hand.
 
-Status (measured, ``benchmarks/to_primitives.py``, ``tests/test_planner_locomotion.py`` and
-``tests/test_planner_pickup.py``): the step-up (onto the S1 box, both feet on top, back down; 11 s) and the S2
-pick-up (reach, grasp, lift 0.2 m, hold; the box carried at least 15 cm up in physics) are executed without a
-fall. Walking plans (dynamic, no capture-point margin) still fall; see the benchmark for the figures.
+Status (measured, ``benchmarks/to_primitives.py``, ``benchmarks/execution.py`` and the tests): the step-up (onto
+the S1 box, both feet on top, back down; 11 s) and the S2 pick-up (reach, grasp, lift 0.2 m, hold; the box carried
+at least 15 cm up in physics) are executed without a fall with the default gains; the walk planned for execution
+(``agent.AgentConfig``: 0.5 s steps, CoP within 30 % of the sole) with :data:`WALKING_GAINS` too. Walks planned
+with 0.6 s steps or the CoP on the whole sole still fall, and so does a sideways push of 20 N for 0.1 s.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -116,14 +116,11 @@ class TrackingRollout(NamedTuple):
 
 
 def tracking_env(env_id: str, **kwargs):
-    """A locoman env for :func:`track`: torque control at the physics rate (``ctrl_dt = sim_dt``)."""
-    import gymnasium
+    """A locoman env for :func:`track`: torque control at the physics rate (``agent.make_env(env_id, "tracked")``,
+    unwrapped)."""
+    from locoman.planner_agent.agent import make_env
 
-    from locoman.envs.base_env import EnvConfig
-
-    cfg = kwargs.pop("config", None) or EnvConfig()
-    cfg = dataclasses.replace(cfg, ctrl_dt=cfg.sim_dt)
-    return gymnasium.make(env_id, control_mode="torque", config=cfg, **kwargs).unwrapped
+    return make_env(env_id, "tracked", **kwargs).unwrapped
 
 
 class _Reference:

@@ -3,6 +3,7 @@
 locoman envs [--gains] [--layout ENV_ID]     env ids, spaces, control modes, grids, PD gains
 locoman render --env G1Trolley-v0 --out scene.png [--camera scene] [--video rollout.mp4 --seconds 4]
 locoman cache [--list] [--clear]              the compiled-solver cache: location, entries, clearing
+locoman agent --task walk --env ID --mode tracked   the planner agent for one episode of a registered env
 """
 
 from __future__ import annotations
@@ -15,6 +16,9 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")  # off-screen rendering without a display
 
 from locoman.io import atomic_write  # noqa: E402
+
+# trolley_scenario.SUBTASKS (tested equal), here without importing the planner's optional dependencies.
+S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
 
 
 def _envs(args: argparse.Namespace) -> int:
@@ -318,6 +322,41 @@ def _cache(args: argparse.Namespace) -> int:
     return 0
 
 
+def _agent(args: argparse.Namespace) -> int:
+    """One episode of a registered env with the planner agent, through gymnasium's loop."""
+    import imageio.v3 as iio
+    import numpy as np
+
+    import locoman  # noqa: F401
+    from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env, run_episode
+
+    env = make_env(args.env, args.mode, width=args.width, height=args.height)
+    agent = PlannerAgent(args.task, args.mode, config=AgentConfig(until=args.until), cache_dir=args.cache)
+    obs, _ = env.reset(seed=args.seed, options={"box_mass": args.box_mass, "robot_yaw": args.yaw})
+    print(f"planning {args.task} from the reset state of {args.env} (seed {args.seed}, yaw {args.yaw} rad) ...")
+    plan = agent.reset(env)
+    print(f"plan: {agent.plan_status}{' (cached)' if agent.plan_cached else ''}, {plan.t[-1]:.1f} s")
+    frames = []
+
+    def record(u) -> None:  # 25 frames per simulated second
+        if args.video and agent.time >= len(frames) / 25.0:
+            frames.append(u.render_camera(args.camera))
+
+    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + args.settle, on_step=record)
+    progress = [k for k, v in ep.info.get("progress", {}).items() if v > 0.5]
+    err = np.hypot(ep.base[0] - plan.q[-1, 0], ep.base[1] - plan.q[-1, 1])
+    print(
+        f"{ep.failure or 'no failure'} after {ep.sim_s:.2f} s; success {ep.success}; subtasks done {progress}; "
+        f"pelvis {100 * err:.1f} cm from the plan's end; {1000 * ep.act_s:.2f} ms per act, real-time factor "
+        f"{ep.real_time_factor:.2f}"
+    )
+    if args.video:
+        video = Path(args.video)
+        atomic_write(video, lambda p: iio.imwrite(p, np.stack(frames), fps=25, extension=video.suffix or ".mp4"))
+        print(f"wrote {video} ({len(frames)} frames)")
+    return 0 if not ep.failure else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     from locoman.envs import constants as c
     from locoman.envs.registration import ENV_IDS
@@ -396,7 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--until",
         default="push",
-        choices=["approach", "pickup", "carry", "place", "to_handle", "push"],
+        choices=S2_SUBTASKS,
         help="--task: the last subtask to plan",
     )
     p.add_argument("--max-iter", type=int, default=300, help="IPOPT iterations per problem (subtask) at most")
@@ -450,6 +489,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the cached libraries")
     p.add_argument("--clear", action="store_true", help="delete the cached libraries")
     p.set_defaults(func=_cache)
+
+    from locoman.planner_agent.agent import MODES, TASKS
+
+    p = sub.add_parser(
+        "agent",
+        help="run one episode of a registered env with the planner agent (plans from the reset state, cached)",
+        description="The planner agent in a registered env: it plans --task from the env's reset state (or loads "
+        "the cached plan of that state) and acts through gymnasium's loop until the env terminates (a failure: "
+        "fallen, box_dropped, trolley_tipped, trolley_stuck) or the plan plus --settle seconds have passed. "
+        "Exit code 1 on a failure.",
+    )
+    p.add_argument("--task", default="walk", choices=TASKS, help="walk: 1.5 m + 0.6 rad; trolley: S2 up to --until")
+    p.add_argument(
+        "--env", default="G1BasketRetrieval-v0", choices=list(ENV_IDS), help="env id (trolley: G1Trolley-v0)"
+    )
+    p.add_argument(
+        "--mode",
+        default="tracked",
+        choices=MODES,
+        help="open_loop: the plan as pd_ff actions at 50 Hz; tracked: the whole-body tracking QP at 500 Hz",
+    )
+    p.add_argument("--until", default="push", choices=S2_SUBTASKS, help="trolley: the last subtask planned")
+    p.add_argument("--box-mass", type=float, default=5.0, help="reset option box_mass [kg]")
+    p.add_argument("--yaw", type=float, default=0.0, help="reset option robot_yaw [rad]")
+    p.add_argument("--seed", type=int, default=0, help="reset seed (the pose noise)")
+    p.add_argument("--settle", type=float, default=1.0, help="seconds run after the plan's end")
+    p.add_argument(
+        "--cache", default=None, help="plan cache folder (default $LOCOMAN_PLAN_CACHE or ~/.cache/locoman/plans)"
+    )
+    p.add_argument("--video", metavar="FILE", help="write the episode as a 25 fps video (.mp4)")
+    p.add_argument("--camera", default="track", choices=list(c.CAMERAS))
+    p.add_argument("--width", type=int, default=640, help="video width [px]")
+    p.add_argument("--height", type=int, default=480, help="video height [px]")
+    p.set_defaults(func=_agent)
     return ap
 
 

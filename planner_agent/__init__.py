@@ -9,5 +9,6 @@ a planar rigid body, eq. 7), ``trolley_scenario`` (S2 from the reset state, subt
 (node functions compiled to C, cached on disk), ``plan`` (results and
 their files), ``consistency`` (eq. 1 residual, contact report, penetration in kinematic replay,
 inverse-dynamics torques), ``execution`` (plans to PD + feed-forward actions, open-loop rollouts),
-``tracking`` (the whole-body tracking QP), ``replay`` (videos).
+``tracking`` (the whole-body tracking QP), ``agent`` (the planner as an agent in the registered envs: plans from
+the reset state, acts open loop or tracked), ``replay`` (videos).
 """

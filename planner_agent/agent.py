@@ -293,9 +293,10 @@ class Episode:
         return self.sim_s / max(self.wall_s, 1e-9)
 
 
-def run_episode(env, agent, obs, max_s: float | None = None) -> Episode:
+def run_episode(env, agent, obs, max_s: float | None = None, on_step=None) -> Episode:
     """Step ``env`` (already reset, ``obs`` its observation) with ``agent.predict`` through gymnasium's loop until
-    it terminates, truncates, or ``max_s`` [s] of simulated time have passed."""
+    it terminates, truncates, or ``max_s`` [s] of simulated time have passed; ``on_step(env.unwrapped)`` is called
+    after every step (recording)."""
     import time
 
     u = env.unwrapped
@@ -309,6 +310,8 @@ def run_episode(env, agent, obs, max_s: float | None = None) -> Episode:
         act.append(time.perf_counter() - a0)
         obs, _, terminated, truncated, info = env.step(action)
         steps += 1
+        if on_step is not None:
+            on_step(u)
         if terminated or truncated:
             break
     wall = time.perf_counter() - t0

@@ -87,3 +87,23 @@ def test_plan_task_trolley_until_approach(tmp_path, capsys):
     assert plan.phases[0][0] == "approach/start"
     assert plan.parameters["subtasks"][0][:2] == ["approach", "Solve_Succeeded"]
     assert abs(plan.q[0, 5] - (-0.6)) < 1e-9  # from the reset pose
+
+
+def test_agent_runs_an_episode_and_names_the_failure(tmp_path, capsys):
+    """``locoman agent``: the walk planned from the reset state (cached in --cache), executed open loop (the mode
+    that falls: exit code 1, the env's failure named) with a 25 fps video up to the fall; the S2 subtask list the
+    CLI offers is the planner's."""
+    pytest.importorskip("casadi")
+    from locoman.cli import S2_SUBTASKS
+    from locoman.planner_agent.trolley_scenario import SUBTASKS
+
+    assert S2_SUBTASKS == SUBTASKS
+    vid = tmp_path / "agent.mp4"
+    args = ["agent", "--task", "walk", "--mode", "open_loop", "--yaw", "-0.6", "--cache", str(tmp_path / "plans")]
+    rc = main([*args, "--video", str(vid), "--width", "96", "--height", "64"])
+    out = capsys.readouterr().out
+    assert rc == 1 and "plan: Solve_Succeeded" in out and "fallen after " in out, out
+    seconds = float(out.split("fallen after ")[1].split(" s")[0])
+    assert 0.5 < seconds < 5.0 and len(list((tmp_path / "plans").glob("walk-*.npz"))) == 1
+    frames = iio.imread(vid)
+    assert frames.shape[1:] == (64, 96, 3) and abs(len(frames) - 25 * seconds) <= 2

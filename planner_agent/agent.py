@@ -165,6 +165,7 @@ class PlannerAgent:
             raise ValueError(f"task 'trolley' plans G1Trolley-v0, the env is scenario {u.scenario.name!r}")
         self._env, self._step = u, 0
         self.plan = self._given if self._given is not None else self._cached_plan(u)
+        self._check_start(u)
         s = self.plan.solver
         self.plan_status, self.plan_converged = s.status, bool(s.success)
         if not self.plan_converged:
@@ -187,6 +188,20 @@ class PlannerAgent:
         """The walk settings of the plan (see :class:`AgentConfig`)."""
         cfg = self.config
         return {"step_duration": cfg.step_duration, "max_step": cfg.max_step, "cop_margin": cfg.cop_margin}
+
+    def _check_start(self, env, tolerance: tuple[float, float] = (0.05, 0.1)) -> None:
+        """A given plan must start where the env is (pelvis within ``tolerance`` = (m, rad)): the agent does not
+        teleport the robot."""
+        from locoman.planner_agent.model import G1Symbolic
+
+        q = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
+        dp = float(np.linalg.norm(self.plan.q[0, :3] - q[:3]))
+        dyaw = abs(float(np.arctan2(np.sin(self.plan.q[0, 5] - q[5]), np.cos(self.plan.q[0, 5] - q[5]))))
+        if dp > tolerance[0] or dyaw > tolerance[1]:
+            raise ValueError(
+                f"the plan starts {100 * dp:.1f} cm / {dyaw:.2f} rad from the env's reset pelvis (at most "
+                f"{100 * tolerance[0]:.0f} cm / {tolerance[1]} rad): plan from this reset state (plan=None)"
+            )
 
     def _key(self, env) -> str:
         d = env.data

@@ -100,8 +100,8 @@ class TrackingGains:
 
 
 # Dynamic walks: the DCM gains and the spline swings. The quasi-static plans (the step-up, the pick-up) keep the
-# stiff CoM gains and the node-interpolated swings: with either walking setting the step-up falls (measured:
-# tests/test_planner_locomotion.py), its CoM drifting off the box and its feet landing early on the box's edge.
+# stiff CoM gains and the node-interpolated swings: with either walking setting the step-up falls (measured with
+# tests/test_planner_locomotion.py's step-up).
 WALKING_GAINS = TrackingGains(com_dcm_k=3.0, swing_spline=True)
 
 
@@ -342,8 +342,8 @@ class PlanTracker:
         # otherwise put the planned CoM that far off the support).
         com_ref[:2] += np.mean([self._frame_position(f)[:2] - ref.frames[f][kn][:2] for f in stance], axis=0)
         kp, kd = np.full(3, g.com_kp), np.full(3, g.com_kd)
-        w = np.sqrt(9.81 / max(com[2] - np.mean([self._frame_position(f)[2] for f in stance]), 0.3))  # LIPM [1/s]
-        if g.com_dcm_k is not None:  # horizontal: the DCM law's gains
+        if g.com_dcm_k is not None:  # horizontal: the DCM law's gains, omega of the LIPM over the stance soles
+            w = np.sqrt(9.81 / max(com[2] - np.mean([self._frame_position(f)[2] for f in stance]), 0.3))
             kp[:2], kd[:2] = w * (w + g.com_dcm_k), w + g.com_dcm_k
         a_com = f_net / ref.mass + kp * (com_ref - com) + kd * (com_v_ref - com_v)
         task(Jc, a_com, g.w_com)

@@ -63,6 +63,10 @@ def test_open_loop_episode_plans_from_the_reset_and_ends_by_the_envs_termination
     assert again.plan_cached
     action, state = again.predict(obs, None, np.array([True]), deterministic=True)
     assert state is None and env.action_space.contains(action)
+    # A given plan must start where the env is: from another reset heading it is refused.
+    env.reset(seed=1, options={"robot_yaw": 0.0})
+    with pytest.raises(ValueError, match="from the env's reset pelvis"):
+        PlannerAgent("walk", "open_loop", plan=plan).reset(env)
 
 
 def test_tracked_walk_from_the_reset_reaches_its_goal_through_gymnasiums_loop(cache):

@@ -177,8 +177,7 @@ def _plan(args: argparse.Namespace) -> int:
     elif args.primitive == "walk":  # planned as the agent executes it (AgentConfig: step timing, CoP margin)
         from locoman.planner_agent.agent import AgentConfig
 
-        cfg = AgentConfig()
-        walking = {"step_duration": cfg.step_duration, "max_step": cfg.max_step, "cop_margin": cfg.cop_margin}
+        walking = AgentConfig().walking
         problem = primitives.walk_problem(model, distance=args.distance or 1.5, turn=args.turn, **walking)
     elif args.primitive == "push":
         problem = primitives.push_from_scenario(env, model, distance=args.distance or 1.0)

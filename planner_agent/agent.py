@@ -114,6 +114,11 @@ class AgentConfig:
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
+    @property
+    def walking(self) -> dict:
+        """The walk settings (``primitives.walk_to`` keywords) of every task's walks."""
+        return {"step_duration": self.step_duration, "max_step": self.max_step, "cop_margin": self.cop_margin}
+
 
 class PlannerAgent:
     """The keyframe-guided TO planner as an agent (see the module docstring)."""
@@ -184,11 +189,6 @@ class PlannerAgent:
             self._tracker = PlanTracker(u, self.plan, self.gains or WALKING_GAINS)
         return self.plan
 
-    def _walking(self) -> dict:
-        """The walk settings of the plan (see :class:`AgentConfig`)."""
-        cfg = self.config
-        return {"step_duration": cfg.step_duration, "max_step": cfg.max_step, "cop_margin": cfg.cop_margin}
-
     def _check_start(self, env, tolerance: tuple[float, float] = (0.05, 0.1)) -> None:
         """A given plan must start where the env is (pelvis within ``tolerance`` = (m, rad)): the agent does not
         teleport the robot."""
@@ -206,7 +206,7 @@ class PlannerAgent:
     def _key(self, env) -> str:
         d = env.data
         cfg = self.config
-        settings = {"walking": self._walking(), "max_iter": cfg.max_iter}
+        settings = {"walking": cfg.walking, "max_iter": cfg.max_iter}
         if self.task == "walk":
             settings |= {"distance": cfg.distance, "turn": cfg.turn, "problem": [list(p) for p in cfg.problem]}
         else:
@@ -246,14 +246,14 @@ class PlannerAgent:
             from locoman.planner_agent.primitives import walk_problem
 
             q0 = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
-            settings = self._walking() | dict(cfg.problem)
+            settings = cfg.walking | dict(cfg.problem)
             problem = walk_problem(opt.model, distance=cfg.distance, turn=cfg.turn, q0=q0, **settings)
             plan = opt.solve(problem, max_iter=cfg.max_iter)
         else:
             from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario
 
             subtasks = SUBTASKS[: SUBTASKS.index(cfg.until) + 1]
-            results = plan_trolley_scenario(env, opt, subtasks=subtasks, max_iter=cfg.max_iter, walking=self._walking())
+            results = plan_trolley_scenario(env, opt, subtasks=subtasks, max_iter=cfg.max_iter, walking=cfg.walking)
             plan = chain(results)
         plan.scenario = env.scenario.name
         return plan

@@ -51,14 +51,11 @@ from locoman.planner_agent.agent import (  # noqa: E402
     run_episode,
 )
 from locoman.planner_agent.tracking import WALKING_GAINS, TrackingGains  # noqa: E402
+from locoman.tasks.predicates import wrap_angle  # noqa: E402
 
 SETTLE_S = 1.0  # [s] held after the plan's end before the final pose is measured
 WALK_TOLERANCE = (0.10, 0.10)  # [m], [rad]: the target for the walk's end
 CASES = ("walk", "ablation", "push", "carry", "s2")
-
-
-def _wrap(a: float) -> float:
-    return float(np.arctan2(np.sin(a), np.cos(a)))
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -74,7 +71,7 @@ def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, ga
     ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S)
     yaw_end = float(plan.q[-1, 5])
     pos_err = float(np.hypot(ep.base[0] - plan.q[-1, 0], ep.base[1] - plan.q[-1, 1]))
-    yaw_err = abs(_wrap(ep.base[2] - yaw_end))
+    yaw_err = abs(wrap_angle(ep.base[2] - yaw_end))
     reached = not ep.failure and pos_err <= WALK_TOLERANCE[0] and yaw_err <= WALK_TOLERANCE[1]
     return {
         "mode": mode,

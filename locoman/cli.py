@@ -288,7 +288,7 @@ def _report_and_save(args, env, env_id: str, reset: dict, model, plan, mu: float
                 frames.append(e.render_camera(args.camera))
 
         print("executing in physics (tracking QP, torque control at 500 Hz) ...", flush=True)
-        walks = getattr(args, "primitive", None) == "walk" or args.task == "trolley"  # dynamic walks: WALKING_GAINS
+        walks = args.primitive == "walk" or args.task == "trolley"  # dynamic walks: WALKING_GAINS
         r = track(tenv, plan, gains=WALKING_GAINS if walks else None, monitor=monitor)
         fell = r.fell
         carried = "".join(

@@ -55,6 +55,7 @@ import numpy as np
 
 from locoman.envs import constants as c
 from locoman.planner_agent.plan import Plan
+from locoman.tasks.predicates import wrap_angle, yaw_of
 
 MODES: tuple[str, ...] = ("open_loop", "tracked")
 TASKS: tuple[str, ...] = ("walk", "trolley")
@@ -196,7 +197,7 @@ class PlannerAgent:
 
         q = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
         dp = float(np.linalg.norm(self.plan.q[0, :3] - q[:3]))
-        dyaw = abs(float(np.arctan2(np.sin(self.plan.q[0, 5] - q[5]), np.cos(self.plan.q[0, 5] - q[5]))))
+        dyaw = abs(wrap_angle(self.plan.q[0, 5] - q[5]))
         if dp > tolerance[0] or dyaw > tolerance[1]:
             raise ValueError(
                 f"the plan starts {100 * dp:.1f} cm / {dyaw:.2f} rad from the env's reset pelvis (at most "
@@ -330,7 +331,6 @@ def run_episode(env, agent, obs, max_s: float | None = None, on_step=None) -> Ep
         if terminated or truncated:
             break
     wall = time.perf_counter() - t0
-    R = u.data.xmat[u._pelvis].reshape(3, 3)
     return Episode(
         steps=steps,
         sim_s=steps * u.config.ctrl_dt,
@@ -339,6 +339,6 @@ def run_episode(env, agent, obs, max_s: float | None = None, on_step=None) -> Ep
         failure=str(info.get("failure", "")),
         success=bool(info.get("success", False)),
         truncated=bool(truncated or (steps >= limit and not terminated)),
-        base=(float(u.data.qpos[0]), float(u.data.qpos[1]), float(np.arctan2(R[1, 0], R[0, 0]))),
+        base=(float(u.data.qpos[0]), float(u.data.qpos[1]), yaw_of(u.data.xmat[u._pelvis].reshape(3, 3))),
         info=info,
     )

@@ -151,8 +151,17 @@ def test_dropped_box_terminates(env_id):
         _, _, terminated, _, info = _zero_step(env)
     assert not terminated and info["failure"] == ""
     _latched(env, "box_picked")
+    state = u.get_state()
     _, _, terminated, _, info = _zero_step(env)
     assert terminated and info["failure"] == "box_dropped" and not info["fallen"]
+    # Set down on its placement target (the subtask that has one: S1's box_placed, on the floor in front of the
+    # shelf; S2's on the trolley) it is placed, not dropped.
+    placing = next(t for t in u.scenario.subtasks if t.target is not None)
+    u.set_state(state)
+    u.set_robot_configuration(u.data.qpos[: c.NQ_ROBOT].copy(), {box: [*placing.target.pos, 1, 0, 0, 0]})
+    for _ in range(5):
+        _, _, terminated, _, info = _zero_step(env)
+    assert not terminated and info["failure"] == "" and info[placing.name] == 1.0
 
 
 def test_tipped_and_stuck_trolley_terminate():

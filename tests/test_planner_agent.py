@@ -13,6 +13,7 @@ pytest.importorskip("adam")
 from locoman.envs import constants as c  # noqa: E402
 from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env, run_episode  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.tasks.predicates import wrap_angle  # noqa: E402
 
 ENV = "G1BasketRetrieval-v0"
 # A turned start with the reset's pose noise; the walk (1.5 m along the start heading, then 0.6 rad more) stays
@@ -51,7 +52,7 @@ def test_open_loop_episode_plans_from_the_reset_and_ends_by_the_envs_termination
     assert agent.plan_converged and not agent.plan_cached
     np.testing.assert_allclose(plan.q[0], reset_q, atol=1e-6)  # the plan starts where the env is: no teleport
     goal_yaw = -0.6 + AgentConfig().turn
-    assert abs(np.arctan2(np.sin(plan.q[-1, 5] - goal_yaw), np.cos(plan.q[-1, 5] - goal_yaw))) < 0.05
+    assert abs(wrap_angle(plan.q[-1, 5] - goal_yaw)) < 0.05
     ep = run_episode(env, agent, obs)
     # Open loop nothing corrects the floating base: it falls in the first steps, and the env's own termination
     # ends the episode with the failure named.
@@ -80,6 +81,6 @@ def test_tracked_walk_from_the_reset_reaches_its_goal_through_gymnasiums_loop(ca
     ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + 1.0)
     assert ep.failure == "" and ep.truncated  # ended by max_s, not by a fall
     assert np.hypot(ep.base[0] - plan.q[-1, 0], ep.base[1] - plan.q[-1, 1]) < 0.10
-    assert abs(np.arctan2(np.sin(ep.base[2] - plan.q[-1, 5]), np.cos(ep.base[2] - plan.q[-1, 5]))) < 0.10
+    assert abs(wrap_angle(ep.base[2] - plan.q[-1, 5])) < 0.10
     walked = np.hypot(ep.base[0] - plan.q[0, 0], ep.base[1] - plan.q[0, 1])
     assert walked > 1.3  # it really walked (the plan's 1.5 m are between the soles' midpoints)

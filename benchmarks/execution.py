@@ -42,14 +42,9 @@ import numpy as np  # noqa: E402
 
 import locoman  # noqa: E402
 from locoman.envs.disturbances import PelvisPush  # noqa: E402
+from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
-from locoman.planner_agent.agent import (  # noqa: E402
-    AgentConfig,
-    PlannerAgent,
-    default_cache_dir,
-    make_env,
-    run_episode,
-)
+from locoman.planner_agent.agent import AgentConfig, PlannerAgent, default_cache_dir, make_env  # noqa: E402
 from locoman.planner_agent.tracking import WALKING_GAINS, TrackingGains  # noqa: E402
 from locoman.tasks.predicates import wrap_angle  # noqa: E402
 
@@ -143,7 +138,7 @@ def _scenario_episode(mode: str, until: str, cache: Path) -> dict:
         "plan_s": float(plan.t[-1]),
         "failure": ep.failure,
         "end_s": ep.sim_s,
-        "subtasks_reached": [k for k, v in ep.info.get("progress", {}).items() if v > 0.5],
+        "subtasks_reached": ep.subtasks_reached,
         "success": ep.success,
         "act_ms": 1000 * ep.act_s,
         "real_time_factor": ep.real_time_factor,

@@ -66,6 +66,6 @@ COMMON_SECTIONS = """
 
     ## Arguments
     ``control_mode``, ``render_mode``, ``camera``, ``width``, ``height`` (render size, px), ``config``
-    (``EnvConfig``: timing, action scale, reset noise, reward weights, termination on success), ``mjcf`` (your
-    own G1 MJCF; or set ``LOCOMAN_G1_MJCF``).
+    (``EnvConfig``, or its fields as a plain mapping, as a JSON env spec keeps them: timing, action scale, reset
+    noise, reward weights, termination on success), ``mjcf`` (your own G1 MJCF; or set ``LOCOMAN_G1_MJCF``).
 """

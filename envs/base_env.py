@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar, Literal
 
 import gymnasium
@@ -80,6 +81,23 @@ class EnvConfig:
             raise ValueError(f"ctrl_dt={self.ctrl_dt} must be a positive multiple of sim_dt={self.sim_dt}")
         return n
 
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> EnvConfig:
+        """An ``EnvConfig`` from plain data (``dataclasses.asdict``'s layout, ``reward`` a nested mapping), as
+        kept in a JSON env spec (Minari datasets, ``gymnasium.make`` from a spec); unknown keys raise."""
+        values = dict(values)
+        _check_keys("config", values, cls)
+        if isinstance(values.get("reward"), Mapping):
+            _check_keys("config['reward']", values["reward"], RewardWeights)
+            values["reward"] = RewardWeights(**values["reward"])
+        return cls(**values)
+
+
+def _check_keys(what: str, values: Mapping[str, Any], cls) -> None:
+    unknown = sorted(set(values) - {f.name for f in fields(cls)})
+    if unknown:
+        raise ValueError(f"unknown {what} key(s) {unknown}; valid: {[f.name for f in fields(cls)]}")
+
 
 @dataclass
 class EnvState:
@@ -113,7 +131,7 @@ class G1LocoManipEnv(gymnasium.Env):
         camera: str = c.TRACK_CAMERA,
         width: int = 640,
         height: int = 480,
-        config: EnvConfig | None = None,
+        config: EnvConfig | Mapping[str, Any] | None = None,
         mjcf: str | os.PathLike | None = None,
         render_quality: str = "fast",
     ):
@@ -123,7 +141,7 @@ class G1LocoManipEnv(gymnasium.Env):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {list(RENDER_MODES)} or None")
         if camera not in c.CAMERAS:
             raise ValueError(f"unknown camera {camera!r}; valid: {list(c.CAMERAS)}")
-        self.config = config or EnvConfig()
+        self.config = EnvConfig.from_mapping(config) if isinstance(config, Mapping) else (config or EnvConfig())
         self.control_mode = control_mode
         self.render_mode = render_mode
         self.camera = camera

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+
 import gymnasium
 
 ENV_IDS = {
@@ -16,3 +18,11 @@ def register_envs() -> None:
     for env_id, entry_point in ENV_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point=entry_point, max_episode_steps=MAX_EPISODE_STEPS[env_id])
+
+
+def scenario_of(env_id: str):
+    """The ``tasks.spec.Scenario`` of a locoman env id (its class's ``scenario``)."""
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown env {env_id!r}; valid: {list(ENV_IDS)}")
+    module, cls = ENV_IDS[env_id].split(":")
+    return getattr(importlib.import_module(module), cls).scenario

@@ -4,6 +4,9 @@ locoman envs [--gains] [--layout ENV_ID]     env ids, spaces, control modes, gri
 locoman render --env G1Trolley-v0 --out scene.png [--camera scene] [--video rollout.mp4 --seconds 4]
 locoman cache [--list] [--clear]              the compiled-solver cache: location, entries, clearing
 locoman agent --task walk --env ID --mode tracked   the planner agent for one episode of a registered env
+locoman eval --env ID --agent planner|ppo:PATH|sac:PATH|bc:PATH|zero|random --grid paper|wide --seeds 3 --out DIR
+locoman train --algo ppo|sac --env ID --out DIR [--budget-minutes M]    (bc: --dataset ID)
+locoman demos --env ID --agent planner --grid wide --out DATASET_ID [--keep-failures | --keep SUBTASK]
 """
 
 from __future__ import annotations
@@ -327,7 +330,8 @@ def _agent(args: argparse.Namespace) -> int:
     import numpy as np
 
     import locoman  # noqa: F401
-    from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env, run_episode
+    from locoman.evaluation.episode import run_episode
+    from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env
 
     env = make_env(args.env, args.mode, width=args.width, height=args.height)
     agent = PlannerAgent(args.task, args.mode, config=AgentConfig(until=args.until), cache_dir=args.cache)
@@ -342,10 +346,10 @@ def _agent(args: argparse.Namespace) -> int:
             frames.append(u.render_camera(args.camera))
 
     ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + args.settle, on_step=record)
-    progress = [k for k, v in ep.info.get("progress", {}).items() if v > 0.5]
     err = np.hypot(ep.base[0] - plan.q[-1, 0], ep.base[1] - plan.q[-1, 1])
     print(
-        f"{ep.failure or 'no failure'} after {ep.sim_s:.2f} s; success {ep.success}; subtasks done {progress}; "
+        f"{ep.failure or 'no failure'} after {ep.sim_s:.2f} s; success {ep.success}; "
+        f"subtasks done {ep.subtasks_reached}; "
         f"pelvis {100 * err:.1f} cm from the plan's end; {1000 * ep.act_s:.2f} ms per act, real-time factor "
         f"{ep.real_time_factor:.2f}"
     )
@@ -354,6 +358,100 @@ def _agent(args: argparse.Namespace) -> int:
         atomic_write(video, lambda p: iio.imwrite(p, np.stack(frames), fps=25, extension=video.suffix or ".mp4"))
         print(f"wrote {video} ({len(frames)} frames)")
     return 0 if not ep.failure else 1
+
+
+def _cells(args: argparse.Namespace):
+    from locoman.envs.registration import scenario_of
+    from locoman.evaluation.grid import grid_cells
+
+    cells = grid_cells(scenario_of(args.env), args.grid, args.seeds)
+    # seed-major: every (mass, yaw) pair once before the next seed, so a cut run (--limit) still spans the grid
+    cells = sorted(cells, key=lambda cell: (cell.seed, cell.box_mass, cell.robot_yaw))
+    return cells[: args.limit] if args.limit else cells
+
+
+def _eval(args: argparse.Namespace) -> int:
+    """An evaluation grid: every --agent on every cell, resumable; prints the success table."""
+    import locoman  # noqa: F401
+    from locoman.evaluation.report import markdown_table
+    from locoman.evaluation.runner import evaluate
+
+    cells = _cells(args)
+    cache = "" if args.cache == "none" else args.cache
+    summary = evaluate(args.env, args.agent, cells, args.out, args.workers, args.max_s, cache, progress=True)
+    from locoman.envs.registration import scenario_of
+
+    print(markdown_table(summary, scenario_of(args.env).subtask_names))
+    base = Path(args.out) / args.env
+    print(f"records in {base}/<agent>/, table {base}/summary.md, plot {base}/cells.png")
+    for agent, s in summary.items():
+        for err in s["errors"]:
+            print(f"{agent} error: {err}", file=sys.stderr)
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    """Train an RL baseline (PPO, SAC) on an env, or behaviour cloning on a demonstrations dataset."""
+    import locoman  # noqa: F401
+
+    if args.algo == "bc":
+        from locoman.learning.bc import BCConfig, train_bc
+
+        if not args.dataset:
+            print("--algo bc needs --dataset ID (a Minari dataset of `locoman demos`)", file=sys.stderr)
+            return 2
+        out = train_bc(BCConfig(args.dataset, args.out, epochs=args.epochs, seed=args.seed))
+    else:
+        from locoman.learning.rl import TrainConfig, train
+
+        cfg = TrainConfig(
+            args.algo,
+            args.env,
+            args.out,
+            timesteps=args.timesteps,
+            budget_minutes=args.budget_minutes,
+            n_envs=args.n_envs,
+            seed=args.seed,
+        )
+        out = train(cfg)
+    print(f"wrote {out} (run.json, curve.png); evaluate it with: locoman eval --agent {args.algo}:{out}")
+    return 0
+
+
+def _demos(args: argparse.Namespace) -> int:
+    """Record an agent's episodes over a grid as a Minari dataset."""
+    import locoman  # noqa: F401
+
+    if args.root:
+        os.environ["MINARI_DATASETS_PATH"] = str(Path(args.root).resolve())
+    from locoman.learning.demos import KEEP_ALL, datasets_root, record_demos, replay
+
+    keep = KEEP_ALL if args.keep_failures else args.keep
+    ds = record_demos(args.env, args.agent, _cells(args), args.out, keep, args.work, args.workers, args.max_s)
+    if ds is None:
+        print(f"no episode kept ({keep}); the recorded episodes stay in the work folder", file=sys.stderr)
+        return 1
+    print(f"dataset {args.out}: {ds.total_episodes} episodes, {ds.total_steps} steps, in {datasets_root()}")
+    if args.check_replay:
+        env = ds.recover_environment()
+        replays = [replay(ds, i, env) for i in range(ds.total_episodes)]
+        ok = sum(r.reproduced for r in replays)
+        print(
+            f"replay: {ok}/{len(replays)} episodes reproduce their success and stage; largest observation "
+            f"difference {max(r.max_obs_error for r in replays):.2e}"
+        )
+    return 0
+
+
+def _add_grid_args(p: argparse.ArgumentParser, env_ids) -> None:
+    from locoman.evaluation.grid import GRIDS
+
+    p.add_argument("--env", required=True, choices=list(env_ids), help="env id")
+    p.add_argument("--grid", default="paper", choices=GRIDS, help="paper: Sec. V's grid; wide: Scenario.wide_grid")
+    p.add_argument("--seeds", type=int, default=3, help="reset seeds per (box mass, yaw) cell (the pose noise)")
+    p.add_argument("--limit", type=int, default=None, help="run only the first N episodes (seed-major order)")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    p.add_argument("--max-s", type=float, default=None, help="cut episodes after this simulated time [s]")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -522,12 +620,70 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=int, default=640, help="video width [px]")
     p.add_argument("--height", type=int, default=480, help="video height [px]")
     p.set_defaults(func=_agent)
+
+    agents_help = (
+        "planner (S2: the trolley task; planner:walk, planner:trolley:carry ...), ppo:PATH, sac:PATH, bc:PATH "
+        "(a `locoman train` run folder), zero, random"
+    )
+    p = sub.add_parser(
+        "eval",
+        help="evaluate agents over a scenario's grid (box mass x yaw x seed): success per subtask, 95 %% intervals",
+        description="Every --agent on every cell of the grid in the registered env (each in its control mode). "
+        "Writes one JSON record per episode (success, the time each subtask latched, return, failure, wall time), "
+        "then summary.md/.json (success per subtask and overall with Wilson 95 % intervals) and cells.png. "
+        "Resumable: finished episodes are skipped; an episode that raised is recorded and retried by a rerun.",
+    )
+    _add_grid_args(p, ENV_IDS)
+    p.add_argument("--agent", required=True, action="append", help=f"repeat for several: {agents_help}")
+    p.add_argument("--out", default="results/eval", help="results folder (default results/eval)")
+    p.add_argument("--cache", default=None, help="planner plan cache folder (default ~/.cache/locoman/plans; none)")
+    p.set_defaults(func=_eval)
+
+    p = sub.add_parser(
+        "train",
+        help="train an RL baseline (stable-baselines3 PPO, SAC) or behaviour cloning (bc, from demonstrations)",
+        description="PPO/SAC on a registered env (position mode, VecNormalize, TensorBoard logs in OUT/tb, "
+        "checkpoints in OUT/checkpoints; a rerun resumes from the newest), stopping at --timesteps or "
+        "--budget-minutes of wall time. bc: a torch MLP fit to a Minari dataset's actions (--dataset).",
+    )
+    p.add_argument("--algo", required=True, choices=["ppo", "sac", "bc"])
+    p.add_argument("--env", default="G1Trolley-v0", choices=list(ENV_IDS), help="env id (ppo, sac)")
+    p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--timesteps", type=int, default=1_000_000, help="env steps at most (ppo, sac)")
+    p.add_argument("--budget-minutes", type=float, default=None, help="wall-clock budget [min] (ppo, sac)")
+    p.add_argument("--n-envs", type=int, default=1, help="parallel envs (ppo, sac)")
+    p.add_argument("--dataset", help="bc: the Minari dataset id")
+    p.add_argument("--epochs", type=int, default=50, help="bc: training epochs")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_train)
+
+    p = sub.add_parser(
+        "demos",
+        help="record an agent's episodes over a grid as a Minari dataset (demonstrations for imitation)",
+        description="Runs --agent on the grid like `locoman eval` (resumable, episodes kept in --work) and writes "
+        "the Minari dataset --out from the successful episodes (--keep SUBTASK: those that reached it; "
+        "--keep-failures: all), with each episode's reset seed and options and the env spec, so "
+        "minari.load_dataset(ID).recover_environment() rebuilds the env.",
+    )
+    _add_grid_args(p, ENV_IDS)
+    p.add_argument("--agent", default="planner", help=agents_help)
+    p.add_argument("--out", required=True, help="Minari dataset id, e.g. locoman/trolley/planner-v0")
+    p.add_argument("--keep", default="success", help="success (default), all, or a subtask name")
+    p.add_argument("--keep-failures", action="store_true", help="keep every episode (--keep all)")
+    p.add_argument("--root", help="Minari datasets folder (default $MINARI_DATASETS_PATH or ~/.minari/datasets)")
+    p.add_argument("--work", help="recorded-episodes folder (default ~/.cache/locoman/demos)")
+    p.add_argument("--check-replay", action="store_true", help="then replay every episode and report")
+    p.set_defaults(func=_demos)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except (ValueError, KeyError, FileNotFoundError) as e:  # bad input: the message names it and the valid choices
+        print(f"locoman {args.command}: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

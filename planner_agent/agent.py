@@ -55,7 +55,7 @@ import numpy as np
 
 from locoman.envs import constants as c
 from locoman.planner_agent.plan import Plan
-from locoman.tasks.predicates import wrap_angle, yaw_of
+from locoman.tasks.predicates import wrap_angle
 
 MODES: tuple[str, ...] = ("open_loop", "tracked")
 TASKS: tuple[str, ...] = ("walk", "trolley")
@@ -83,7 +83,8 @@ def make_env(env_id: str, mode: str = "tracked", **kwargs):
         if steps is not None:
             kwargs.setdefault("max_episode_steps", round(steps * cfg.ctrl_dt / cfg.sim_dt))
         cfg = dataclasses.replace(cfg, ctrl_dt=cfg.sim_dt)
-    return gymnasium.make(env_id, control_mode=CONTROL_MODE[mode], config=cfg, **kwargs)
+    # the config as plain data: the env spec stays JSON-serializable (Minari datasets record it)
+    return gymnasium.make(env_id, control_mode=CONTROL_MODE[mode], config=dataclasses.asdict(cfg), **kwargs)
 
 
 def _check(what: str, value, valid) -> None:
@@ -281,64 +282,3 @@ class PlannerAgent:
         """stable-baselines3's ``policy.predict``: ``(action, state)``; the agent is deterministic and keeps no
         recurrent state."""
         return self.act(observation), state
-
-
-@dataclass(frozen=True)
-class Episode:
-    """One episode of :func:`run_episode`: how it ended and what it cost.
-
-    steps, sim_s: env steps and simulated time [s]; wall_s: the loop's wall time [s] (planning excluded: the agent
-    was reset before); act_s: median wall time of one ``predict`` call [s]; failure: the env's ``info["failure"]``
-    at the end ("" if none); success: ``info["success"]``; truncated: the time limit or ``max_s`` ended it;
-    base: the pelvis pose at the end (x, y [m], yaw [rad]); info: the env's last info.
-    """
-
-    steps: int
-    sim_s: float
-    wall_s: float
-    act_s: float
-    failure: str
-    success: bool
-    truncated: bool
-    base: tuple[float, float, float]
-    info: dict
-
-    @property
-    def real_time_factor(self) -> float:
-        """Simulated seconds per wall-clock second of the control loop."""
-        return self.sim_s / max(self.wall_s, 1e-9)
-
-
-def run_episode(env, agent, obs, max_s: float | None = None, on_step=None) -> Episode:
-    """Step ``env`` (already reset, ``obs`` its observation) with ``agent.predict`` through gymnasium's loop until
-    it terminates, truncates, or ``max_s`` [s] of simulated time have passed; ``on_step(env.unwrapped)`` is called
-    after every step (recording)."""
-    import time
-
-    u = env.unwrapped
-    steps, act, info = 0, [], {}
-    terminated = truncated = False
-    limit = np.inf if max_s is None else round(max_s / u.config.ctrl_dt)
-    t0 = time.perf_counter()
-    while steps < limit:
-        a0 = time.perf_counter()
-        action, _ = agent.predict(obs, deterministic=True)
-        act.append(time.perf_counter() - a0)
-        obs, _, terminated, truncated, info = env.step(action)
-        steps += 1
-        if on_step is not None:
-            on_step(u)
-        if terminated or truncated:
-            break
-    wall = time.perf_counter() - t0
-    return Episode(
-        steps=steps,
-        sim_s=steps * u.config.ctrl_dt,
-        wall_s=wall,
-        act_s=float(np.median(act)) if act else 0.0,
-        failure=str(info.get("failure", "")),
-        success=bool(info.get("success", False)),
-        truncated=bool(truncated or (steps >= limit and not terminated)),
-        base=(float(u.data.qpos[0]), float(u.data.qpos[1]), yaw_of(u.data.xmat[u._pelvis].reshape(3, 3))),
-        info=info,
-    )

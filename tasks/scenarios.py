@@ -59,6 +59,7 @@ BASKET_RETRIEVAL = Scenario(
     scene_camera_pos=(0.2, -1.9, 2.1),
     scene_camera_target=(1.7, 0.35, 0.75),
     extras={"lift_height": 0.05},
+    wide_grid=ParameterGrid(box_masses=(2.5, 3.7, 5.0), robot_yaws=(0.0, 0.6, 1.2, -0.9)),
 )
 
 # ------------------------------------------------------------------------------------------------------------
@@ -99,6 +100,7 @@ TROLLEY_PUSHING = Scenario(
     scene_camera_pos=(0.0, -2.3, 2.0),
     scene_camera_target=(1.3, 0.0, 0.45),
     extras={"lift_height": 0.05, "push_distance": 1.0},
+    wide_grid=ParameterGrid(box_masses=(2.5, 3.7, 5.0, 7.5), robot_yaws=(-1.2, -0.6, 0.0, 0.6, 1.2)),
 )
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (BASKET_RETRIEVAL, TROLLEY_PUSHING)}

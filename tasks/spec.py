@@ -186,6 +186,7 @@ class Scenario:
 
     robot_start: initial pelvis (x, y) [m]; the initial yaw comes from the reset options / grid.
     manipulated_box: name of the box whose mass the grid varies.
+    grid: the paper's experiment grid; wide_grid: a wider one for evaluation (``locoman eval --grid wide``).
     """
 
     name: str
@@ -199,6 +200,7 @@ class Scenario:
     scene_camera_target: tuple[float, float, float] = (1.0, 0.0, 0.5)
     scene_camera_fovy: float = 60.0
     extras: dict = field(default_factory=dict)
+    wide_grid: ParameterGrid | None = None
 
     def object(self, name: str):
         """The object called ``name``; ``KeyError`` lists the valid names."""

@@ -11,7 +11,8 @@ pytest.importorskip("casadi")
 pytest.importorskip("adam")
 
 from locoman.envs import constants as c  # noqa: E402
-from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env, run_episode  # noqa: E402
+from locoman.evaluation.episode import run_episode  # noqa: E402
+from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.tasks.predicates import wrap_angle  # noqa: E402
 

@@ -5,8 +5,8 @@ Layout of ``out`` (every file written atomically)::
     out/<env id>/<agent slug>/<cell key>.json   one episode's record (:func:`run_job`)
     out/<env id>/<agent slug>/<cell key>.npz    its trajectory, when recorded (demonstrations)
 
-A rerun skips the episodes whose record exists, has no error and the same ``max_s``; an episode that raised is recorded with its
-traceback (``error``) and retried by the next run; the others go on. Jobs run in a process pool
+A rerun skips the episodes whose record exists, has no error and the same ``max_s``; an episode that raised is
+recorded with its traceback (``error``) and retried by the next run; the others go on. Jobs run in a process pool
 (``workers`` > 1; each process keeps its env, agent and planner between jobs) or inline (``workers`` = 1).
 """
 
@@ -235,8 +235,8 @@ def evaluate(
     progress: bool = True,
 ) -> dict[str, dict]:
     """``locoman eval``: every agent on every cell of ``env_id`` (resumable; see the module docstring), then the
-    summary of all the records under ``out`` for these agents: ``out/<env id>/summary.{json,md}`` and
-    ``cells.png``. Returns the summary (``report.summarize``)."""
+    summary of every record under ``out/<env id>`` (these agents' and those of earlier runs into the same folder):
+    ``summary.{json,md}`` and ``cells.png`` there. Returns the summary (``report.summarize``)."""
     from tqdm import tqdm
 
     from locoman.envs.registration import scenario_of
@@ -257,8 +257,7 @@ def evaluate(
 
         run_jobs(jobs, workers=workers, on_done=on_done)
     subtasks = scenario.subtask_names
-    keys = {(str(s), c) for s in specs for c in cells}
-    records = [r for r in load_records(out, env_id) if (r["agent"], Cell(**r["cell"])) in keys]
+    records = load_records(out, env_id)
     summary = summarize(records, subtasks)
     base = Path(out) / env_id
     atomic_write(base / "summary.json", lambda p: Path(p).write_text(json.dumps(summary, indent=1)))

@@ -90,7 +90,7 @@ def train_bc(cfg: BCConfig, progress: bool = True) -> Path:
             opt.zero_grad()
             loss.backward()
             opt.step()
-            total += float(loss) * len(b)
+            total += loss.item() * len(b)
         with torch.no_grad():
             val = float(torch.nn.functional.mse_loss(net(xv), yv)) if val_eps else float("nan")
         losses.append((total / len(xt), val))

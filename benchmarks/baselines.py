@@ -5,8 +5,10 @@ Steps (each resumes: training from its newest checkpoint, evaluation and recordi
 
 1. ``train``: PPO and SAC (``learning.rl``, rl-zoo3-style hyperparameters, position mode at 50 Hz, one env, one
    core each at a time) on ``G1Trolley-v0`` for ``--budget-minutes`` of wall time each; learning curves.
-2. ``demos``: the planner (tracked) on the paper grid's seed-0 cells, recorded as a Minari dataset keeping the
-   episodes that reached ``--keep`` (by default ``box_picked``: no planner episode completes S2 yet).
+2. ``demos``: the planner (tracked) on the paper grid's seed-0 cells that ``locoman eval --agent planner`` has
+   run into ``--out`` (their plans are in the plan cache), recorded as a Minari dataset keeping the episodes that
+   reached ``--keep`` (by default ``box_picked``: no planner episode completes S2 yet); every kept episode is
+   replayed from its recorded reset and actions (the replay check).
 3. ``bc``: behaviour cloning on that dataset (``learning.bc``).
 4. ``eval``: ``locoman eval`` of ppo, sac, bc, zero and random on the paper grid (``--seeds``; bc is evaluated on
    held-out seeds >= 1, the demonstrations being seed 0), beside the planner's records when ``--out`` holds them.
@@ -74,15 +76,27 @@ def main(argv: list[str] | None = None) -> int:
             run = json.loads((out / "run.json").read_text())
             result[algo] = {k: run[k] for k in ("timesteps_done", "wall_s", "hyperparameters")}
     if "demos" in args.steps:
+        from locoman.evaluation.grid import Cell
+        from locoman.evaluation.runner import load_records
         from locoman.learning.demos import record_demos
 
-        demo_cells = [c for c in cells if c.seed == 0]
+        # the seed-0 cells the planner was evaluated on (benchmarks/results/eval): their plans are cached
+        planned = {Cell(**r["cell"]) for r in load_records(args.out, ENV_ID, "planner") if not r.get("error")}
+        demo_cells = [c for c in cells if c.seed == 0 and c in planned]
         ds = record_demos(ENV_ID, "planner", demo_cells, DATASET, args.keep, runs / "episodes", args.workers)
+        replays = []
+        if ds is not None:  # the replay check: recorded actions from the recorded reset, in the recovered env
+            from locoman.learning.demos import replay
+
+            env = ds.recover_environment()
+            replays = [replay(ds, i, env) for i in range(ds.total_episodes)]
         result["demos"] = {
             "dataset": DATASET,
             "recorded": len(demo_cells),
             "kept": 0 if ds is None else ds.total_episodes,
             "steps": 0 if ds is None else ds.total_steps,
+            "replay_reproduced": sum(r.reproduced for r in replays),
+            "replay_max_obs_error": max((r.max_obs_error for r in replays), default=None),
         }
     if "bc" in args.steps and result.get("demos", {}).get("kept"):
         from locoman.learning.bc import BCConfig, train_bc

@@ -90,9 +90,10 @@ def plot_cells(records: list[dict], subtasks: tuple[str, ...], path: str | Path,
     agents = list(dict.fromkeys(r["agent"] for r in records))
     masses = sorted({r["cell"]["box_mass"] for r in records})
     yaws = sorted({r["cell"]["robot_yaw"] for r in records})
-    fig, axes = plt.subplots(1, len(agents), figsize=(1.2 + 0.9 * len(yaws) * len(agents), 0.8 + 0.7 * len(masses)))
-    axes = np.atleast_1d(axes)
-    for ax, agent in zip(axes, agents, strict=True):
+    size = (1.5 + 0.9 * len(yaws) * len(agents), 1.4 + 0.6 * len(masses))
+    fig, axes = plt.subplots(1, len(agents), figsize=size, layout="constrained", squeeze=False)
+    axes = axes[0]
+    for k, (ax, agent) in enumerate(zip(axes, agents, strict=True)):
         stage = np.full((len(masses), len(yaws)), np.nan)
         for i, m in enumerate(masses):
             for j, y in enumerate(yaws):
@@ -105,12 +106,14 @@ def plot_cells(records: list[dict], subtasks: tuple[str, ...], path: str | Path,
                     continue
                 stage[i, j] = np.mean([len(r.get("subtasks_reached", [])) for r in rs])
                 wins = sum(bool(r["success"]) for r in rs)
-                ax.text(j, i, f"{wins}/{len(rs)}", ha="center", va="center", fontsize=8)
+                colour = "white" if stage[i, j] < 0.6 * len(subtasks) else "black"
+                ax.text(j, i, f"{wins}/{len(rs)}", ha="center", va="center", fontsize=8, color=colour)
         im = ax.imshow(stage, vmin=0, vmax=len(subtasks), cmap="viridis", aspect="auto", origin="lower")
         ax.set_xticks(range(len(yaws)), [f"{y:g}" for y in yaws])
         ax.set_yticks(range(len(masses)), [f"{m:g}" for m in masses])
         ax.set_xlabel("initial yaw [rad]")
-        ax.set_ylabel("box mass [kg]")
+        if k == 0:
+            ax.set_ylabel("box mass [kg]")
         ax.set_title(agent, fontsize=9)
     fig.colorbar(im, ax=list(axes), label=f"subtasks reached (of {len(subtasks)})")
     if title:

@@ -222,22 +222,28 @@ def monitor_episodes(out: str | Path) -> dict[str, np.ndarray]:
 
 
 def plot_learning_curve(out: str | Path, window: int = 50) -> Path:
-    """``curve.png``: episode return and subtasks reached against env steps (moving mean over ``window``)."""
+    """``curve.png``: episode return, length and subtasks reached against env steps (moving mean over
+    ``window`` episodes)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from locoman.envs.registration import scenario_of
+
     ep = monitor_episodes(out)
     run = json.loads((Path(out) / "run.json").read_text())
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
+    n_subtasks = len(scenario_of(run["env_id"]).subtask_names)
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2), layout="constrained")
+    panels = (("r", "episode return"), ("l", "episode length [env steps]"), ("stage", "subtasks reached"))
     if len(ep["r"]):
         k = np.ones(min(window, len(ep["r"]))) / min(window, len(ep["r"]))
-        for ax, key, label in ((a, "r", "episode return"), (b, "stage", "subtasks reached")):
+        for ax, (key, label) in zip(axes, panels, strict=True):
             ax.plot(ep["steps"], ep[key], ".", ms=2, alpha=0.3)
             ax.plot(ep["steps"][len(k) - 1 :], np.convolve(ep[key], k, mode="valid"), lw=2)
             ax.set_xlabel("env steps")
             ax.set_ylabel(label)
+    axes[2].set_ylim(-0.1, n_subtasks + 0.1)
     minutes = run.get("wall_s", 0) / 60
     fig.suptitle(f"{run['algo'].upper()} on {run['env_id']} ({minutes:.0f} min, {run['machine']})", fontsize=9)
     path = Path(out) / "curve.png"

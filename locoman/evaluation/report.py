@@ -60,19 +60,22 @@ def _median(values: list[float]) -> float | None:
 
 
 def markdown_table(summary: dict[str, dict], subtasks: tuple[str, ...]) -> str:
-    """One row per agent: each subtask's and the task's success rate [95 % interval], episodes, how they ended."""
+    """One row per agent: each subtask's and the task's success rate [95 % interval], episodes, how they ended,
+    the mean simulated episode length and return."""
 
     def cell(r: dict) -> str:
         return f"{100 * r['rate']:.0f} % [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]"
 
-    head = ["agent", "episodes", *subtasks, "success", "ends", "mean return"]
+    head = ["agent", "episodes", *subtasks, "success", "ends", "mean episode [s]", "mean return"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for agent, s in summary.items():
         ends = ", ".join(f"{k} {v}" for k, v in sorted(s["ends"].items()))
         if s["errors"]:
             ends += f", error {len(s['errors'])}"
         ret = "" if s["mean_return"] is None else f"{s['mean_return']:.0f}"
-        row = [agent, str(s["episodes"]), *(cell(s["subtasks"][t]) for t in subtasks), cell(s["success"]), ends, ret]
+        length = "" if s["mean_sim_s"] is None else f"{s['mean_sim_s']:.1f}"
+        subtask_cells = [cell(s["subtasks"][t]) for t in subtasks]
+        row = [agent, str(s["episodes"]), *subtask_cells, cell(s["success"]), ends, length, ret]
         rows.append("| " + " | ".join(row) + " |")
     return "\n".join(rows)
 

@@ -243,6 +243,7 @@ def plot_learning_curve(out: str | Path, window: int = 50) -> Path:
             ax.plot(ep["steps"][len(k) - 1 :], np.convolve(ep[key], k, mode="valid"), lw=2)
             ax.set_xlabel("env steps")
             ax.set_ylabel(label)
+            ax.ticklabel_format(axis="x", style="sci", scilimits=(3, 3))
     axes[2].set_ylim(-0.1, n_subtasks + 0.1)
     minutes = run.get("wall_s", 0) / 60
     fig.suptitle(f"{run['algo'].upper()} on {run['env_id']} ({minutes:.0f} min, {run['machine']})", fontsize=9)

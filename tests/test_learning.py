@@ -87,13 +87,18 @@ def test_ppo_trains_checkpoints_resumes_and_evaluates(tmp_path):
     for f in ("model.zip", "vecnormalize.pkl", "vecnormalize.json", "curve.png", "checkpoints/ppo_64_steps.zip"):
         assert (out / f).exists(), f
     assert len(monitor_episodes(out)["r"]) >= 1  # random initial policies fall within 128 steps (2.6 s)
+    summary = evaluate("G1Trolley-v0", [f"ppo:{out}"], CELLS[:1], tmp_path / "eval", max_s=0.2, progress=False)
+    assert not summary[f"ppo:{out}"]["errors"]
+    record = next((tmp_path / "eval" / "G1Trolley-v0").glob("*/*.json"))
+    first_model = json.loads(record.read_text())["model"]
     import dataclasses
 
     out = train(dataclasses.replace(cfg, timesteps=256), progress=False)
     run = json.loads((out / "run.json").read_text())
     assert run["resumed_from_steps"] == 128 and run["timesteps_done"] == 256
-    summary = evaluate("G1Trolley-v0", [f"ppo:{out}"], CELLS[:1], tmp_path / "eval", max_s=0.2, progress=False)
-    assert not summary[f"ppo:{out}"]["errors"]
+    # the run folder holds another model now: its evaluation is rerun, not read from the first one's record
+    evaluate("G1Trolley-v0", [f"ppo:{out}"], CELLS[:1], tmp_path / "eval", max_s=0.2, progress=False)
+    assert json.loads(record.read_text())["model"] not in (None, first_model)
     with pytest.raises(ValueError, match="valid: \\['ppo', 'sac'\\]"):
         TrainConfig("dqn", "G1Trolley-v0", str(tmp_path))
 

@@ -20,6 +20,7 @@ trained in (kept in their run's ``run.json``); ``zero`` and ``random`` in the en
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -145,6 +146,15 @@ class AgentSpec:
             raise ValueError(f"unknown planner task {task!r}; valid: {list(TASKS)}")
         return task, until or None
 
+    def fingerprint(self) -> str | None:
+        """Which trained model a learned agent loads (a hash of its weights file; None for the others): an
+        evaluation record of another model of the same run folder is not reused."""
+        if self.kind not in LEARNED:
+            return None
+        folder, _ = read_run(self.arg)
+        weights = folder / ("policy.pt" if self.kind == "bc" else "model.zip")
+        return hashlib.sha256(weights.read_bytes()).hexdigest()[:16]
+
     def make_env(self, env_id: str, **kwargs):
         """The env this agent acts in: ``env_id`` in the agent's control mode and rate."""
         import gymnasium
@@ -157,6 +167,8 @@ class AgentSpec:
             _, run = read_run(self.arg)
             if run["env_id"] != env_id:
                 raise ValueError(f"{self} was trained on {run['env_id']}, not {env_id}")
+            if run.get("max_episode_steps"):  # the recorded time limit (e.g. 60 s at the demonstrations' rate)
+                kwargs.setdefault("max_episode_steps", run["max_episode_steps"])
             return gymnasium.make(env_id, **(run["env_kwargs"] | kwargs))
         return gymnasium.make(env_id, **kwargs)
 

@@ -5,9 +5,10 @@ Layout of ``out`` (every file written atomically)::
     out/<env id>/<agent slug>/<cell key>.json   one episode's record (:func:`run_job`)
     out/<env id>/<agent slug>/<cell key>.npz    its trajectory, when recorded (demonstrations)
 
-A rerun skips the episodes whose record exists, has no error and the same ``max_s``; an episode that raised is
-recorded with its traceback (``error``) and retried by the next run; the others go on. Jobs run in a process pool
-(``workers`` > 1; each process keeps its env, agent and planner between jobs) or inline (``workers`` = 1).
+A rerun skips the episodes whose record exists, has no error, the same ``max_s`` and (learned agents) the same
+model; an episode that raised is recorded with its traceback (``error``) and retried by the next run; the others go
+on. Jobs run in a process pool (``workers`` > 1; each process keeps its env, agent and planner between jobs) or
+inline (``workers`` = 1).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
-from locoman.evaluation.agents import AgentSpec
+from locoman.evaluation.agents import LEARNED, AgentSpec
 from locoman.evaluation.episode import run_episode
 from locoman.evaluation.grid import Cell
 from locoman.io import atomic_write
@@ -67,6 +68,9 @@ class Job:
             return False
         rec = json.loads(p.read_text())
         if rec.get("error") or rec.get("max_s") != self.max_s:
+            return False
+        spec = AgentSpec.parse(self.agent)
+        if spec.kind in LEARNED and rec.get("model") != spec.fingerprint():
             return False
         return not self.record or self.trajectory_path.exists()
 
@@ -147,6 +151,7 @@ def run_job(job: Job) -> dict:
     record["error"] = None
     try:
         env, agent = _env_and_agent(job)
+        record["model"] = AgentSpec.parse(job.agent).fingerprint()
         obs, info = env.reset(seed=job.cell.seed, options=job.cell.options)
         p0 = time.perf_counter()
         agent.reset(env)

@@ -1,9 +1,13 @@
 """Behaviour cloning from a Minari dataset of demonstrations (``locoman train --algo bc --dataset ID``).
 
 A plain torch MLP regresses the recorded actions on the normalized observations (mean-squared error, Adam),
-with whole episodes held out for validation. The ``imitation`` library's BC was the first choice; its last
-release (1.0.1) pins gymnasium 0.29 and stable-baselines3 2.2, older than the gymnasium 1.x the envs are
-registered with, so it does not install beside them.
+with whole episodes held out for validation. Observations are normalized by the demonstrations' mean and standard
+deviation, floored at ``STD_FLOOR`` (entries that never move in the demonstrations, e.g. a resting object's
+velocity, would otherwise turn millimetres into thousands) and clipped to +-``CLIP``.
+
+The ``imitation`` library's BC was the first choice; its last release (1.0.1) pins gymnasium 0.29 and
+stable-baselines3 2.2, older than the gymnasium 1.x the envs are registered with, so it does not install beside
+them.
 
 The run folder (``out``) holds ``policy.pt`` (weights, observation statistics, action bounds), ``run.json``
 (env id and kwargs from the dataset's env spec, so :class:`BCAgent` acts in the demonstrations' control mode and
@@ -20,6 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from locoman.io import atomic_write
+
+STD_FLOOR = 0.01  # [m, rad, m/s, rad/s] observation scales below it (constant in the demos) are not blown up
+CLIP = 10.0  # normalized observations are clipped to +-CLIP, as VecNormalize does
 
 
 @dataclass(frozen=True)
@@ -70,15 +77,15 @@ def train_bc(cfg: BCConfig, progress: bool = True) -> Path:
     n_val = min(max(round(cfg.validation * n), 1 if n > 1 else 0), n - 1)
     train_eps, val_eps = sorted(order[n_val:].tolist()), sorted(order[:n_val].tolist())
     x, y = _transitions(dataset, train_eps)
-    mean, std = x.mean(0), x.std(0) + 1e-6
+    mean, std = x.mean(0), np.maximum(x.std(0), STD_FLOOR)
     space = dataset.action_space
     low, high = np.asarray(space.low, np.float32), np.asarray(space.high, np.float32)
     net = _mlp(x.shape[1], y.shape[1], cfg.hidden)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.learning_rate)
-    xt, yt = torch.from_numpy((x - mean) / std), torch.from_numpy(y)
+    xt, yt = torch.from_numpy(np.clip((x - mean) / std, -CLIP, CLIP)), torch.from_numpy(y)
     if val_eps:
         xv, yv = _transitions(dataset, val_eps)
-        xv, yv = torch.from_numpy((xv - mean) / std), torch.from_numpy(yv)
+        xv, yv = torch.from_numpy(np.clip((xv - mean) / std, -CLIP, CLIP)), torch.from_numpy(yv)
     losses = []
     t0 = time.monotonic()
     for _ in trange(cfg.epochs, desc="bc", unit="epoch", disable=not progress):
@@ -103,6 +110,7 @@ def train_bc(cfg: BCConfig, progress: bool = True) -> Path:
         **asdict(cfg),
         "env_id": env_spec.id,
         "env_kwargs": dict(env_spec.kwargs),
+        "max_episode_steps": env_spec.max_episode_steps,
         "episodes": {"train": train_eps, "validation": val_eps},
         "transitions": int(len(xt)),
         "loss": {"train": [a for a, _ in losses], "validation": [b for _, b in losses]},
@@ -150,7 +158,8 @@ class BCAgent:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         import torch
 
-        x = torch.from_numpy(((np.asarray(observation, np.float32) - self._mean) / self._std)[None])
+        x = np.clip((np.asarray(observation, np.float32) - self._mean) / self._std, -CLIP, CLIP)
+        x = torch.from_numpy(x.astype(np.float32)[None])
         with torch.no_grad():
             action = self._net(x)[0].numpy()
         return np.clip(action, self._low, self._high).astype(np.float32), state

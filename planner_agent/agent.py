@@ -149,7 +149,7 @@ class PlannerAgent:
             _check("until (a subtask of S2)", self.config.until, SUBTASKS)
         self._given = Plan.load(plan) if isinstance(plan, str | os.PathLike) else plan
         self.cache_dir = None if cache_dir is False else Path(cache_dir or default_cache_dir())
-        self._optimizer, self.gains = optimizer, gains
+        self.optimizer, self.gains = optimizer, gains
         self.plan: Plan | None = None
         self.plan_status = ""
         self.plan_converged = False
@@ -241,9 +241,9 @@ class PlannerAgent:
         from locoman.planner_agent.problem import TrajectoryOptimizer
 
         cfg = self.config
-        if self._optimizer is None:
-            self._optimizer = TrajectoryOptimizer(G1Symbolic())
-        opt = self._optimizer
+        if self.optimizer is None:
+            self.optimizer = TrajectoryOptimizer(G1Symbolic())
+        opt = self.optimizer
         if self.task == "walk":
             from locoman.planner_agent.primitives import walk_problem
 

@@ -136,11 +136,10 @@ def _env_and_agent(job: Job):
         env = spec.make_env(job.env_id)
         if job.record:
             env = Recorder(env)
-        cache = None if job.cache_dir is None else (job.cache_dir or False)
-        optimizer = _WORKER.get("optimizer")
-        _WORKER[key] = (env, spec, cache, optimizer)
-    env, spec, cache, optimizer = _WORKER[key]
-    agent = spec.build(env, seed=job.cell.seed, cache_dir=cache, optimizer=optimizer)
+        _WORKER[key] = env
+    env = _WORKER[key]
+    cache = None if job.cache_dir is None else (job.cache_dir or False)
+    agent = spec.build(env, seed=job.cell.seed, cache_dir=cache, optimizer=_WORKER.get("optimizer"))
     return env, agent
 
 
@@ -156,8 +155,8 @@ def run_job(job: Job) -> dict:
         p0 = time.perf_counter()
         agent.reset(env)
         plan_s = time.perf_counter() - p0
-        if getattr(agent, "_optimizer", None) is not None:
-            _WORKER["optimizer"] = agent._optimizer  # the planner's NLPs stay built for the next cells
+        if getattr(agent, "optimizer", None) is not None:
+            _WORKER["optimizer"] = agent.optimizer  # the planner's NLPs stay built for the next cells
         ep = run_episode(env, agent, obs, max_s=job.max_s, reset_info=info)
         record |= {
             "success": ep.success,

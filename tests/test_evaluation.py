@@ -64,8 +64,8 @@ def test_env_config_from_plain_data_round_trips_and_rejects_unknown_keys():
 
 def test_eval_runs_resumes_and_records_crashes(tmp_path):
     """Two agents x two cells in two processes: a record per episode, the standing zero agent does not fall in
-    2 s while random joint targets topple the G1 (measured: in 0.7-1.2 s); a rerun runs nothing; an agent whose run folder is missing is
-    recorded with its error and the grid goes on."""
+    2 s while random joint targets topple the G1 (measured: in 0.7-1.2 s); a rerun runs nothing; an agent whose
+    run folder is missing is recorded with its error and the grid goes on."""
     cells = [Cell(2.5, 0.0, 0), Cell(5.0, 0.6, 1)]
     summary = evaluate("G1Trolley-v0", ["zero", "random"], cells, tmp_path, workers=2, max_s=2.0, progress=False)
     recs = load_records(tmp_path, "G1Trolley-v0")

@@ -20,13 +20,12 @@ CELLS = [Cell(2.5, 0.0, 0), Cell(7.5, -0.6, 1), Cell(5.0, 1.2, 2)]
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     """Random actions on three cells of G1Trolley-v0 (0.6 s each, falls included), as a Minari dataset."""
-    import os
-
     root = tmp_path_factory.mktemp("minari")
-    os.environ["MINARI_DATASETS_PATH"] = str(root)
-    work = root / "episodes"
-    ds = record_demos("G1Trolley-v0", "random", CELLS, "test/trolley/random-v0", "all", work, max_s=0.6)
-    return ds, work
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MINARI_DATASETS_PATH", str(root))
+        work = root / "episodes"
+        ds = record_demos("G1Trolley-v0", "random", CELLS, "test/trolley/random-v0", "all", work, max_s=0.6)
+        yield ds, work
 
 
 def test_demos_dataset_loads_recovers_its_env_and_replays(dataset):
@@ -101,6 +100,24 @@ def test_ppo_trains_checkpoints_resumes_and_evaluates(tmp_path):
     assert json.loads(record.read_text())["model"] not in (None, first_model)
     with pytest.raises(ValueError, match="valid: \\['ppo', 'sac'\\]"):
         TrainConfig("dqn", "G1Trolley-v0", str(tmp_path))
+
+
+def test_cli_demos_and_bc(tmp_path, capsys, monkeypatch):
+    from locoman.cli import main
+
+    root, work = tmp_path / "datasets", tmp_path / "work"
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))  # restored after the test (--root sets it too)
+    args = ["demos", "--env", "G1Trolley-v0", "--agent", "random", "--seeds", "1", "--limit", "2", "--max-s", "0.2"]
+    args += ["--out", "cli/trolley/random-v0", "--root", str(root), "--work", str(work)]
+    assert main(args) == 1  # random actions never succeed: nothing kept by default
+    assert "no episode kept" in capsys.readouterr().err
+    assert main([*args, "--keep-failures", "--check-replay"]) == 0
+    assert "replay: 2/2 episodes reproduce" in capsys.readouterr().out
+    bc = ["train", "--algo", "bc", "--dataset", "cli/trolley/random-v0", "--out", str(tmp_path / "bc")]
+    assert main([*bc, "--epochs", "2"]) == 0
+    assert (tmp_path / "bc" / "policy.pt").exists()
+    assert main(["train", "--algo", "bc", "--out", str(tmp_path / "bc2")]) == 2
+    assert "--dataset" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -69,8 +69,8 @@ def read_run(path: str | Path) -> tuple[Path, dict]:
 
 
 class PolicyAgent:
-    """A stable-baselines3 PPO or SAC policy of ``locoman train``, with its ``VecNormalize`` observation
-    statistics (the final model, or ``checkpoint``: a checkpoint's step count)."""
+    """A stable-baselines3 PPO or SAC policy of ``locoman train`` (its final ``model.zip``), with the run's final
+    ``VecNormalize`` observation statistics; actions are the policy's deterministic ones by default."""
 
     def __init__(self, folder: str | Path, algo: str):
         import stable_baselines3 as sb3

@@ -93,10 +93,14 @@ def plot_cells(records: list[dict], subtasks: tuple[str, ...], path: str | Path,
     agents = list(dict.fromkeys(r["agent"] for r in records))
     masses = sorted({r["cell"]["box_mass"] for r in records})
     yaws = sorted({r["cell"]["robot_yaw"] for r in records})
-    size = (1.5 + 0.9 * len(yaws) * len(agents), 1.4 + 0.6 * len(masses))
-    fig, axes = plt.subplots(1, len(agents), figsize=size, layout="constrained", squeeze=False)
-    axes = axes[0]
-    for k, (ax, agent) in enumerate(zip(axes, agents, strict=True)):
+    ncols = min(3, len(agents))
+    nrows = math.ceil(len(agents) / ncols)
+    size = (1.5 + 0.9 * len(yaws) * ncols, 0.4 + (1.0 + 0.5 * len(masses)) * nrows)
+    fig, grid = plt.subplots(nrows, ncols, figsize=size, layout="constrained", squeeze=False)
+    axes = grid.ravel()
+    for ax in axes[len(agents) :]:
+        ax.set_axis_off()
+    for k, (ax, agent) in enumerate(zip(axes, agents, strict=False)):
         stage = np.full((len(masses), len(yaws)), np.nan)
         for i, m in enumerate(masses):
             for j, y in enumerate(yaws):
@@ -115,10 +119,10 @@ def plot_cells(records: list[dict], subtasks: tuple[str, ...], path: str | Path,
         ax.set_xticks(range(len(yaws)), [f"{y:g}" for y in yaws])
         ax.set_yticks(range(len(masses)), [f"{m:g}" for m in masses])
         ax.set_xlabel("initial yaw [rad]")
-        if k == 0:
+        if k % ncols == 0:
             ax.set_ylabel("box mass [kg]")
         ax.set_title(agent, fontsize=9)
-    fig.colorbar(im, ax=list(axes), label=f"subtasks reached (of {len(subtasks)})")
+    fig.colorbar(im, ax=list(axes[: len(agents)]), label=f"subtasks reached (of {len(subtasks)})")
     if title:
         fig.suptitle(title, fontsize=10)
     atomic_write(path, lambda p: fig.savefig(p, dpi=110, bbox_inches="tight", format="png"))

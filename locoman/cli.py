@@ -373,14 +373,13 @@ def _cells(args: argparse.Namespace):
 def _eval(args: argparse.Namespace) -> int:
     """An evaluation grid: every --agent on every cell, resumable; prints the success table."""
     import locoman  # noqa: F401
+    from locoman.envs.registration import scenario_of
     from locoman.evaluation.report import markdown_table
     from locoman.evaluation.runner import evaluate
 
     cells = _cells(args)
     cache = "" if args.cache == "none" else args.cache
     summary = evaluate(args.env, args.agent, cells, args.out, args.workers, args.max_s, cache, progress=True)
-    from locoman.envs.registration import scenario_of
-
     print(markdown_table(summary, scenario_of(args.env).subtask_names))
     base = Path(args.out) / args.env
     print(f"records in {base}/<agent>/, table {base}/summary.md, plot {base}/cells.png")

@@ -12,7 +12,8 @@
 
 Training stops at ``timesteps`` or after ``budget_minutes`` of wall time, whichever comes first, so two
 algorithms can be given the same budget on the same machine. A rerun with the same ``out`` resumes from the
-newest checkpoint (timesteps and the wall-time budget count on from there; the replay buffer of SAC starts empty).
+newest checkpoint (timesteps count on from there, the wall-time budget from the finished runs' ``wall_s``: an
+interrupted run's time is not counted; the replay buffer of SAC starts empty).
 
 Hyperparameters follow rl-baselines3-zoo's MuJoCo-locomotion settings (PPO as for its ``Humanoid``/``Ant``
 entries with ``normalize: true``; SAC its defaults for those envs), with fewer steps per rollout on a 2-core

@@ -43,6 +43,9 @@ def test_wheel_maps_top_level_folders_under_the_locoman_namespace(wheel):
         "planner_agent/__init__.py",
         "perception/__init__.py",
         "cli.py",
+        "evaluation/runner.py",
+        "learning/demos.py",
+        "envs/dm_suite.py",
     ):
         assert f"locoman/{module}" in names
     assert not any(n.startswith(("envs/", "tasks/", "tests/")) for n in names)  # no bare top-level names

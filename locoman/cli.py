@@ -22,6 +22,8 @@ from locoman.io import atomic_write  # noqa: E402
 
 # trolley_scenario.SUBTASKS (tested equal), here without importing the planner's optional dependencies.
 S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
+# transcription.SOLVERS (tested equal): importing it would import casadi, absent from the core install.
+SOLVERS = ("ipopt", "fatrop")
 
 
 def _envs(args: argparse.Namespace) -> int:
@@ -456,7 +458,6 @@ def _add_grid_args(p: argparse.ArgumentParser, env_ids) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from locoman.envs import constants as c
     from locoman.envs.registration import ENV_IDS
-    from locoman.planner_agent.transcription import SOLVERS
 
     ap = argparse.ArgumentParser(
         prog="locoman",

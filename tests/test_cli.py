@@ -19,6 +19,25 @@ def test_help_lists_commands(capsys):
         assert cmd in out
 
 
+def test_parser_needs_only_the_core_install():
+    """``locoman --help`` / ``render`` run on the core install (quick start command 1): building the parser
+    imports none of the optional extras' packages; the solver names it offers are the engine's."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from locoman.cli import build_parser; build_parser(); "
+        "print(sorted(m for m in ('casadi', 'torch', 'minari', 'dm_env', 'open3d', 'matplotlib') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out
+    pytest.importorskip("casadi")
+    from locoman.cli import SOLVERS
+    from locoman.planner_agent.transcription import SOLVERS as ENGINE_SOLVERS
+
+    assert SOLVERS == ENGINE_SOLVERS
+
+
 def test_envs_prints_spaces_and_gains(capsys):
     assert main(["envs", "--gains", "--layout", "G1Trolley-v0"]) == 0
     out = capsys.readouterr().out

@@ -131,7 +131,7 @@ _WORKER: dict = {}  # per process: the envs and agents of the jobs run so far (r
 
 def _env_and_agent(job: Job):
     spec = AgentSpec.parse(job.agent)
-    key = (job.env_id, str(spec))
+    key = (job.env_id, str(spec), job.record)  # a recording job gets its own, wrapped env
     if key not in _WORKER:
         env = spec.make_env(job.env_id)
         if job.record:

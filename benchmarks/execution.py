@@ -41,6 +41,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import locoman  # noqa: E402
+from locoman.envs import constants as c  # noqa: E402
 from locoman.envs.disturbances import PelvisPush  # noqa: E402
 from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
@@ -129,7 +130,8 @@ def _scenario_episode(mode: str, until: str, cache: Path) -> dict:
     agent = PlannerAgent("trolley", mode, config=AgentConfig(until=until), cache_dir=cache)
     obs, _ = env.reset(seed=0, options={"box_mass": 5.0, "robot_yaw": 0.6})
     plan = agent.reset(env)
-    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S)
+    grip = _GripMonitor(env.unwrapped)
+    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S, on_step=grip)
     return {
         "mode": mode,
         "until": until,
@@ -142,7 +144,36 @@ def _scenario_episode(mode: str, until: str, cache: Path) -> dict:
         "success": ep.success,
         "act_ms": 1000 * ep.act_s,
         "real_time_factor": ep.real_time_factor,
+        **grip.summary(),
     }
+
+
+class _GripMonitor:
+    """The box in the palms while both palm spheres touch it: its largest tilt (angle of its z axis from the
+    vertical [deg], ``predicates.TIP_ANGLE`` ends the episode) and how far it slid down between the palms [m]
+    (its height above the palms' midpoint, first grasped sample minus the lowest)."""
+
+    def __init__(self, env):
+        m = env.model
+        self.env, self.box = env, m.body(env.scenario.manipulated_box).id
+        self.palms = [m.geom(g).id for g in c.HAND_GEOMS]
+        self.tilt, self.heights = 0.0, []
+
+    def __call__(self, env) -> None:
+        m, d = env.model, env.data
+        touching = set()
+        for con in d.contact[: d.ncon]:
+            for a, b in ((con.geom1, con.geom2), (con.geom2, con.geom1)):
+                if a in self.palms and m.geom_bodyid[b] == self.box:
+                    touching.add(a)
+        if len(touching) < 2:
+            return
+        self.tilt = max(self.tilt, float(np.degrees(np.arccos(np.clip(d.xmat[self.box][8], -1.0, 1.0)))))
+        self.heights.append(float(d.xpos[self.box][2] - np.mean([d.geom_xpos[g][2] for g in self.palms])))
+
+    def summary(self) -> dict:
+        slid = self.heights[0] - min(self.heights) if self.heights else None
+        return {"grip_max_tilt_deg": self.tilt, "grip_slide_m": slid}
 
 
 def run_scenario(until: str, cache: Path) -> list[dict]:

@@ -196,6 +196,7 @@ def build_scene_spec(scenario: Scenario, mjcf: str | os.PathLike | None = None) 
     # sphere pressed with 30 N, pushed with 10 N along a wall with friction 1.2: 8 cm in 2 s, 4 mm here).
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = c.IMPRATIO
+    spec.option.noslip_iterations = c.NOSLIP_ITERATIONS  # no creep of a held box (constants.NOSLIP_ITERATIONS)
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
     spec.visual.map.znear = 0.01

@@ -25,7 +25,11 @@ keeps the sole a swing foot descending onto its footstep instead of assuming it 
 touched down takes up load over ``touchdown_ramp_s`` (a full share at impact made it bounce and slide 4 cm);
 the CoM target is shifted by where the stance soles really landed. On the arms, the joints' dry friction
 (MJCF ``frictionloss``) is compensated, and while the hands hold an object a joint impedance about the plan
-(``arm_impedance``) rejects the contact moments that acceleration feedback cannot on a light hand.
+(``arm_impedance``) rejects the contact moments that acceleration feedback cannot on a light hand. While the palms
+grip a box, each palm's spin about the grasp line (the contact normal) holds its attitude on the box from the
+grasp on (paper eq. (5b) about the normal; the plans leave that spin free, and their palms turn with the lifting
+arms), corrected by the box's measured tilt about that line (``grip_spin_gain``); the impedance's arm reference
+turns with it (damped least squares on the palm Jacobian).
 
 Status (measured, ``benchmarks/to_primitives.py``, ``benchmarks/execution.py`` and the tests): the step-up (onto
 the S1 box, both feet on top, back down; 11 s) and the S2 pick-up (reach, grasp, lift 0.2 m, hold; the box carried
@@ -52,6 +56,7 @@ from locoman.planner_agent.plan import Plan
 NV_ROBOT = 6 + c.NUM_JOINTS
 SOLES = ("left_sole", "right_sole")
 HANDS = ("left_hand", "right_hand")
+LEFT_ARM, RIGHT_ARM = slice(15, 22), slice(22, 29)  # the arms' joints in constants.JOINT_NAMES
 
 
 @dataclass(frozen=True)
@@ -91,6 +96,11 @@ class TrackingGains:
     arm_impedance: float = 1.0  # joint PD on the arms at this fraction of the env's gains (constants.KP, KD)
     squeeze: float = 0.0  # extra internal grasp force per hand on top of the plan's grip [N]
     grasp_depth: float = 0.01  # hand targets this far into the object along the palm line [m]
+    # Gripping a box: each palm's spin about the grasp line (the palm-to-palm axis, the contact normal) follows the
+    # box's planned attitude from the palm's attitude on the box at the grasp (paper eq. (5b), w_palm = w_box, about
+    # the normal), instead of the plan's palm spin, plus this fraction of the box's measured tilt error about that
+    # line (a tilt the palms' torsional friction let slip is driven back). None: the plan's palm attitudes.
+    grip_spin_gain: float | None = 1.0
     # Walking (WALKING_GAINS): horizontal CoM feedback by the DCM law p_des = p_ref + (1 + k/omega)(xi - xi_ref),
     # a = omega^2 (c - p_des), i.e. kp = omega (omega + k), kd = omega + k with omega = sqrt(g / CoM height above the
     # stance soles): about 26 s^-2 and 6.8 s^-1 at k = 3 (com_kp, com_kd, 200 and 28, saturate the CoP of a
@@ -239,6 +249,9 @@ class PlanTracker:
         self._touched = {f: bool(plan.forces[f][min(1, plan.n_nodes - 1)][2] > self.g.contact_force) for f in SOLES}
         self._touchdown_t = dict.fromkeys(SOLES, -np.inf)
         self._carrying = any(np.abs(plan.forces.get(h, np.zeros((1, 3)))).max() > 1e-3 for h in HANDS)
+        box = env.scenario.manipulated_box
+        self._box = (m.body(box).id, plan.objects[box]) if box in plan.objects else None
+        self._palm_on_box: dict[str, np.ndarray] | None = None  # R_box^T R_palm at the grasp, per hand
 
     def _swing_splines(self, f: str) -> list[tuple[float, float, object]]:
         """(t_start, t_end, spline) of each swing of sole ``f``: a clamped cubic spline (zero velocity at lift-off
@@ -313,6 +326,47 @@ class PlanTracker:
             return planned, []
         return stance, [f for f in planned if f not in stance]
 
+    def _grip_spin(self, t: float, grasping: bool, palms: dict) -> dict[str, tuple[np.ndarray, float, float]]:
+        """Per gripping hand, (grasp line n (unit, world), rotation error about n [rad], angular velocity target
+        about n [rad/s]) that keep the palm on the box as at the grasp: the target attitude is the box's planned
+        attitude times the palm's attitude on the box when the grasp began (eq. (5b): no spin relative to the
+        box), turned further by ``grip_spin_gain`` times the box's measured tilt error about n. Empty outside a
+        box grip or with ``grip_spin_gain`` None."""
+        if not grasping or self._box is None or self.g.grip_spin_gain is None:
+            self._palm_on_box = None
+            return {}
+        d, (bid, planned) = self.env.data, self._box
+        R_box = d.xmat[bid].reshape(3, 3)
+        R_palm = {h: d.xmat[self.body[h]].reshape(3, 3) for h in HANDS}
+        if self._palm_on_box is None:
+            self._palm_on_box = {h: R_box.T @ R_palm[h] for h in HANDS}
+        rpy = self.ref.lerp(planned[:, 3:6], t)
+        R_box_ref = np.zeros(9)
+        mujoco.mju_quat2Mat(R_box_ref, rpy_to_quat(rpy))
+        R_box_ref = R_box_ref.reshape(3, 3)
+        w_box_ref = np.array([0.0, 0.0, self.ref.rate(planned[:, 5], t)])  # the plan's boxes turn about z only
+        n = palms["right_hand"] - palms["left_hand"]
+        n /= max(np.linalg.norm(n), 1e-9)
+        tilt = n @ _rotation_error(R_box_ref, R_box)
+        return {
+            h: (
+                n,
+                n @ _rotation_error(R_box_ref @ self._palm_on_box[h], R_palm[h]) + self.g.grip_spin_gain * tilt,
+                n @ w_box_ref,
+            )
+            for h in HANDS
+        }
+
+    def _arm_turn(self, hand: str, turn: np.ndarray) -> np.ndarray:
+        """Joint offsets (29,) of ``hand``'s arm that turn its palm by the rotation vector ``turn`` [rad] and
+        keep it in place: damped least squares on the arm's palm Jacobian."""
+        Jp, Jr = self._jac(hand)
+        arm = RIGHT_ARM if hand.startswith("right") else LEFT_ARM  # joint indices; their dofs are 6 further
+        J = np.vstack([Jp, Jr])[:, 6 + arm.start : 6 + arm.stop]
+        out = np.zeros(c.NUM_JOINTS)
+        out[arm] = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), np.r_[0.0, 0.0, 0.0, turn])
+        return out
+
     def torques(self, t: float) -> np.ndarray:
         g, ref, env = self.g, self.ref, self.env
         m, d = env.model, env.data
@@ -375,6 +429,8 @@ class PlanTracker:
         hand_force = {}
         grasping = self._carrying and all(np.abs(self.plan.forces[h][kn]).max() > 1e-3 for h in HANDS)
         palms = {h: self._frame_position(h) for h in HANDS}
+        spin = self._grip_spin(t, grasping, palms)
+        arm_offsets = {}
         for h in hands:
             Jp, Jr = self._jac(h)
             target, v_ref, R_ref, omega_ref = targets[h]
@@ -388,7 +444,13 @@ class PlanTracker:
             task(Jp, a, g.w_hand)
             # The palm's orientation too: a palm sphere pressed on a face rolls up it if the wrist is left free.
             R = d.xmat[self.body[h]].reshape(3, 3)
-            task(Jr, g.hand_kp * _rotation_error(R_ref, R) + g.hand_kd * (omega_ref - Jr @ qd), g.w_hand_rotation)
+            e_rot = _rotation_error(R_ref, R)
+            if h in spin:  # about the grasp line: the box's attitude instead of the plan's palm spin
+                n, e_n, w_n = spin[h]
+                arm_offsets[h] = n * (e_n - n @ e_rot)  # how far the new target turns from the plan's [rad]
+                e_rot += n * (e_n - n @ e_rot)
+                omega_ref = omega_ref + n * (w_n - n @ omega_ref)
+            task(Jr, g.hand_kp * e_rot + g.hand_kd * (omega_ref - Jr @ qd), g.w_hand_rotation)
             wrench = np.concatenate([self.plan.forces[h][kn] - g.squeeze * inward * grasping, self.plan.moments[h][kn]])
             if grasping:  # the box pushes on the palm sphere's surface, not its centre: a light hand feels the lever
                 Jp, _ = self._jac(self.body[h], palms[h] + c.HAND_SPHERE_RADIUS * inward)
@@ -477,7 +539,10 @@ class PlanTracker:
         v_next = qd[6:][arms] + qdd[6:][arms] * self.env.config.ctrl_dt
         tau[arms] += self._frictionloss[arms] * np.tanh(v_next / g.friction_velocity)
         if grasping:
-            pd = c.KP[arms] * (q_ref[7:][arms] - qj[arms]) + c.KD[arms] * (vj_ref[arms] - qdj[arms])
+            q_imp = q_ref[7:].copy()
+            for h, turn in arm_offsets.items():  # the impedance about the joints that turn the palm as targeted
+                q_imp += self._arm_turn(h, turn)
+            pd = c.KP[arms] * (q_imp[arms] - qj[arms]) + c.KD[arms] * (vj_ref[arms] - qdj[arms])
             tau[arms] += g.arm_impedance * pd
         self._tau = np.clip(tau, -self.torque_limit, self.torque_limit)
         return self._tau

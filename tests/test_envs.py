@@ -269,3 +269,39 @@ def test_observation_layout_matches_state(env_id):
     np.testing.assert_allclose(obs[layout["joint_pos"]], env.data.qpos[env._jq], atol=1e-6)
     for name in env._object_names:
         np.testing.assert_allclose(obs[layout[f"{name}_pos"]], env.data.xpos[env.model.body(name).id], atol=1e-6)
+
+
+def test_palm_grip_holds_a_box_without_creeping():
+    """The env's contact settings (cone, impratio, no-slip iterations, the palm sphere's friction) hold a 5 kg box
+    between two palm spheres pressed with 47 N each, its centre of mass 2 cm off the grasp line (about 1 N m of
+    torsion, half of what the palms' torsional friction holds): it turns by less than 1 deg in 3 s. (MuJoCo's soft
+    friction alone lets it creep 5.6 deg.)"""
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    m = env.model
+    hand = m.geom(c.HAND_GEOMS[0]).id
+    radius, (slide, spin, roll) = float(m.geom_size[hand][0]), m.geom_friction[hand]
+    cone = "elliptic" if m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else "pyramidal"
+    palm = (
+        f'<geom type="sphere" size="{radius}" friction="{slide} {spin} {roll}" condim="{m.geom_condim[hand]}" '
+        f'priority="{m.geom_priority[hand]}"/>'
+    )
+    xml = f"""<mujoco><option timestep="{m.opt.timestep}" cone="{cone}" impratio="{m.opt.impratio}"
+      noslip_iterations="{m.opt.noslip_iterations}"/><worldbody>
+      <body name="left" mocap="true" pos="0 -0.22 0.5">{palm}</body>
+      <body name="right" mocap="true" pos="0 0.22 0.5">{palm}</body>
+      <body name="box" pos="0.02 0 0.5"><freejoint/><geom type="box" size="0.15 0.18 0.12" mass="5"/></body>
+    </worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    box, f6, depth = model.body("box").id, np.zeros(6), 0.0
+    for _ in range(round(3.0 / model.opt.timestep)):  # press each palm in until it pushes with 47 N
+        normal = 0.0
+        for i in range(data.ncon):
+            mujoco.mj_contactForce(model, data, i, f6)
+            normal += f6[0] / data.ncon
+        depth += 1e-6 * (47.0 - normal) if data.ncon else 2e-5
+        data.mocap_pos[0][1], data.mocap_pos[1][1] = -0.22 + depth, 0.22 - depth
+        mujoco.mj_step(model, data)
+    R = data.xmat[box].reshape(3, 3)
+    assert data.ncon == 2 and abs(normal - 47.0) < 1.0
+    assert np.degrees(np.arccos(np.clip(R[2, 2], -1, 1))) < 1.0

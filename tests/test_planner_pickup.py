@@ -109,7 +109,9 @@ def test_grip_is_within_the_friction_pyramid_and_the_wrist_torque_limit(solved):
 def test_pickup_is_tracked_in_physics_without_a_fall(solved):
     """Closed loop (whole-body QP, 500 Hz torques): no fall, the CoM within 3 cm of the plan, both palms on the
     box's side faces through the grasp phase, and the box carried: at the end (hold + 1 s) it is still in the
-    hands, at least 15 cm above the table (the plan lifts it 20 cm; the grip slips a little as it takes off)."""
+    hands, at least 15 cm above the table (the plan lifts it 20 cm; the grip slips a little as it takes off), and
+    level within 10 deg (measured 3 deg; the plan's palms turn about the grasp line as the arms lift, and a tracker
+    that follows their spin tips the box by 23 deg: ``TrackingGains.grip_spin_gain``)."""
     env, problem, model, plan, optimizer = solved
     tenv = tracking_env("G1Trolley-v0")
     tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
@@ -118,9 +120,11 @@ def test_pickup_is_tracked_in_physics_without_a_fall(solved):
     box = m.body("box").id
     grasp = problem.phase_nodes("grasp")
     t_grasp = plan.t[grasp[0] + 1], plan.t[grasp[-1]]
-    touching = []
+    touching, tilt = [], []
 
     def monitor(t, env):
+        if t >= t_grasp[0]:
+            tilt.append(np.degrees(np.arccos(np.clip(env.data.xmat[box][8], -1.0, 1.0))))
         if t_grasp[0] <= t <= t_grasp[1]:
             pairs = {(con.geom1, con.geom2) for con in env.data.contact[: env.data.ncon]}
             on_box = {g for pair in pairs for g in pair if g in palms and box in {m.geom_bodyid[h] for h in pair}}
@@ -132,3 +136,4 @@ def test_pickup_is_tracked_in_physics_without_a_fall(solved):
     assert np.mean(touching) > 0.8  # both palms on the box
     z = r.object_positions["box"][:, 2]
     assert z[-1] - z[0] >= 0.15, (z.max() - z[0], z[-1] - z[0])
+    assert max(tilt) < 10.0, max(tilt)

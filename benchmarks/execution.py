@@ -155,7 +155,7 @@ class _GripMonitor:
 
     def __init__(self, env):
         m = env.model
-        self.env, self.box = env, m.body(env.scenario.manipulated_box).id
+        self.box = m.body(env.scenario.manipulated_box).id
         self.palms = [m.geom(g).id for g in c.HAND_GEOMS]
         self.tilt, self.heights = 0.0, []
 

@@ -134,8 +134,8 @@ SIM_DT = 0.002  # physics step [s] (500 Hz)
 IMPRATIO = 10.0  # frictional-to-normal constraint impedance ratio (elliptic cones; envs.scene)
 # MuJoCo's no-slip post-solver (iterations per step; envs.scene): soft friction constraints let a held object creep
 # under a steady load, worst in torsion (a 5 kg box between two palm spheres pressed with 47 N, its centre of mass
-# 2 cm off the grasp line: 9 deg in 5 s without it, 0.2 deg with 3 iterations; tests/test_envs.py). Costs about
-# 0.1 ms per 2 ms physics step on this machine.
+# 2 cm off the grasp line, turns 5.6 deg in 3 s without it and under 1 deg with 3 iterations: tests/test_envs.py).
+# Costs about 0.1 ms per 2 ms physics step on this machine.
 NOSLIP_ITERATIONS = 3
 CTRL_DT = 0.02  # control step [s] (50 Hz)
 FLOOR_GEOM = "floor"

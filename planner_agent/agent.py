@@ -34,7 +34,8 @@ Tasks (what is planned from the reset): ``walk`` (the walk primitive: ``distance
 heading, turning ``turn`` [rad]; either env) and ``trolley`` (scenario S2 from ``G1Trolley-v0``'s reset, its
 subtasks up to ``until``: ``"carry"`` is walk to the box, pick it up and carry it to the trolley; ``"push"`` the
 whole scenario). Plans are cached in ``cache_dir`` (default ``~/.cache/locoman/plans``) under a key of the task,
-its settings and the reset state, so an evaluation grid plans each cell once.
+its settings, the reset state and the planner's source (:func:`planner_fingerprint`), so an evaluation grid plans
+each cell once and a changed planner plans again.
 
 A plan that did not converge (IPOPT's status in :attr:`PlannerAgent.plan_status`) is still executed: the solver's
 last iterate is a full trajectory; the agent says so (a warning, and ``plan_converged`` is False). A fall ends
@@ -65,6 +66,30 @@ CONTROL_MODE = {"open_loop": "pd_ff", "tracked": "torque"}
 def default_cache_dir() -> Path:
     """Where plans are cached: ``$LOCOMAN_PLAN_CACHE``, else ``~/.cache/locoman/plans``."""
     return Path(os.environ.get("LOCOMAN_PLAN_CACHE", Path.home() / ".cache" / "locoman" / "plans"))
+
+
+# The modules whose code shapes a plan: a cached plan is keyed on their source, so that a plan made by other code is
+# not reused (planning again is slow, executing a stale plan silently wrong).
+PLANNER_MODULES = (
+    "collision",
+    "contacts",
+    "costs",
+    "model",
+    "phases",
+    "primitives",
+    "problem",
+    "transcription",
+    "trolley",
+    "trolley_scenario",
+)
+
+
+def planner_fingerprint() -> str:
+    """A hash of the source of :data:`PLANNER_MODULES` (part of the plan cache key)."""
+    digest = hashlib.sha256()
+    for name in PLANNER_MODULES:
+        digest.update((Path(__file__).parent / f"{name}.py").read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def make_env(env_id: str, mode: str = "tracked", **kwargs):
@@ -215,6 +240,7 @@ class PlannerAgent:
             settings["until"] = cfg.until
         state = {
             "task": self.task,
+            "planner": planner_fingerprint(),
             "settings": settings,
             "qpos": np.round(d.qpos, 5).tolist(),  # robot and objects, 10 um / 1e-5 rad
             "box_mass": round(float(env._box_mass), 6),

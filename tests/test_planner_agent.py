@@ -85,3 +85,17 @@ def test_tracked_walk_from_the_reset_reaches_its_goal_through_gymnasiums_loop(ca
     assert abs(wrap_angle(ep.base[2] - plan.q[-1, 5])) < 0.10
     walked = np.hypot(ep.base[0] - plan.q[0, 0], ep.base[1] - plan.q[0, 1])
     assert walked > 1.3  # it really walked (the plan's 1.5 m are between the soles' midpoints)
+
+
+def test_plan_cache_key_follows_the_planner_source(monkeypatch):
+    """A cached plan is keyed on the source of the modules that shape plans: the same reset with other planner
+    code looks for another file (the cache never serves a plan made by other code)."""
+    from locoman.planner_agent import agent as agent_module
+
+    env = make_env(ENV, "open_loop")
+    env.reset(seed=1, options=RESET)
+    agent = PlannerAgent("walk", "open_loop")
+    key = agent._key(env.unwrapped)
+    assert agent._key(env.unwrapped) == key and len(agent_module.planner_fingerprint()) == 16
+    monkeypatch.setattr(agent_module, "planner_fingerprint", lambda: "0" * 16)
+    assert agent._key(env.unwrapped) != key

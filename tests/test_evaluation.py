@@ -96,3 +96,15 @@ def test_cli_eval_prints_the_table_and_rejects_a_planner_without_a_task(tmp_path
     assert rec["cell"] == {"box_mass": 2.5, "robot_yaw": 0.0, "seed": 0} and rec["steps"] == 10
     assert main([*args, "--agent", "planner", "--out", str(tmp_path)]) == 2
     assert "no task for G1BasketRetrieval-v0" in capsys.readouterr().err
+
+
+def test_planner_records_are_reused_only_from_the_same_code(tmp_path):
+    """A planner episode depends on the planner's, the envs' and the tasks' code: its record carries their
+    fingerprint, and a record made by other code (or before fingerprints) is run again."""
+    job = Job("G1Trolley-v0", "planner", Cell(5.0, 0.6, 0), str(tmp_path), max_s=1.0)
+    fingerprint = AgentSpec.parse("planner").fingerprint()
+    assert fingerprint is not None and len(fingerprint) == 16 and AgentSpec.parse("zero").fingerprint() is None
+    job.record_path.parent.mkdir(parents=True)
+    for model, done in ((fingerprint, True), ("0" * 16, False), (None, False)):
+        job.record_path.write_text(json.dumps({"error": None, "max_s": 1.0, "model": model}))
+        assert job.done() is done, model

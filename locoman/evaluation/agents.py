@@ -21,6 +21,7 @@ trained in (kept in their run's ``run.json``); ``zero`` and ``random`` in the en
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +30,7 @@ import numpy as np
 
 KINDS: tuple[str, ...] = ("planner", "ppo", "sac", "bc", "zero", "random")
 LEARNED: tuple[str, ...] = ("ppo", "sac", "bc")
+FINGERPRINTED: tuple[str, ...] = (*LEARNED, "planner")  # kinds whose records carry AgentSpec.fingerprint()
 RUN_FILE = "run.json"  # a learned agent's run: env id, control mode, env kwargs, algorithm, budget
 
 
@@ -147,8 +149,16 @@ class AgentSpec:
         return task, until or None
 
     def fingerprint(self) -> str | None:
-        """Which trained model a learned agent loads (a hash of its weights file; None for the others): an
-        evaluation record of another model of the same run folder is not reused."""
+        """What the agent's episodes depend on beyond its spec, as a hash: a learned agent's weights file, the
+        planner's code (the source of ``planner_agent``, ``envs`` and ``tasks``: its plans, tracker and physics);
+        None for the others. An evaluation record with another fingerprint is not reused."""
+        if self.kind == "planner":
+            digest = hashlib.sha256()
+            for package in ("planner_agent", "envs", "tasks"):
+                folder = Path(importlib.import_module(f"locoman.{package}").__file__).parent
+                for path in sorted(folder.glob("*.py")):
+                    digest.update(path.read_bytes())
+            return digest.hexdigest()[:16]
         if self.kind not in LEARNED:
             return None
         folder, _ = read_run(self.arg)

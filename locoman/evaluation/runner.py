@@ -25,7 +25,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
-from locoman.evaluation.agents import LEARNED, AgentSpec
+from locoman.evaluation.agents import FINGERPRINTED, AgentSpec
 from locoman.evaluation.episode import run_episode
 from locoman.evaluation.grid import Cell
 from locoman.io import atomic_write
@@ -70,8 +70,8 @@ class Job:
         if rec.get("error") or rec.get("max_s") != self.max_s:
             return False
         spec = AgentSpec.parse(self.agent)
-        if spec.kind in LEARNED and rec.get("model") != spec.fingerprint():
-            return False
+        if spec.kind in FINGERPRINTED and rec.get("model") != spec.fingerprint():
+            return False  # another model, or (the planner) other code
         return not self.record or self.trajectory_path.exists()
 
 

@@ -45,6 +45,7 @@ the episode through the env's own termination (``info["fallen"]``, ``info["failu
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -82,14 +83,33 @@ PLANNER_MODULES = (
     "trolley",
     "trolley_scenario",
 )
+# What an episode of the agent depends on besides the plan: the tracker and the agent (this package), the physics
+# and the task predicates (the evaluation's resume keys the planner's records on it).
+EPISODE_PACKAGES = ("planner_agent", "envs", "tasks")
 
 
-def planner_fingerprint() -> str:
-    """A hash of the source of :data:`PLANNER_MODULES` (part of the plan cache key)."""
+def _source_hash(paths) -> str:
     digest = hashlib.sha256()
-    for name in PLANNER_MODULES:
-        digest.update((Path(__file__).parent / f"{name}.py").read_bytes())
+    for path in paths:
+        digest.update(Path(path).read_bytes())
     return digest.hexdigest()[:16]
+
+
+@functools.cache
+def planner_fingerprint() -> str:
+    """A hash of the source of :data:`PLANNER_MODULES` as this process loaded it (part of the plan cache key)."""
+    return _source_hash(Path(__file__).parent / f"{name}.py" for name in PLANNER_MODULES)
+
+
+@functools.cache
+def episode_fingerprint() -> str:
+    """A hash of the source of :data:`EPISODE_PACKAGES` as this process loaded it: the code a planner episode
+    depends on (``evaluation.agents.AgentSpec.fingerprint``)."""
+    root = Path(__file__).parent.parent  # the folder holding the locoman packages (source tree or installed)
+    paths = [path for package in EPISODE_PACKAGES for path in sorted((root / package).glob("*.py"))]
+    if not {p.parent.name for p in paths} >= set(EPISODE_PACKAGES):
+        raise FileNotFoundError(f"the source of {EPISODE_PACKAGES} is not beside {Path(__file__).parent}")
+    return _source_hash(paths)
 
 
 def make_env(env_id: str, mode: str = "tracked", **kwargs):

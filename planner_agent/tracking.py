@@ -50,7 +50,7 @@ import qpsolvers
 from locoman.envs import constants as c
 from locoman.envs.g1_model import load_g1_spec
 from locoman.envs.rotations import rpy_to_quat
-from locoman.planner_agent.model import CONTACT_FRAMES, SOLE_HALF_SIZE, G1Symbolic
+from locoman.planner_agent.model import CONTACT_FRAMES, SOLE_HALF_SIZE, G1Symbolic, rpy_matrix
 from locoman.planner_agent.plan import Plan
 
 NV_ROBOT = 6 + c.NUM_JOINTS
@@ -340,10 +340,7 @@ class PlanTracker:
         R_palm = {h: d.xmat[self.body[h]].reshape(3, 3) for h in HANDS}
         if self._palm_on_box is None:
             self._palm_on_box = {h: R_box.T @ R_palm[h] for h in HANDS}
-        rpy = self.ref.lerp(planned[:, 3:6], t)
-        R_box_ref = np.zeros(9)
-        mujoco.mju_quat2Mat(R_box_ref, rpy_to_quat(rpy))
-        R_box_ref = R_box_ref.reshape(3, 3)
+        R_box_ref = rpy_matrix(self.ref.lerp(planned[:, 3:6], t))
         w_box_ref = np.array([0.0, 0.0, self.ref.rate(planned[:, 5], t)])  # the plan's boxes turn about z only
         n = palms["right_hand"] - palms["left_hand"]
         n /= max(np.linalg.norm(n), 1e-9)
@@ -357,10 +354,10 @@ class PlanTracker:
             for h in HANDS
         }
 
-    def _arm_turn(self, hand: str, turn: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def _arm_turn(hand: str, Jp: np.ndarray, Jr: np.ndarray, turn: np.ndarray) -> np.ndarray:
         """Joint offsets (29,) of ``hand``'s arm that turn its palm by the rotation vector ``turn`` [rad] and
-        keep it in place: damped least squares on the arm's palm Jacobian."""
-        Jp, Jr = self._jac(hand)
+        keep it in place: damped least squares on the palm's Jacobian (``Jp``, ``Jr``: 3 x 35 each)."""
         arm = RIGHT_ARM if hand.startswith("right") else LEFT_ARM  # joint indices; their dofs are 6 further
         J = np.vstack([Jp, Jr])[:, 6 + arm.start : 6 + arm.stop]
         out = np.zeros(c.NUM_JOINTS)
@@ -447,7 +444,7 @@ class PlanTracker:
             e_rot = _rotation_error(R_ref, R)
             if h in spin:  # about the grasp line: the box's attitude instead of the plan's palm spin
                 n, e_n, w_n = spin[h]
-                arm_offsets[h] = n * (e_n - n @ e_rot)  # how far the new target turns from the plan's [rad]
+                arm_offsets[h] = self._arm_turn(h, Jp, Jr, n * (e_n - n @ e_rot))  # the turn from the plan's target
                 e_rot += n * (e_n - n @ e_rot)
                 omega_ref = omega_ref + n * (w_n - n @ omega_ref)
             task(Jr, g.hand_kp * e_rot + g.hand_kd * (omega_ref - Jr @ qd), g.w_hand_rotation)
@@ -540,8 +537,8 @@ class PlanTracker:
         tau[arms] += self._frictionloss[arms] * np.tanh(v_next / g.friction_velocity)
         if grasping:
             q_imp = q_ref[7:].copy()
-            for h, turn in arm_offsets.items():  # the impedance about the joints that turn the palm as targeted
-                q_imp += self._arm_turn(h, turn)
+            for offset in arm_offsets.values():  # the impedance about the joints that turn the palm as targeted
+                q_imp += offset
             pd = c.KP[arms] * (q_imp[arms] - qj[arms]) + c.KD[arms] * (vj_ref[arms] - qdj[arms])
             tau[arms] += g.arm_impedance * pd
         self._tau = np.clip(tau, -self.torque_limit, self.torque_limit)

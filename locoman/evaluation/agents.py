@@ -21,7 +21,6 @@ trained in (kept in their run's ``run.json``); ``zero`` and ``random`` in the en
 from __future__ import annotations
 
 import hashlib
-import importlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -153,12 +152,9 @@ class AgentSpec:
         planner's code (the source of ``planner_agent``, ``envs`` and ``tasks``: its plans, tracker and physics);
         None for the others. An evaluation record with another fingerprint is not reused."""
         if self.kind == "planner":
-            digest = hashlib.sha256()
-            for package in ("planner_agent", "envs", "tasks"):
-                folder = Path(importlib.import_module(f"locoman.{package}").__file__).parent
-                for path in sorted(folder.glob("*.py")):
-                    digest.update(path.read_bytes())
-            return digest.hexdigest()[:16]
+            from locoman.planner_agent.agent import episode_fingerprint
+
+            return episode_fingerprint()
         if self.kind not in LEARNED:
             return None
         folder, _ = read_run(self.arg)

@@ -68,11 +68,6 @@ HAND_SITES = ("left_hand", "right_hand")  # palm centre, added by envs.g1_model
 HAND_GEOMS = ("left_hand_collision", "right_hand_collision")
 HAND_SITE_OFFSET = np.array([0.10, 0.0, 0.0])  # palm centre in the wrist-yaw-link frame [m]
 HAND_SPHERE_RADIUS = 0.04  # collision sphere approximating the rubber hand [m]
-# Torsional friction of the hand sphere (MuJoCo condim 4: a moment of at most this times the normal force about the
-# contact normal) [m]. A point contact has none; the rubber palm pressed flat on a face has a patch, and a disc of
-# radius a under uniform pressure holds (2/3) mu a N: 0.03 is the 1.2 friction over a 3.75 cm disc. With 0.02 a
-# 5 kg box carried between the palms tipped about the grasp line within 5 s of walking (benchmarks/execution.py).
-HAND_TORSIONAL_FRICTION = 0.03
 SOLE_HEIGHT_BELOW_FOOT_SITE = 0.035  # foot-site height above the sole contact spheres' lowest point [m]
 # Contact patch of the sole: the four Menagerie foot spheres span x in [-0.05, 0.12], y in [-0.03, 0.03] [m].
 SOLE_PATCH_X = (-0.05, 0.12)

@@ -102,10 +102,6 @@ class WholeBodyWeights(TableIWeights):
     * ``hand_moment``: prefer grasp forces over wrist moments (the G1 wrists hold 5 N m);
     * ``object_height``: an object's centre at its ``target_z`` in the phases that set one;
     * ``object_velocity``: a smooth lift (without it the box jumps 9 cm in the first step);
-    * ``grip_attitude``: while a palm holds a box it already held at the problem's start, its attitude relative to
-      the box stays the start's, ``|R_z(yaw_o)^T R_palm - (R_z(yaw_o)^T R_palm)_0|_F^2`` (a soft eq. (5b)). The
-      palm spheres leave the attitude free: without it the carry swung the forearms 60 deg at every step, and in
-      physics the wrist links caught the box's rear edge and took the squeeze off the palm;
     * ``contact_stiffness``: ``k_z`` of eq. (2a) [1/s]."""
 
     swing_path: float = 1e2
@@ -116,7 +112,6 @@ class WholeBodyWeights(TableIWeights):
     hand_moment: float = 1e-2
     object_height: float = 1e3
     object_velocity: float = 1e3
-    grip_attitude: float = 0.0
     contact_stiffness: float = 1000.0
 
 
@@ -318,8 +313,6 @@ class _Structure:
             P[f"start_{t.name}"] = 5  # start position (x, y), heading (cos, sin), distance to push by [m]
         for h, o, _ in self.grasps:
             P.update({f"on_{h}_{o}": 1, f"offset_{h}_{o}": 3, f"grip_min_{h}_{o}": 1})
-            if self.weights.grip_attitude and o in self.objects:
-                P[f"attitude_{h}_{o}"] = 10  # on (held since the start), R_z(yaw_o)^T R_palm at the start (row-major)
         return W, P
 
 
@@ -327,11 +320,6 @@ def _rot_z(yaw):
     """The rotation (3, 3) by ``yaw`` [rad] about the vertical (casadi)."""
     c_, s_ = cs.cos(yaw), cs.sin(yaw)
     return cs.vertcat(cs.horzcat(c_, -s_, 0), cs.horzcat(s_, c_, 0), cs.horzcat(0, 0, 1))
-
-
-def _rot_z_np(yaw: float) -> np.ndarray:
-    """The rotation (3, 3) by ``yaw`` [rad] about the vertical."""
-    return np.array(cs.DM(_rot_z(yaw)))
 
 
 class TrajectoryOptimizer:
@@ -612,12 +600,6 @@ class TrajectoryOptimizer:
         for weight, term in extras:
             if weight:
                 L_reg += weight * term()
-        if Wt.grip_attitude:  # a soft eq. (5b): the palm keeps its attitude on the box it started holding
-            for hnd, o, _ in st.grasps:
-                if o in st.objects:
-                    a = par(f"attitude_{hnd}_{o}")
-                    rel = _rot_z(w[WI[f"r_{o}"]][0]).T @ self.model.frame_rotation(hnd)(q)
-                    L_reg += Wt.grip_attitude * a[0] * cs.sumsqr(cs.reshape(rel.T, 9, 1) - a[1:])
         stance = par("stance")
         return stance * L_st + (1 - stance) * L_wk + L_reg
 
@@ -686,14 +668,9 @@ class TrajectoryOptimizer:
                 lbw[WI[f"s_{f}"]], ubw[WI[f"s_{f}"]] = -prob.slack_bound, prob.slack_bound
             else:
                 lbw[WI[f"s_{f}"]], ubw[WI[f"s_{f}"]] = -prob.grasp_slack_bound, prob.grasp_slack_bound
-        carried_at_start = {}  # (hand, object) -> R_z(yaw_o)^T R_palm (9,) of the palms holding a box at node 0
         for o in prob.objects:
             P[PI[f"mass_{o.name}"]] = o.mass
             P[PI[f"inertia_{o.name}"]] = o.yaw_inertia
-            for s in sched.phases[0].contacts:
-                if s.obj == o.name and s.frame in HANDS:
-                    R_palm = np.array(self.model.frame_rotation(s.frame)(prob.q0))
-                    carried_at_start[(s.frame, o.name)] = (_rot_z_np(o.yaw).T @ R_palm).ravel()
         for ph in reversed(sched.phases):  # every node gets a grasp offset (a zero one is a NaN face normal)
             for s in ph.contacts:
                 if s.obj is not None:
@@ -804,9 +781,6 @@ class TrajectoryOptimizer:
                 for s in holders:
                     hnd = s.frame
                     P[PI[f"on_{hnd}_{o.name}"], k] = 1.0
-                    key = f"attitude_{hnd}_{o.name}"
-                    if key in PI and carried_at_start.get((hnd, o.name)) is not None:
-                        P[PI[key], k] = [1.0, *carried_at_start[(hnd, o.name)]]
                     P[PI[f"offset_{hnd}_{o.name}"], k] = s.pos
                     P[PI[f"grip_min_{hnd}_{o.name}"], k] = ramp * share / prob.grip_mu if s.kind == "grip" else 0.0
                     rows.append(groups[f"grasp_{hnd}_{o.name}"])

@@ -111,11 +111,8 @@ class TrackingGains:
 
 # Dynamic walks: the DCM gains and the spline swings. The quasi-static plans (the step-up, the pick-up) keep the
 # stiff CoM gains and the node-interpolated swings: with either walking setting the step-up falls (measured with
-# tests/test_planner_locomotion.py's step-up). The CoP may use 80 % of the sole (the plans keep theirs within 30 %):
-# carrying the 5 kg box, the CoM drifted sideways off the stance sole at 60 % (the S2 carry fell 5 s in; with 80 %
-# it walks on, benchmarks/execution.py). The empty-handed walk ends within 1.4 cm at 60 %, 2.7 cm at 80 %; at 90 %
-# the S2 approach falls.
-WALKING_GAINS = TrackingGains(com_dcm_k=3.0, swing_spline=True, cop_margin=0.8)
+# tests/test_planner_locomotion.py's step-up).
+WALKING_GAINS = TrackingGains(com_dcm_k=3.0, swing_spline=True)
 
 
 class TrackingRollout(NamedTuple):

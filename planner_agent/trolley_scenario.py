@@ -63,12 +63,7 @@ CARRY = {
 
 # Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without
 # it the carry twisted the waist to its limits and lifted the box through the head (found in the kinematic replay).
-# It also keeps the palms' attitude on the box (a soft eq. (5b), ``WholeBodyWeights.grip_attitude``): without it the
-# forearms swung about 60 deg at every step and in physics the wrist links caught the box's rear edge, taking the
-# squeeze off the palm until the box slid out (benchmarks/execution.py's carry). The place, standing, goes without it
-# (with it, IPOPT stopped at 300 iterations).
-CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture, grip_attitude=1e2)
-PLACE_WEIGHTS = dataclasses.replace(CARRY_WEIGHTS, grip_attitude=0.0)
+CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture)
 # A box resting on a surface sits this deep in it, about as deep as MuJoCo's soft contact holds the 5 kg S2 box at
 # rest (under a millimetre in a settling rollout); at exactly zero distance a kinematic replay has no contact, and
 # the env's box_on_trolley (the box touching the platform) is false.
@@ -208,7 +203,7 @@ def plan_trolley_scenario(
         name="place",
         grip_mu=CARRY["grip_mu"],  # the carry's grip and wrist limits: it ends at them (node 0 of the place)
         wrist_torque_max=CARRY["wrist_torque_max"],
-        **{**common, "weights": PLACE_WEIGHTS},
+        **{**common, "weights": CARRY_WEIGHTS},
     )
     if not solve("place", place):
         return out

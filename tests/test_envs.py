@@ -274,7 +274,7 @@ def test_observation_layout_matches_state(env_id):
 def test_palm_grip_holds_a_box_without_creeping():
     """The env's contact settings (cone, impratio, no-slip iterations, the palm sphere's friction) hold a 5 kg box
     between two palm spheres pressed with 47 N each, its centre of mass 2 cm off the grasp line (about 1 N m of
-    torsion, a third of what the palms' torsional friction holds): it turns by less than 1 deg in 3 s. (MuJoCo's soft
+    torsion, half of what the palms' torsional friction holds): it turns by less than 1 deg in 3 s. (MuJoCo's soft
     friction alone lets it creep 5.6 deg.)"""
     env = gymnasium.make("G1Trolley-v0").unwrapped
     m = env.model

@@ -71,20 +71,3 @@ def test_env_predicates_at_the_end(solved):
     env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[-1])[0], objects)
     flags = env.evaluate()["flags"]
     assert flags["box_on_trolley"] and flags["trolley_grasped"] and flags["trolley_pushed"] >= 1.0 - 1e-3, flags
-
-
-def test_the_carry_keeps_the_palms_attitude_on_the_box(solved):
-    """The carry's palms keep the attitude on the box they had when it began (``WholeBodyWeights.grip_attitude``, a
-    soft eq. (5b)): within 10 deg at every node. Without the term the carry swung each forearm by about 60 deg per
-    step, and in physics the wrist links caught the box's rear edge."""
-    env, model, results, plan = solved
-    carry = next(r for r in results if r.name == "carry").plan
-    yaw = carry.objects["box"][:, 5]
-    for hand in ("left_hand", "right_hand"):
-        rel = [_rot_z(-a) @ np.array(model.frame_rotation(hand)(q)) for a, q in zip(yaw, carry.q, strict=True)]
-        turned = [np.degrees(np.arccos(np.clip((np.trace(r.T @ rel[0]) - 1) / 2, -1, 1))) for r in rel]
-        assert max(turned) <= 10.0, (hand, max(turned))
-
-
-def _rot_z(a: float) -> np.ndarray:
-    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])

@@ -69,23 +69,35 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("LOCOMAN_PLAN_CACHE", Path.home() / ".cache" / "locoman" / "plans"))
 
 
-# The modules whose code shapes a plan: a cached plan is keyed on their source, so that a plan made by other code is
-# not reused (planning again is slow, executing a stale plan silently wrong).
-PLANNER_MODULES = (
-    "collision",
-    "contacts",
-    "costs",
-    "model",
-    "phases",
-    "primitives",
-    "problem",
-    "transcription",
-    "trolley",
-    "trolley_scenario",
+# The source that shapes a plan, relative to the folder holding the locoman packages: the planner's modules, the
+# retargeting that makes its warm starts, the scenario specifications it reads (sizes, placements) and the G1's
+# constants. A cached plan is keyed on it, so that a plan made by other code is not reused (planning again is slow,
+# executing a stale plan silently wrong).
+PLAN_SOURCES = (
+    *(
+        f"planner_agent/{name}.py"
+        for name in (
+            "collision",
+            "contacts",
+            "costs",
+            "model",
+            "phases",
+            "primitives",
+            "problem",
+            "transcription",
+            "trolley",
+            "trolley_scenario",
+        )
+    ),
+    "perception/retarget.py",
+    "tasks/spec.py",
+    "tasks/scenarios.py",
+    "envs/constants.py",
 )
-# What an episode of the agent depends on besides the plan: the tracker and the agent (this package), the physics
-# and the task predicates (the evaluation's resume keys the planner's records on it).
+# What an episode of the agent depends on besides that: the tracker and the agent (this package), the physics and
+# the task predicates (the evaluation's resume keys the planner's records on it).
 EPISODE_PACKAGES = ("planner_agent", "envs", "tasks")
+_ROOT = Path(__file__).parent.parent  # the folder holding the locoman packages (source tree or installed)
 
 
 def _source_hash(paths) -> str:
@@ -97,19 +109,18 @@ def _source_hash(paths) -> str:
 
 @functools.cache
 def planner_fingerprint() -> str:
-    """A hash of the source of :data:`PLANNER_MODULES` as this process loaded it (part of the plan cache key)."""
-    return _source_hash(Path(__file__).parent / f"{name}.py" for name in PLANNER_MODULES)
+    """A hash of :data:`PLAN_SOURCES` as this process loaded them (part of the plan cache key)."""
+    return _source_hash(_ROOT / path for path in PLAN_SOURCES)
 
 
 @functools.cache
 def episode_fingerprint() -> str:
-    """A hash of the source of :data:`EPISODE_PACKAGES` as this process loaded it: the code a planner episode
-    depends on (``evaluation.agents.AgentSpec.fingerprint``)."""
-    root = Path(__file__).parent.parent  # the folder holding the locoman packages (source tree or installed)
-    paths = [path for package in EPISODE_PACKAGES for path in sorted((root / package).glob("*.py"))]
+    """A hash of the source of :data:`EPISODE_PACKAGES` and :data:`PLAN_SOURCES` as this process loaded it: the
+    code a planner episode depends on (``evaluation.agents.AgentSpec.fingerprint``)."""
+    paths = [path for package in EPISODE_PACKAGES for path in sorted((_ROOT / package).glob("*.py"))]
     if not {p.parent.name for p in paths} >= set(EPISODE_PACKAGES):
         raise FileNotFoundError(f"the source of {EPISODE_PACKAGES} is not beside {Path(__file__).parent}")
-    return _source_hash(paths)
+    return _source_hash([*paths, *(_ROOT / path for path in PLAN_SOURCES)])
 
 
 def make_env(env_id: str, mode: str = "tracked", **kwargs):

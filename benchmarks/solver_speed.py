@@ -42,6 +42,9 @@ ENGINES = {
     "vm": Engine(),
     "compiled": Engine(compiled=True),
     "fatrop": Engine(solver="fatrop"),
+    # The same with each fixed variable (the start state, the swing feet's zero wrenches) given 2 mm / 2 mrad of room:
+    # Fatrop keeps lb = ub bounds as zero-width inequalities.
+    "fatrop_widened": Engine(solver="fatrop", fixed_width=2e-3),
 }
 FATROP_MAX_ITER = 100
 
@@ -112,8 +115,9 @@ def run(name: str, model: G1Symbolic, repeats: int = 3, fatrop: bool = False) ->
     row["objective_rel_diff_vs_baseline"] = abs(warm["objective"] - base["objective"]) / abs(base["objective"])
     row["same_iterations"] = warm["iterations"] == vm["iterations"] == cold["iterations"]
     row["same_iterations_as_baseline"] = warm["iterations"] == base["iterations"]
-    if fatrop:  # one run, capped: it does not converge
-        row["fatrop"] = {**_solve(name, model, "fatrop", FATROP_MAX_ITER), "max_iter": FATROP_MAX_ITER}
+    if fatrop:  # one run each, capped: they do not converge
+        for engine in ("fatrop", "fatrop_widened"):
+            row[engine] = {**_solve(name, model, engine, FATROP_MAX_ITER), "max_iter": FATROP_MAX_ITER}
     return row
 
 
@@ -195,7 +199,7 @@ def main(argv: list[str] | None = None) -> dict:
     rows = [run(p, model, args.repeats, p in args.fatrop) for p in args.primitives]
     print(f"{'primitive':10} {'engine':14} {'wall_s':>8} {'build_s':>8} {'ipopt_s':>8} {'iter':>5} {'s/iter':>7}")
     for r in rows:
-        for engine in ("baseline", "vm", "compiled_cold", "compiled_warm", "fatrop"):
+        for engine in ("baseline", "vm", "compiled_cold", "compiled_warm", "fatrop", "fatrop_widened"):
             if engine not in r:
                 continue
             e = r[engine]

@@ -16,10 +16,17 @@ the oracle functions its runtime calls (``nlp_grad_f``: the gradient; ``nlp_jac_
 ``(grad_x L, H)`` with the full symmetric ``H``) through the nlpsol ``cache`` option, as it takes no ``grad_f`` /
 ``jac_g`` / ``hess_lag`` options.
 
-Measured (``benchmarks/solver_speed.py --fatrop``): on the G1 walk, Fatrop 1.1.8 needs Hessian regularizations of
-1e2-1e9 from its first iteration (IPOPT none) and does not converge; its search direction costs about what MUMPS
-costs here, so the function evaluations, identical for both, bound what it could save. Kept as
-``Engine(solver="fatrop")`` so that the comparison can be rerun, not as a working alternative to IPOPT.
+Measured (``benchmarks/solver_speed.py --fatrop``, the G1 walk, Fatrop 1.1.8, 100 iterations): it does not
+converge. As given (the start state, the final velocity and the swing feet's zero wrenches fixed by ``lb = ub``,
+357 of the walk's 4368 variables) it ends at objective 9480 (IPOPT: 711.69) with violation 0.09 and Hessian
+regularizations up to 1e9: IPOPT takes fixed variables out of the problem, Fatrop keeps them as inequalities of
+zero width, on which its barrier stalls (1e-6 of room gives the same). With 2 mm / 2 mrad of room
+(``Engine(fixed_width=2e-3)``) it reaches the feasible set (violation 2e-12, objective 710.39, below IPOPT's for the
+room it was given) but its dual infeasibility stalls near 1e-3 under Hessian regularizations of 1e1.5-1e2.3 at
+every iteration, and each iteration costs about what IPOPT's does (0.21 s against 0.25 s in the same SX engine).
+So it fits neither in convergence nor in speed here; taking the fixed variables out of Fatrop's stages is the
+lead not followed. Kept as ``Engine(solver="fatrop")`` so that the comparison can be rerun, not as a working
+alternative to IPOPT.
 """
 
 from __future__ import annotations
@@ -155,6 +162,9 @@ class FatropNLP:
         common interface and not called (no iteration callback is wired to Fatrop)."""
         vec = lambda a: np.asarray(a, float).ravel(order="F")  # noqa: E731
         x0, lbx, ubx = (vec(a)[self.px] for a in (W0, lbw, ubw))
+        if self.engine.fixed_width > 0:  # Engine.fixed_width: fixed variables get an interval
+            fixed = ubx - lbx <= 0
+            lbx, ubx = lbx - fixed * self.engine.fixed_width / 2, ubx + fixed * self.engine.fixed_width / 2
         s = self.active_sign
         lo, hi = np.empty(len(s)), np.empty(len(s))
         lo[self.active_to_new] = np.where(s > 0, lbg, -np.asarray(ubg))

@@ -75,6 +75,11 @@ def ipopt_options(max_iter: int = 300, verbose: bool = False) -> dict:
         "ipopt.bound_mult_init_method": "mu-based",
         "ipopt.linear_solver": "mumps",
         "ipopt.mumps_pivot_order": 6,  # QAMD
+        # Regularize the constraint block (delta_c ~ 1e-8 mu^0.25) in every factorization, not only after one failed:
+        # the KKT matrix is structurally singular (e.g. a box resting at two successive nodes keeps pose rows with no
+        # free variable), so without it most iterations began with a factorization MUMPS rejects as singular. The
+        # pick-up: 186 -> ~130 factorizations, linear algebra 14.0 -> 9.0 s, the same 96 iterations and optimum.
+        "ipopt.perturb_always_cd": "yes",
         "ipopt.nlp_scaling_method": "gradient-based",
     }
 
@@ -174,7 +179,9 @@ class Engine:
     ``threads``: seen as seconds of system time in IPOPT's timing statistics). ipopt: IPOPT options over
     :func:`ipopt_options` (name without ``ipopt.``).
     solver: ``"ipopt"`` (the reference) or ``"fatrop"`` (:mod:`fatrop`: measured not to converge on the G1
-    problems; SX engine only).
+    problems; SX engine only). fixed_width: Fatrop only, a diagnostic: the interval (in the variables' units) that
+    widens each fixed variable's bounds (``lb = ub``: IPOPT takes them out of the problem, Fatrop keeps them as
+    inequalities of zero width, on which its barrier stalls; see :mod:`fatrop`).
     """
 
     compiled: bool = False
@@ -184,6 +191,7 @@ class Engine:
     ipopt: tuple[tuple[str, object], ...] = ()
     compile_options: codegen.CompileOptions = codegen.CompileOptions()
     solver: str = "ipopt"
+    fixed_width: float = 0.0
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -212,7 +220,7 @@ BASELINE_ENGINE = Engine(
     cse=False,
     symmetric_hessian=False,
     blas_threads=os.cpu_count() or 1,
-    ipopt=(("mumps_pivot_order", 7), ("bound_mult_init_method", "constant")),
+    ipopt=(("mumps_pivot_order", 7), ("bound_mult_init_method", "constant"), ("perturb_always_cd", "no")),
 )
 
 

@@ -43,7 +43,7 @@ ENGINES = {
     "compiled": Engine(compiled=True),
     "fatrop": Engine(solver="fatrop"),
     # The same with each fixed variable (the start state, the swing feet's zero wrenches) given 2 mm / 2 mrad of room:
-    # Fatrop keeps lb = ub bounds as zero-width inequalities.
+    # Fatrop makes lb = ub bounds equality constraints of its stages.
     "fatrop_widened": Engine(solver="fatrop", fixed_width=2e-3),
 }
 FATROP_MAX_ITER = 100

@@ -17,16 +17,17 @@ the oracle functions its runtime calls (``nlp_grad_f``: the gradient; ``nlp_jac_
 ``jac_g`` / ``hess_lag`` options.
 
 Measured (``benchmarks/solver_speed.py --fatrop``, the G1 walk, Fatrop 1.1.8, 100 iterations): it does not
-converge. As given (the start state, the final velocity and the swing feet's zero wrenches fixed by ``lb = ub``,
-357 of the walk's 4368 variables) it ends at objective 9480 (IPOPT: 711.69) with violation 0.09 and Hessian
-regularizations up to 1e9: IPOPT takes fixed variables out of the problem, Fatrop keeps them as inequalities of
-zero width, on which its barrier stalls (1e-6 of room gives the same). With 2 mm / 2 mrad of room
-(``Engine(fixed_width=2e-3)``) it reaches the feasible set (violation 2e-12, objective 710.39, below IPOPT's for the
-room it was given) but its dual infeasibility stalls near 1e-3 under Hessian regularizations of 1e1.5-1e2.3 at
-every iteration, and each iteration costs about what IPOPT's does (0.21 s against 0.25 s in the same SX engine).
-So it fits neither in convergence nor in speed here; taking the fixed variables out of Fatrop's stages is the
-lead not followed. Kept as ``Engine(solver="fatrop")`` so that the comparison can be rerun, not as a working
-alternative to IPOPT.
+converge. The walk fixes 357 of its 4368 variables by ``lb = ub`` (the start state, the final velocity, the swing
+feet's zero wrenches). IPOPT takes such variables out of the problem; casadi's Fatrop interface makes them equality
+constraints of their stages (with a fixed start, the test's pendulum trips Fatrop's check that a stage has no more
+equalities than free variables). As given, the walk ends at objective 9480 (IPOPT: 711.69) with violation 0.09,
+under Hessian regularizations up to 1e9. With 2 mm / 2 mrad of room (``Engine(fixed_width=2e-3)``: inequalities
+instead) it reaches the feasible set (violation 2e-12, objective 710.39, below IPOPT's for the room it was given),
+but in its iteration log the dual infeasibility stalls near 1e-3 under Hessian regularizations of about 1e2 at every
+iteration (1e-6 of room: the same as none), and each iteration costs about what IPOPT's does (0.21 s against
+0.25 s in the same SX engine). So it fits neither in convergence nor in speed here; taking the fixed variables out
+of Fatrop's stages is the lead not followed. Kept as ``Engine(solver="fatrop")`` so that the comparison can be
+rerun, not as a working alternative to IPOPT.
 """
 
 from __future__ import annotations

@@ -78,7 +78,7 @@ def ipopt_options(max_iter: int = 300, verbose: bool = False) -> dict:
         # Regularize the constraint block (delta_c ~ 1e-8 mu^0.25) in every factorization, not only after one failed:
         # the KKT matrix is structurally singular (e.g. a box resting at two successive nodes keeps pose rows with no
         # free variable), so without it most iterations began with a factorization MUMPS rejects as singular. The
-        # pick-up: 186 -> ~130 factorizations, linear algebra 14.0 -> 9.0 s, the same 96 iterations and optimum.
+        # pick-up: linear algebra 14.0 -> 9.0 s in IPOPT's timing statistics, the same 96 iterations and optimum.
         "ipopt.perturb_always_cd": "yes",
         "ipopt.nlp_scaling_method": "gradient-based",
     }
@@ -180,8 +180,8 @@ class Engine:
     :func:`ipopt_options` (name without ``ipopt.``).
     solver: ``"ipopt"`` (the reference) or ``"fatrop"`` (:mod:`fatrop`: measured not to converge on the G1
     problems; SX engine only). fixed_width: Fatrop only, a diagnostic: the interval (in the variables' units) that
-    widens each fixed variable's bounds (``lb = ub``: IPOPT takes them out of the problem, Fatrop keeps them as
-    inequalities of zero width, on which its barrier stalls; see :mod:`fatrop`).
+    widens each fixed variable's bounds (``lb = ub``: IPOPT takes them out of the problem, Fatrop makes them
+    equality constraints of their stages, on which it stalls; see :mod:`fatrop`).
     """
 
     compiled: bool = False
@@ -196,6 +196,8 @@ class Engine:
     def __post_init__(self):
         if self.solver not in SOLVERS:
             raise ValueError(f"unknown solver {self.solver!r}; valid: {list(SOLVERS)}")
+        if self.fixed_width < 0 or (self.fixed_width and self.solver != "fatrop"):
+            raise ValueError(f"fixed_width={self.fixed_width} is a width >= 0 for solver='fatrop' only")
 
     def options(self, max_iter: int = 300, verbose: bool = False) -> dict:
         """The nlpsol options: :func:`ipopt_options` with this engine's overrides, or Fatrop's."""

@@ -163,6 +163,9 @@ def test_fatrop_layout_solves_the_same_problem():
         Engine(solver="snopt")
     with pytest.raises(ValueError, match="SX virtual machine only"):
         Engine(solver="fatrop", compiled=True).nlp(F_l, F_g, rows)
+    for bad in ({"fixed_width": 1e-3}, {"fixed_width": -1e-3, "solver": "fatrop"}):  # Fatrop's diagnostic only
+        with pytest.raises(ValueError, match="fixed_width"):
+            Engine(**bad)
 
 
 def test_progress_reports_every_iteration():

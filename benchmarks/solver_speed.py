@@ -42,7 +42,7 @@ ENGINES = {
     "vm": Engine(),
     "compiled": Engine(compiled=True),
     "fatrop": Engine(solver="fatrop"),
-    # The same with each fixed variable (the start state, the swing feet's zero wrenches) given 2 mm / 2 mrad of room:
+    # The same with each fixed variable (start state, final velocity, swing feet's zero wrenches) given 2 mm of room:
     # Fatrop makes lb = ub bounds equality constraints of its stages.
     "fatrop_widened": Engine(solver="fatrop", fixed_width=2e-3),
 }

@@ -16,15 +16,15 @@ the oracle functions its runtime calls (``nlp_grad_f``: the gradient; ``nlp_jac_
 ``(grad_x L, H)`` with the full symmetric ``H``) through the nlpsol ``cache`` option, as it takes no ``grad_f`` /
 ``jac_g`` / ``hess_lag`` options.
 
-Measured (``benchmarks/solver_speed.py --fatrop``, the G1 walk, Fatrop 1.1.8, 100 iterations): it does not
-converge. The walk fixes 357 of its 4368 variables by ``lb = ub`` (the start state, the final velocity, the swing
-feet's zero wrenches). IPOPT takes such variables out of the problem; casadi's Fatrop interface makes them equality
-constraints of their stages (with a fixed start, the test's pendulum trips Fatrop's check that a stage has no more
-equalities than free variables). As given, the walk ends at objective 9480 (IPOPT: 711.69) with violation 0.09,
-under Hessian regularizations up to 1e9. With 2 mm / 2 mrad of room (``Engine(fixed_width=2e-3)``: inequalities
-instead) it reaches the feasible set (violation 2e-12, objective 710.39, below IPOPT's for the room it was given),
-but in its iteration log the dual infeasibility stalls near 1e-3 under Hessian regularizations of about 1e2 at every
-iteration (1e-6 of room: the same as none), and each iteration costs about what IPOPT's does (0.21 s against
+Measured (``benchmarks/solver_speed.py --fatrop``, the G1 walk, Fatrop 1.1.8, 100 iterations): it does not converge.
+The walk fixes 357 of its 4368 variables by ``lb = ub`` (the start state, the final velocity, the swing feet's zero
+wrenches). IPOPT takes such variables out of the problem; casadi's Fatrop interface makes them equality constraints
+of their stages (with a fixed start, the test's pendulum trips Fatrop's check that a stage has no more equalities
+than free variables). As given, the walk ends at objective 9480 (IPOPT: 711.69) with violation 0.09. With 2 mm / 2
+mrad of room (``Engine(fixed_width=2e-3)``: inequalities instead) it reaches the feasible set (violation 2e-12,
+objective 710.39, below IPOPT's for the room it was given). In a diagnostic run of 300 iterations its log shows the
+dual infeasibility stalling near 1e-3 under Hessian regularizations of about 1e2 at every iteration; with 1e-6 of
+room it diverged (objective 7e4 after 150 iterations). Each iteration costs about what IPOPT's does (0.21 s against
 0.25 s in the same SX engine). So it fits neither in convergence nor in speed here; taking the fixed variables out
 of Fatrop's stages is the lead not followed. Kept as ``Engine(solver="fatrop")`` so that the comparison can be
 rerun, not as a working alternative to IPOPT.

@@ -3,8 +3,18 @@
 Obstacles are boxes (axis-aligned, world frame); robot parts are spheres on bodies. The *scaled penetration*
 ``p = d^2 - 1`` of a sphere centre into an obstacle uses a superellipsoid of exponent ``order`` fitted to the box
 inflated by the sphere radius: smooth, and close to the box for a large ``order`` (at order 8 the box's edges are
-inside it; at order 4 its corners are cut by ~16 %). ``p < 0`` means penetration; eq. (11) is ``p >= 0`` as a hard
-constraint, eq. (12) the penalty ``w min(p, 0)^2``.
+inside it; at order 4 its corners are cut by ~16 %). ``p < 0`` means penetration.
+
+Each obstacle keeps the robot out in one of the paper's three forms (:attr:`Obstacle.form`):
+
+* ``"hard"``, eq. (11): ``p >= 0``, a constraint row per robot sphere;
+* ``"penalty"``, eq. (12): ``L_pen = w_pen min(p, 0)^2`` added to the node's cost (no row; the paper writes no
+  weight, :data:`PENALTY_WEIGHT` is locoman's);
+* ``"homotopy"``, eq. (13): ``alpha p~ + (1 - alpha) p >= 0`` with ``alpha`` in [0, 1] a decision variable of
+  each node, driven to zero by ``L_hom = w_hom alpha^2`` (``w_hom`` = 2e2, the paper's). ``p~`` is the scaled
+  penetration into the smooth alternative body, the ellipsoid through the inflated box's corners
+  (:func:`ellipsoid_penetration`): it contains the box, so at ``alpha = 1`` the robot keeps out of a larger,
+  smooth body, and as ``alpha`` falls the row becomes the box's.
 """
 
 from __future__ import annotations
@@ -18,24 +28,41 @@ import numpy as np
 # (:data:`FOOT_SPHERES`, while swinging), the shins (:data:`SHIN_SPHERES`), the arms, torso and pelvis
 # (:data:`COLLISION_SPHERES`) and the palms (out of an object they grasp only while not grasping).
 PARTS = ("feet", "shins", "upper_body", "palms")
+FORMS = ("hard", "penalty", "homotopy")  # eqs. (11), (12), (13)
+PENALTY_WEIGHT = 1e3  # w_pen of eq. (12) (the paper gives none): 1 cm into a 0.2 m box costs ~1e1, Table I's scale
+HOMOTOPY_WEIGHT = 2e2  # w_hom of eq. (13b), the paper's
 
 
 @dataclass(frozen=True)
 class Obstacle:
     """A box-shaped body to keep the robot's ``parts`` (:data:`PARTS`) out of: ``centre`` (world) and ``half``
     extents [m], axis-aligned; ``attached_to``: an object of the problem whose centre it follows (the manipulated
-    box itself), None for a fixed one."""
+    box itself), None for a fixed one; ``form``: how it keeps them out (:data:`FORMS`: eq. 11, 12 or 13);
+    ``weight``: ``w_pen`` of a penalty, ``w_hom`` of a homotopy (None: :data:`PENALTY_WEIGHT`,
+    :data:`HOMOTOPY_WEIGHT`)."""
 
     name: str
     centre: tuple[float, float, float]
     half: tuple[float, float, float]
     parts: tuple[str, ...] = PARTS
     attached_to: str | None = None
+    form: str = "hard"
+    weight: float | None = None
 
     def __post_init__(self):
         unknown = set(self.parts) - set(PARTS)
         if unknown:
             raise ValueError(f"obstacle {self.name!r}: unknown parts {sorted(unknown)}; valid: {list(PARTS)}")
+        if self.form not in FORMS:
+            raise ValueError(f"obstacle {self.name!r}: unknown form {self.form!r}; valid: {list(FORMS)}")
+        if self.weight is not None and not (self.form != "hard" and self.weight > 0):
+            raise ValueError(f"obstacle {self.name!r}: a weight > 0 is for the penalty and homotopy forms only")
+
+    @property
+    def cost_weight(self) -> float:
+        """``w_pen`` (eq. 12) or ``w_hom`` (eq. 13b) [1]; 0 for a hard obstacle."""
+        default = {"hard": 0.0, "penalty": PENALTY_WEIGHT, "homotopy": HOMOTOPY_WEIGHT}[self.form]
+        return default if self.weight is None else self.weight
 
 
 # Robot collision spheres: (body, offset in the body frame [m], radius [m]). The palms (hand spheres) are the
@@ -57,6 +84,24 @@ def scaled_penetration(point, centre, half, radius, order: int = 4):
     (``centre``, ``half`` extents [m]); casadi or numpy inputs."""
     x = (point - centre) / (np.asarray(half) + radius)
     return cs.power(cs.sum1(cs.power(x, order)), 2.0 / order) - 1.0
+
+
+def ellipsoid_penetration(point, centre, half, radius):
+    """Scaled penetration ``p~`` of a sphere into the ellipsoid through the corners of the box (``centre``,
+    ``half`` extents [m]) inflated by ``radius`` [m]: semi-axes ``sqrt(3) (half + radius)``, so it contains the
+    box (eq. 13's smooth alternative body; casadi or numpy inputs)."""
+    x = (point - centre) / (np.sqrt(3.0) * (np.asarray(half) + radius))
+    return cs.sumsqr(x) - 1.0
+
+
+def penetration_penalty(p, weight: float):
+    """Eq. (12): ``weight min(p, 0)^2`` (casadi)."""
+    return weight * cs.fmin(p, 0.0) ** 2
+
+
+def homotopy_row(p_smooth, p, alpha):
+    """Eq. (13a): ``alpha p~ + (1 - alpha) p`` (>= 0 keeps out)."""
+    return alpha * p_smooth + (1.0 - alpha) * p
 
 
 # Swing-foot spheres: (offset in the ankle-roll frame [m], radius [m]) at the toe, the heel and mid-sole, reaching

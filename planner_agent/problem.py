@@ -33,9 +33,12 @@ phase). Rows of node ``k`` (nonlinear in node k, linear in node k-1):
   hand wrenches enter eq. (1) and, negated, the object's dynamics; a ``"grip"`` keeps each palm force in a
   friction pyramid about the face normal (``grip_mu``), with a normal force that builds up over a grasp of a
   resting object; the static wrist torques ``J^T w`` within ``wrist_torque_max``;
-* collisions, eq. (11) (scaled penetration >= 0, order-8 superellipsoids): per obstacle the robot parts it
-  names (:data:`collision.PARTS`; a box's in its own frame), at the nodes and optionally half-way between them
-  (``q - v dt / 2``); self-collision proxies (wrists vs hips, arms vs torso, shin vs shin) at every node.
+* collisions (scaled penetration of order-8 superellipsoids): per obstacle the robot parts it names
+  (:data:`collision.PARTS`; a box's in its own frame), at the nodes and optionally half-way between them
+  (``q - v dt / 2``), in the obstacle's form: eq. (11) ``p >= 0``, eq. (12) a penalty in the cost, or eq. (13)
+  ``alpha p~ + (1 - alpha) p >= 0`` with a node variable ``alpha`` in [0, 1] (layout ``a_<obstacle>``) and its
+  cost ``w_hom alpha^2``; self-collision proxies (wrists vs hips, arms vs torso, shin vs shin), eq. (11), at every
+  node.
 
 Costs: Table I with the paper's weights (:class:`WholeBodyWeights`): stance terms (``c_all``, the CoM of the robot
 and the carried objects, over the feet; leg and foot-yaw symmetry; base pitch / yaw) on level double-support
@@ -62,6 +65,9 @@ from locoman.planner_agent.collision import (
     FOOT_SPHERES,
     SHIN_SPHERES,
     Obstacle,
+    ellipsoid_penetration,
+    homotopy_row,
+    penetration_penalty,
     scaled_penetration,
     self_collision_terms,
 )
@@ -222,6 +228,9 @@ class WholeBodyProblem:
             for name, s in sup.items():
                 if (s.mode == "rolling") != (name in trolleys) and s.mode != "resting":
                     raise ValueError(f"phase {ph.name!r}: {name!r} cannot be {s.mode!r} (trolleys roll, boxes carry)")
+        homotopy = [ob.name for ob in self.obstacles if ob.form == "homotopy"]
+        if len(set(homotopy)) != len(homotopy):
+            raise ValueError(f"homotopy obstacles need distinct names (each has its own alpha), got {homotopy}")
         if self.q_guess is not None and np.shape(self.q_guess) != (self.schedule.n_nodes, NQ):
             raise ValueError(f"q_guess has shape {np.shape(self.q_guess)}, expected ({self.schedule.n_nodes}, {NQ})")
 
@@ -297,6 +306,7 @@ class _Structure:
         W = {"q": NQ, "v": NV, "h": 6, **{f"w_{f}": 6 for f in self.frames}}
         W.update({f"s_{f}": 1 for f in self.frames if f in SOLES})
         W.update({f"s_{h}": 3 for h in hands})
+        W.update({f"a_{ob.name}": 1 for ob in self.obstacles if ob.form == "homotopy"})  # eq. (13)'s alpha
         for o in self.objects:
             W.update({f"p_{o}": 3, f"v_{o}": 3, f"r_{o}": 2, f"f_{o}": 4})  # r: yaw, yaw rate; f: force, yaw moment
         for t in self.trolleys:
@@ -306,7 +316,7 @@ class _Structure:
         for f in SOLES:
             P.update({f"target_{f}": 5, f"ref_{f}": 4, f"swing_{f}": 1, f"floor_{f}": 1})  # footstep x y z cos sin;
             # swing reference x y z z_lb; the ground under a swing (the lower footstep's height)
-        P.update({"stance": 1, "dt_nominal": 1, "yaw_ref": 1, "base_height_ref": 1, "arm_ref": 14})
+        P.update({"stance": 1, "dt_nominal": 1, "yaw_ref": 1, "base_height_ref": 1, "arm_ref": 14, "hands_free": 1})
         for o in self.objects:
             P.update({f"mass_{o}": 1, f"inertia_{o}": 1, f"carried_{o}": 1, f"target_{o}": 1, f"hold_{o}": 1})
         for t in self.trolleys:
@@ -368,6 +378,19 @@ class TrajectoryOptimizer:
             lb.extend([lo] * expr.shape[0])
             ub.extend([hi] * expr.shape[0])
 
+        penalties: list = []  # eq. (12) terms, each gated like the rows of its group would be
+
+        def collide(ob: Obstacle, point, centre, radius, gate=1.0) -> list:
+            """The keep-out of a robot sphere (centre ``point``, ``radius``) from ``ob`` (box centre ``centre``, in the
+            box's axes) in ``ob``'s form: a row (eqs. 11, 13a; returned) or a cost term gated by ``gate`` (eq. 12)."""
+            p_ = scaled_penetration(point, centre, ob.half, radius, order=8)
+            if ob.form == "penalty":
+                penalties.append(gate * penetration_penalty(p_, ob.cost_weight))
+                return []
+            if ob.form == "homotopy":
+                return [homotopy_row(ellipsoid_penetration(point, centre, ob.half, radius), p_, get(f"a_{ob.name}"))]
+            return [p_]
+
         add("dynamics", cs.vertcat(h - get("h", wp) - dt * cs.vertcat(force, moment), q - get("q", wp) - dt * v))
         add("momentum", h - mdl.momentum(q, v))
         add("dt_tie", dt - get("dt", wp))
@@ -410,10 +433,11 @@ class TrajectoryOptimizer:
                 add(f"capture_{f}", local, -st.capture_margin, st.capture_margin)
             origin = r - R @ SOLE_CENTRE  # ankle-roll body origin
             feet = [
-                scaled_penetration(origin + R @ np.asarray(off), np.asarray(ob.centre), ob.half, rad, order=8)
+                row
                 for ob in st.obstacles
                 if "feet" in ob.parts
                 for off, rad in FOOT_SPHERES
+                for row in collide(ob, origin + R @ np.asarray(off), np.asarray(ob.centre), rad, par(f"swing_{f}"))
             ]
             if feet:
                 add(f"obstacle_{f}", cs.vertcat(*feet), 0.0, np.inf)
@@ -486,8 +510,8 @@ class TrajectoryOptimizer:
             return T[:3, :3], T[:3, 3]
 
         def keep_out(q, objects):
-            """eq. (11) for configuration ``q`` and object centres ``objects``: (robot parts vs obstacles, palms vs
-            the obstacles that are grasped objects)."""
+            """Eqs. (11)-(13) for configuration ``q`` and object centres ``objects``: (rows of robot parts vs
+            obstacles, rows of palms vs the obstacles that are grasped objects)."""
             out, palms_out = [], []
             palm = {f: mdl.frame_position(f)(q) for f in HANDS}
             for ob in st.obstacles:
@@ -504,14 +528,12 @@ class TrajectoryOptimizer:
                 if "upper_body" in ob.parts:
                     for body, offset, radius in COLLISION_SPHERES:
                         R, r = body_pose(body, q)
-                        out.append(
-                            scaled_penetration(local(r + R @ np.asarray(offset)), zero, ob.half, radius, order=8)
-                        )
-                if "palms" in ob.parts:
-                    palms = [
-                        scaled_penetration(local(palm[f]), zero, ob.half, c.HAND_SPHERE_RADIUS, order=8) for f in HANDS
-                    ]
-                    (palms_out if ob.attached_to else out).extend(palms)  # palms touch an object only grasping
+                        out += collide(ob, local(r + R @ np.asarray(offset)), zero, radius)
+                if "palms" in ob.parts:  # palms touch an object only grasping it
+                    gate = par("hands_free") if ob.attached_to else 1.0
+                    radius = c.HAND_SPHERE_RADIUS
+                    palms = [row for f in HANDS for row in collide(ob, local(palm[f]), zero, radius, gate)]
+                    (palms_out if ob.attached_to else out).extend(palms)
             return out, palms_out
 
         variants = [("", q, {o: (get(f"p_{o}"), get(f"r_{o}")[0]) for o in st.objects})]
@@ -531,16 +553,20 @@ class TrajectoryOptimizer:
         for side in ("left", "right"):
             Rk, pk = body_pose(f"{side}_knee_link")
             shins += [
-                scaled_penetration(pk + Rk @ np.asarray(off), np.asarray(ob.centre), ob.half, rad, order=8)
+                row
                 for ob in st.obstacles
                 if "shins" in ob.parts
                 for off, rad in SHIN_SPHERES
+                for row in collide(ob, pk + Rk @ np.asarray(off), np.asarray(ob.centre), rad)
             ]
         if shins:  # a knee bent over the box edge
             add("obstacle_shins", cs.vertcat(*shins), 0.0, np.inf)
         add("self_collision", cs.vertcat(*self_collision_terms(body_pose, legs=st.leg_self_collision)), 0.0, np.inf)
 
-        L = self._cost(st, w, p, WI, PI, com, pos, rot, force)
+        L = self._cost(st, w, p, WI, PI, com, pos, rot, force) + sum(penalties)
+        for ob in st.obstacles:  # eq. (13b)
+            if ob.form == "homotopy":
+                L += ob.cost_weight * get(f"a_{ob.name}") ** 2
         out = (
             cs.Function("whole_body_cost", [w, p], [L]),
             cs.Function("whole_body_constraints", [w, wp, p], [cs.vertcat(*rows)]),
@@ -668,6 +694,9 @@ class TrajectoryOptimizer:
                 lbw[WI[f"s_{f}"]], ubw[WI[f"s_{f}"]] = -prob.slack_bound, prob.slack_bound
             else:
                 lbw[WI[f"s_{f}"]], ubw[WI[f"s_{f}"]] = -prob.grasp_slack_bound, prob.grasp_slack_bound
+        for ob in prob.obstacles:
+            if ob.form == "homotopy":
+                lbw[WI[f"a_{ob.name}"]], ubw[WI[f"a_{ob.name}"]] = 0.0, 1.0  # eq. (13a): alpha in [0, 1]
         for o in prob.objects:
             P[PI[f"mass_{o.name}"]] = o.mass
             P[PI[f"inertia_{o.name}"]] = o.yaw_inertia
@@ -749,6 +778,7 @@ class TrajectoryOptimizer:
                     lbw[WI[f"w_{f}"], k] = ubw[WI[f"w_{f}"], k] = 0.0  # no wrench off contact
                 elif f in HANDS:
                     lbw[WI[f"w_{f}"], k], ubw[WI[f"w_{f}"], k] = -hand_limit, hand_limit
+            P[PI["hands_free"], k] = float(not hands_on)
             if "palms_out" in groups and not hands_on:
                 rows += [groups["palms_out"]] + (
                     [groups["palms_out_mid"]] if k > 0 and "palms_out_mid" in groups else []
@@ -833,6 +863,9 @@ class TrajectoryOptimizer:
         q[0] = prob.q0
         W0[WI["q"]] = q.T
         W0[WI["dt"]] = P[PI["dt_nominal"]]
+        for ob in prob.obstacles:  # eq. (13): start on the smooth body
+            if ob.form == "homotopy":
+                W0[WI[f"a_{ob.name}"]] = 1.0
         dts = W0[WI["dt"].start]
         W0[WI["v"], 1:] = np.diff(W0[WI["q"]], axis=1) / dts[None, 1:]
         W0[WI["v"], -1] = 0.0
@@ -910,6 +943,9 @@ class TrajectoryOptimizer:
             W0[WI[f"r_{o.name}"].start + 1] = plan.parameters.get("object_yaw_rate", {}).get(o.name, np.zeros(N))
             W0[WI[f"f_{o.name}"]] = np.asarray(plan.parameters.get("support_force", {}).get(o.name, np.zeros((N, 4)))).T
         W0[WI["dt"]] = node_timesteps(plan.t)
+        for ob in prob.obstacles:
+            if ob.form == "homotopy":
+                W0[WI[f"a_{ob.name}"]] = plan.parameters.get("homotopy_alpha", {}).get(ob.name, np.ones(N))
         return W0
 
     def _unpack(self, prob: WholeBodyProblem, info: dict, W: np.ndarray, stats: SolverStats) -> Plan:
@@ -953,6 +989,9 @@ class TrajectoryOptimizer:
                 "object_velocity": {o.name: W[WI[f"v_{o.name}"]].T.tolist() for o in prob.objects},
                 "object_yaw_rate": {o.name: W[WI[f"r_{o.name}"]][1].tolist() for o in prob.objects},
                 "support_force": {o.name: W[WI[f"f_{o.name}"]].T.tolist() for o in prob.objects},
+                "homotopy_alpha": {  # eq. (13)'s alpha per node
+                    ob.name: W[WI[f"a_{ob.name}"]][0].tolist() for ob in prob.obstacles if ob.form == "homotopy"
+                },
                 "trolley_state": {  # per node: x (6), h (3), f_lat (1)
                     t.name: np.concatenate([W[WI[k.format(t.name)]] for k in ("x_{}", "h_{}", "f_{}")]).T.tolist()
                     for t in prob.trolleys

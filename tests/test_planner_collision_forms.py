@@ -1,0 +1,126 @@
+"""The paper's three collision forms (Sec. IV-E): hard eq. (11), penalty eq. (12), homotopy eq. (13)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium
+import numpy as np
+import pytest
+
+pytest.importorskip("adam")
+pytest.importorskip("mink")
+
+from locoman.planner_agent.collision import (  # noqa: E402
+    FORMS,
+    HOMOTOPY_WEIGHT,
+    PENALTY_WEIGHT,
+    Obstacle,
+    ellipsoid_penetration,
+    homotopy_row,
+    penetration_penalty,
+    scaled_penetration,
+)
+from locoman.planner_agent.consistency import kinematic_replay  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.primitives import step_up_from_scenario  # noqa: E402
+from locoman.planner_agent.problem import TrajectoryOptimizer, _Structure  # noqa: E402
+
+from helpers import assert_penetration_within  # noqa: E402
+
+HALF, R = np.array([0.2, 0.1, 0.05]), 0.02
+
+
+def test_smooth_body_contains_the_box_and_the_homotopy_ends_on_it():
+    """eq. (13)'s alternative body passes through the inflated box's corners and holds its face centres inside;
+    alpha = 0 gives the box's own row, alpha = 1 the ellipsoid's; eq. (12) is zero outside and p^2 inside."""
+    corner, face = HALF + R, np.array([HALF[0] + R, 0.0, 0.0])
+    assert abs(float(ellipsoid_penetration(corner, np.zeros(3), HALF, R))) < 1e-12
+    assert float(ellipsoid_penetration(face, np.zeros(3), HALF, R)) == pytest.approx(1 / 3 - 1)
+    p_box = float(scaled_penetration(face, np.zeros(3), HALF, R, order=8))
+    assert abs(p_box) < 1e-12  # on the inflated box's face
+    p_s = float(ellipsoid_penetration(face, np.zeros(3), HALF, R))
+    assert float(homotopy_row(p_s, p_box, 0.0)) == pytest.approx(p_box)
+    assert float(homotopy_row(p_s, p_box, 1.0)) == pytest.approx(p_s)
+    assert float(penetration_penalty(0.3, 10.0)) == 0.0
+    assert float(penetration_penalty(-0.3, 10.0)) == pytest.approx(0.9)
+
+
+def test_obstacle_rejects_unknown_forms_and_misplaced_weights():
+    with pytest.raises(ValueError, match="unknown form 'soft'.*hard.*penalty.*homotopy"):
+        Obstacle("box", (0, 0, 0), (0.1, 0.1, 0.1), form="soft")
+    with pytest.raises(ValueError, match="penalty and homotopy forms only"):
+        Obstacle("box", (0, 0, 0), (0.1, 0.1, 0.1), weight=10.0)
+    assert Obstacle("b", (0, 0, 0), (0.1,) * 3, form="penalty").cost_weight == PENALTY_WEIGHT
+    assert Obstacle("b", (0, 0, 0), (0.1,) * 3, form="homotopy").cost_weight == HOMOTOPY_WEIGHT
+    assert set(FORMS) == {"hard", "penalty", "homotopy"}
+
+
+@pytest.fixture(scope="module")
+def model():
+    return G1Symbolic()
+
+
+@pytest.fixture(scope="module")
+def step_up(model):
+    env = gymnasium.make("G1BasketRetrieval-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    return env, step_up_from_scenario(env, model)
+
+
+def _with_form(prob, form: str):
+    return dataclasses.replace(prob, obstacles=tuple(dataclasses.replace(o, form=form) for o in prob.obstacles))
+
+
+def test_penalty_is_the_hard_rows_squared_in_the_cost(model, step_up):
+    """A foot put inside the S1 box: the hard form's rows are negative there, and the penalty form has no rows but
+    adds exactly ``w_pen sum min(row, 0)^2`` of them to the node's cost: the shins' always, the sole's spheres only
+    while that foot swings."""
+    _, prob = step_up
+    opt = TrajectoryOptimizer(model)
+    box = prob.obstacles[0]
+    q = np.array(prob.q0, float)
+    sole = np.array(model.frame_position("left_sole")(q)).ravel()
+    q[:3] += np.asarray(box.centre) - sole  # the left sole at the box's centre
+    costs, groups = {}, {}
+    for form in ("hard", "penalty"):
+        L, G, info = opt.stage_functions(_Structure.of(_with_form(prob, form)))
+        W, P = info["W"], info["P"]
+        w = np.zeros(max(s.stop for s in W.values()))
+        w[W["q"]], w[W["dt"]] = q, 0.05
+        p = np.zeros(max(s.stop for s in P.values()))
+        costs[form] = []
+        for swing in (0.0, 1.0):
+            p[P["swing_left_sole"]] = swing
+            costs[form].append(float(L(w, p)))
+        g = np.array(G(w, w, p)).ravel()
+        groups[form] = {k: g[v] for k, v in info["rows"].items()}
+    feet, shins = groups["hard"]["obstacle_left_sole"], groups["hard"]["obstacle_shins"]
+    assert feet.min() < -0.5 and shins.min() < 0.0  # deep inside
+    assert "obstacle_left_sole" not in groups["penalty"] and "obstacle_shins" not in groups["penalty"]
+    extra = [costs["penalty"][i] - costs["hard"][i] for i in (0, 1)]
+    sq = lambda rows: PENALTY_WEIGHT * float(np.sum(np.minimum(rows, 0.0) ** 2))  # noqa: E731
+    assert extra[0] == pytest.approx(sq(shins), rel=1e-9)
+    assert extra[1] == pytest.approx(sq(shins) + sq(feet), rel=1e-9)
+
+
+def test_step_up_with_the_homotopy_form_converges_onto_the_box(model, step_up):
+    """The step-up with its box (feet and shins) in eq. (13)'s form: converged, alpha driven to ~0, and no deeper
+    penetration along the replayed plan than the hard form's test allows (5 mm at nodes, 1 cm per sample)."""
+    env, prob = step_up
+    plan = TrajectoryOptimizer(model).solve(_with_form(prob, "homotopy"))
+    assert plan.solver.status == "Solve_Succeeded", plan.solver
+    alpha = np.asarray(plan.parameters["homotopy_alpha"]["box"])
+    assert alpha.shape == (prob.n_nodes,) and alpha.max() < 1e-3
+    env.reset(seed=0, options={"randomize_poses": False})
+    assert_penetration_within(kinematic_replay(env, plan), plan)
+
+
+@pytest.mark.slow
+def test_step_up_with_the_penalty_form_converges_onto_the_box(model, step_up):
+    """The same with eq. (12) (~100 s here: the penalty's curvature jumps at p = 0, ~200 iterations)."""
+    env, prob = step_up
+    plan = TrajectoryOptimizer(model).solve(_with_form(prob, "penalty"))
+    assert plan.solver.status == "Solve_Succeeded", plan.solver
+    env.reset(seed=0, options={"randomize_poses": False})
+    assert_penetration_within(kinematic_replay(env, plan), plan)

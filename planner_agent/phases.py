@@ -202,14 +202,20 @@ class Schedule:
         return out
 
 
+def swing_progress(s: float) -> float:
+    """The horizontal progress of a swing at phase fraction ``s`` in (0, 1): a smoothstep from 0 at s = 0.2 to 1 at
+    s = 0.8."""
+    u = float(np.clip((s - 0.2) / 0.6, 0.0, 1.0))
+    return u * u * (3 - 2 * u)
+
+
 def swing_reference(swing: Swing, s: float) -> np.ndarray:
     """The swing profile at phase fraction ``s`` in (0, 1): (x, y, z, z_lb). The foot first rises (horizontal
     progress follows a smoothstep between s = 0.2 and 0.8), peaks ``clearance`` above the higher footstep at
     mid-swing and descends; ``z_lb`` is the higher footstep plus half the clearance for s in [0.3, 0.7] (else no
     bound)."""
     a, b = np.asarray(swing.start.pos, float), np.asarray(swing.end.pos, float)
-    u = np.clip((s - 0.2) / 0.6, 0.0, 1.0)
-    u = u * u * (3 - 2 * u)
+    u = swing_progress(s)
     xy = a[:2] + u * (b[:2] - a[:2])
     top = max(a[2], b[2]) + swing.clearance
     z = (a[2] if s <= 0.5 else b[2]) + (top - (a[2] if s <= 0.5 else b[2])) * np.sin(np.pi * s)

@@ -73,8 +73,9 @@ from locoman.planner_agent.collision import (
 )
 from locoman.planner_agent.contacts import patch_cone
 from locoman.planner_agent.costs import TableIWeights
+from locoman.planner_agent.keyframes import KeyframeTarget
 from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
-from locoman.planner_agent.phases import FOOT_OF, Schedule
+from locoman.planner_agent.phases import FOOT_OF, Schedule, swing_progress
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.planner_agent.transcription import (
     Engine,
@@ -108,7 +109,8 @@ class WholeBodyWeights(TableIWeights):
     * ``hand_moment``: prefer grasp forces over wrist moments (the G1 wrists hold 5 N m);
     * ``object_height``: an object's centre at its ``target_z`` in the phases that set one;
     * ``object_velocity``: a smooth lift (without it the box jumps 9 cm in the first step);
-    * ``contact_stiffness``: ``k_z`` of eq. (2a) [1/s]."""
+    * ``contact_stiffness``: ``k_z`` of eq. (2a) [1/s];
+    * ``keyframe_*``: eqs. (9)-(10), the paper's weights."""
 
     swing_path: float = 1e2
     swing_flat: float = 1e2
@@ -119,6 +121,10 @@ class WholeBodyWeights(TableIWeights):
     object_height: float = 1e3
     object_velocity: float = 1e3
     contact_stiffness: float = 1000.0
+    # The keyframe costs (:mod:`keyframes`), the paper's weights: eq. (9) W_b = [100, 10], eq. (10) W_f = 5e2.
+    keyframe_base_height: float = 1e2
+    keyframe_base_orientation: float = 1e1
+    keyframe_foot: float = 5e2
 
 
 @dataclass(frozen=True)
@@ -182,7 +188,14 @@ class WholeBodyProblem:
     ``keep_out_midpoints``, half-way between them (the tracker interpolates joint positions: a reach that rounds
     a table edge between two nodes would otherwise cut through it).
 
-    ``q_guess`` (N, 35): per-node configurations of the initial guess (None: ``q0`` throughout)."""
+    ``q_guess`` (N, 35): per-node configurations of the initial guess (None: ``q0`` throughout).
+
+    Keyframes (:mod:`keyframes`, paper Sec. IV-C): ``keyframes``, the base cost eq. (9) at each target's node and
+    the foot cost eq. (10) over its phase. ``free_footsteps``: the footsteps are decision variables (their plan is
+    the initial guess; each sole's yaw and height stay planned). Eq. (2b) holds them in position form: a footstep
+    variable ``fs`` (x, y) per sole and node, tied from node to node except at a swing's first node, the stance
+    sole at it (eq. 2b's ``r_dot_xy = 0`` integrated exactly, no drift between nodes), a swing landing on it; the
+    swing path reference shifts with the free footstep by the swing's progress. Eq. (10) needs them."""
 
     schedule: Schedule
     q0: np.ndarray
@@ -205,6 +218,8 @@ class WholeBodyProblem:
     keep_out_midpoints: bool = False
     leg_self_collision: bool = True
     q_guess: np.ndarray | None = None
+    keyframes: tuple[KeyframeTarget, ...] = ()
+    free_footsteps: bool = False
     name: str = "whole_body"
     weights: WholeBodyWeights = field(default_factory=WholeBodyWeights)
 
@@ -228,6 +243,15 @@ class WholeBodyProblem:
             for name, s in sup.items():
                 if (s.mode == "rolling") != (name in trolleys) and s.mode != "resting":
                     raise ValueError(f"phase {ph.name!r}: {name!r} cannot be {s.mode!r} (trolleys roll, boxes carry)")
+        phases = {ph.name: ph for ph in self.schedule.phases}
+        for kf in self.keyframes:
+            if kf.phase not in phases:
+                raise ValueError(f"keyframe for phase {kf.phase!r}, which the schedule lacks; phases: {list(phases)}")
+            if kf.feet_xy is not None:
+                if not self.free_footsteps:
+                    raise ValueError(f"keyframe on {kf.phase!r}: eq. (10) needs free_footsteps=True")
+                if not all(phases[kf.phase].contact(f) for f in SOLES):
+                    raise ValueError(f"keyframe on {kf.phase!r}: eq. (10) is a stance cost; the phase is not a stance")
         homotopy = [ob.name for ob in self.obstacles if ob.form == "homotopy"]
         if len(set(homotopy)) != len(homotopy):
             raise ValueError(f"homotopy obstacles need distinct names (each has its own alpha), got {homotopy}")
@@ -270,6 +294,7 @@ class _Structure:
     wrist_torque_max: float
     keep_out_midpoints: bool
     leg_self_collision: bool
+    free_footsteps: bool
 
     @classmethod
     def of(cls, prob: WholeBodyProblem) -> _Structure:
@@ -288,6 +313,7 @@ class _Structure:
             prob.wrist_torque_max,
             prob.keep_out_midpoints,
             prob.leg_self_collision,
+            prob.free_footsteps,
         )
 
     @staticmethod
@@ -307,6 +333,8 @@ class _Structure:
         W.update({f"s_{f}": 1 for f in self.frames if f in SOLES})
         W.update({f"s_{h}": 3 for h in hands})
         W.update({f"a_{ob.name}": 1 for ob in self.obstacles if ob.form == "homotopy"})  # eq. (13)'s alpha
+        if self.free_footsteps:
+            W.update({f"fs_{f}": 2 for f in SOLES})  # footstep (x, y) of each sole
         for o in self.objects:
             W.update({f"p_{o}": 3, f"v_{o}": 3, f"r_{o}": 2, f"f_{o}": 4})  # r: yaw, yaw rate; f: force, yaw moment
         for t in self.trolleys:
@@ -314,9 +342,11 @@ class _Structure:
         W["dt"] = 1
         P: dict[str, int] = {}
         for f in SOLES:
-            P.update({f"target_{f}": 5, f"ref_{f}": 4, f"swing_{f}": 1, f"floor_{f}": 1})  # footstep x y z cos sin;
-            # swing reference x y z z_lb; the ground under a swing (the lower footstep's height)
+            P.update({f"target_{f}": 5, f"ref_{f}": 4, f"swing_{f}": 1, f"floor_{f}": 1, f"progress_{f}": 1})
+            # footstep x y z cos sin; swing reference x y z z_lb; the ground under a swing (the lower footstep's
+            # height); the swing's horizontal progress (phases.swing_progress)
         P.update({"stance": 1, "dt_nominal": 1, "yaw_ref": 1, "base_height_ref": 1, "arm_ref": 14, "hands_free": 1})
+        P.update({"kf_base": 5, "kf_feet": 3})  # eq. (9): on, z, roll, pitch, yaw; eq. (10): on, x, y
         for o in self.objects:
             P.update({f"mass_{o}": 1, f"inertia_{o}": 1, f"carried_{o}": 1, f"target_{o}": 1, f"hold_{o}": 1})
         for t in self.trolleys:
@@ -324,6 +354,13 @@ class _Structure:
         for h, o, _ in self.grasps:
             P.update({f"on_{h}_{o}": 1, f"offset_{h}_{o}": 3, f"grip_min_{h}_{o}": 1})
         return W, P
+
+
+def _footsteps(st: _Structure, w, p, WI, PI) -> dict:
+    """Each sole's footstep (x, y) at a node: its decision variable with ``free_footsteps``, else the plan's."""
+    if st.free_footsteps:
+        return {f: w[WI[f"fs_{f}"]] for f in SOLES}
+    return {f: p[PI[f"target_{f}"]][:2] for f in SOLES}
 
 
 def _rot_z(yaw):
@@ -396,11 +433,14 @@ class TrajectoryOptimizer:
         add("dt_tie", dt - get("dt", wp))
 
         # Sole patches (eqs. 2-3), swing clearance, capture point, swing feet out of the obstacles (eq. 11).
+        foot_xy = _footsteps(st, w, p, WI, PI)
         for f in SOLES:
             if f not in st.frames:
                 continue
             tgt, ref, R, r = par(f"target_{f}"), par(f"ref_{f}"), rot[f], pos[f]
-            add(f"position_{f}", r[:2] - tgt[:2])
+            add(f"position_{f}", r[:2] - foot_xy[f])
+            if st.free_footsteps:  # eq. (2b) in position form: the footstep kept from node to node
+                add(f"footstep_{f}", get(f"fs_{f}") - get(f"fs_{f}", wp))
             r_dot_z = cs.jtimes(r[2], q, v)
             add(f"height_{f}", (r[2] - tgt[2]) + r_dot_z / Wt.contact_stiffness + get(f"s_{f}"))  # eq. (2a)
             add(f"flat_{f}", cs.vertcat(R[0, 2], R[1, 2]))  # eq. (2c)
@@ -429,7 +469,7 @@ class TrajectoryOptimizer:
             if st.capture_margin is not None:
                 Rt = cs.vertcat(cs.horzcat(tgt[3], tgt[4]), cs.horzcat(-tgt[4], tgt[3]))  # world xy -> sole xy
                 xi = com[:2] + h[:2] / (mdl.mass * OMEGA)  # capture point
-                local = cs.vertcat(Rt @ (com[:2] - tgt[:2]), Rt @ (xi - tgt[:2])) / np.tile(SOLE_HALF_SIZE, 2)
+                local = cs.vertcat(Rt @ (com[:2] - foot_xy[f]), Rt @ (xi - foot_xy[f])) / np.tile(SOLE_HALF_SIZE, 2)
                 add(f"capture_{f}", local, -st.capture_margin, st.capture_margin)
             origin = r - R @ SOLE_CENTRE  # ankle-roll body origin
             feet = [
@@ -585,10 +625,11 @@ class TrajectoryOptimizer:
             carried = par(f"carried_{o}") * par(f"mass_{o}")
             mass, weighted = mass + carried, weighted + carried * w[WI[f"p_{o}"]]
         c_all = weighted / mass
-        tl, tr = par("target_left_sole"), par("target_right_sole")
+        foot_xy = _footsteps(st, w, p, WI, PI)
+        feet_mid = 0.5 * (foot_xy["left_sole"] + foot_xy["right_sole"])
         lq, rq = q[6:12], q[12:18]
         base_pose = cs.sumsqr(cs.vertcat(q[4], q[5] - par("yaw_ref")))
-        L_st = Wt.com_over_feet * cs.sumsqr(c_all[:2] - 0.5 * (tl[:2] + tr[:2]))
+        L_st = Wt.com_over_feet * cs.sumsqr(c_all[:2] - feet_mid)
         L_st += Wt.leg_symmetry * cs.sumsqr(cs.vertcat(lq[0] - rq[0], lq[1], rq[1], lq[2] + rq[2], lq[3] - rq[3]))
         L_st += Wt.foot_yaw_symmetry * cs.sumsqr(rot["left_sole"][:, 0] - rot["right_sole"][:, 0])
         L_st += Wt.stance_base_pose * base_pose
@@ -596,7 +637,8 @@ class TrajectoryOptimizer:
         for f in SOLES:
             ref, swing = par(f"ref_{f}"), par(f"swing_{f}")
             L_wk += swing * Wt.foot_clearance * (pos[f][2] - ref[2]) ** 2
-            L_wk += swing * Wt.swing_path * cs.sumsqr(pos[f][:2] - ref[:2])
+            path = ref[:2] + par(f"progress_{f}") * (foot_xy[f] - par(f"target_{f}")[:2])  # shifted with a free step
+            L_wk += swing * Wt.swing_path * cs.sumsqr(pos[f][:2] - path)
             L_wk += swing * Wt.swing_flat * (rot[f][0, 2] ** 2 + rot[f][1, 2] ** 2)
         L_reg = Wt.force * cs.sumsqr(cs.vertcat(*(w[WI[f"w_{f}"]] for f in st.frames)))
         L_reg += Wt.base_lin_vel * cs.sumsqr(v[0:3]) + Wt.base_ang_vel * cs.sumsqr(v[3:6])
@@ -626,8 +668,12 @@ class TrajectoryOptimizer:
         for weight, term in extras:
             if weight:
                 L_reg += weight * term()
+        kf_b, kf_f = par("kf_base"), par("kf_feet")  # eqs. (9) and (10), where a keyframe switches them on
+        L_kf = kf_b[0] * (Wt.keyframe_base_height * (q[2] - kf_b[1]) ** 2)
+        L_kf += kf_b[0] * Wt.keyframe_base_orientation * cs.sumsqr(q[3:6] - kf_b[2:5])
+        L_kf += kf_f[0] * Wt.keyframe_foot * cs.sumsqr(feet_mid - kf_f[1:3])
         stance = par("stance")
-        return stance * L_st + (1 - stance) * L_wk + L_reg
+        return stance * L_st + (1 - stance) * L_wk + L_reg + L_kf
 
     # ---------------------------------------------------------------------------------------------------------
     def solve(
@@ -649,7 +695,7 @@ class TrajectoryOptimizer:
         node_rows, P, lbw, ubw = self._nodes(prob, stages[2])
         info = stages[2]
         W0 = (
-            self._guess_from_plan(prob, info, warm_start)
+            self._guess_from_plan(prob, info, warm_start, P)
             if warm_start is not None
             else self.initial_guess(prob, info, P)
         )
@@ -737,6 +783,11 @@ class TrajectoryOptimizer:
             for f in SOLES:
                 fs, ref = targets[f][k]
                 P[PI[f"target_{f}"], k] = [*fs.pos, np.cos(fs.yaw), np.sin(fs.yaw)]
+                swing_starts = ref is not None and first
+                if prob.free_footsteps and k > 0 and not swing_starts:
+                    rows.append(groups[f"footstep_{f}"])  # kept (eq. 2b); a swing's first node takes a new one
+                elif prob.free_footsteps and k == 0:
+                    lbw[WI[f"fs_{f}"], 0] = ubw[WI[f"fs_{f}"], 0] = fs.pos[:2]
                 if ref is None:  # node 0's configuration is given: its patch rows are the start's (only its cone)
                     patch = ("position", "height", "flat", "yaw", "cone") if k > 0 else ("cone",)
                     rows += [groups[f"{g}_{f}"] for g in patch]
@@ -746,6 +797,7 @@ class TrajectoryOptimizer:
                 lbw[WI[f"w_{f}"], k] = ubw[WI[f"w_{f}"], k] = 0.0
                 lbw[WI[f"s_{f}"], k] = ubw[WI[f"s_{f}"], k] = 0.0
                 P[PI[f"ref_{f}"], k], P[PI[f"swing_{f}"], k] = ref, 1.0
+                P[PI[f"progress_{f}"], k] = swing_progress((k - starts[i] + 1) / (ph.n_nodes + 1))
                 sw = next(s for s in ph.swings if s.frame == f)
                 P[PI[f"floor_{f}"], k] = min(sw.start.pos[2], sw.end.pos[2])
                 rows.append(groups[f"clearance_{f}"])
@@ -843,6 +895,14 @@ class TrajectoryOptimizer:
                         w0 = WI[f"w_{s.frame}"].start
                         lbw[w0 : w0 + 2, k], ubw[w0 : w0 + 2, k] = -5.0, 5.0
             node_rows.append(np.concatenate(rows))
+        for kf in prob.keyframes:  # eqs. (9)-(10)
+            nodes = prob.phase_nodes(kf.phase)
+            if kf.base_z is not None:
+                k = nodes[0] if kf.at == "first" else nodes[-1]
+                yaw = kf.base_rpy[2] + 2 * np.pi * np.round((P[PI["yaw_ref"].start, k] - kf.base_rpy[2]) / (2 * np.pi))
+                P[PI["kf_base"], k] = [1.0, kf.base_z, kf.base_rpy[0], kf.base_rpy[1], yaw]
+            if kf.feet_xy is not None:
+                P[PI["kf_feet"], nodes[0] : nodes[-1] + 1] = np.array([1.0, *kf.feet_xy])[:, None]
         for o in prob.objects:
             lbw[WI[f"v_{o.name}"], -1] = ubw[WI[f"v_{o.name}"], -1] = 0.0  # at rest at the end
             lbw[WI[f"r_{o.name}"].start + 1, -1] = ubw[WI[f"r_{o.name}"].start + 1, -1] = 0.0
@@ -866,6 +926,9 @@ class TrajectoryOptimizer:
         for ob in prob.obstacles:  # eq. (13): start on the smooth body
             if ob.form == "homotopy":
                 W0[WI[f"a_{ob.name}"]] = 1.0
+        if prob.free_footsteps:  # the footstep plan
+            for f in SOLES:
+                W0[WI[f"fs_{f}"]] = P[PI[f"target_{f}"]][:2]
         dts = W0[WI["dt"].start]
         W0[WI["v"], 1:] = np.diff(W0[WI["q"]], axis=1) / dts[None, 1:]
         W0[WI["v"], -1] = 0.0
@@ -920,9 +983,9 @@ class TrajectoryOptimizer:
             W0[WI[f"h_{t.name}"]] = np.stack([model.momentum(W0[xi, k]) for k in range(N)], axis=1)
         return W0
 
-    def _guess_from_plan(self, prob: WholeBodyProblem, info: dict, plan: Plan) -> np.ndarray:
-        """The decision vectors of ``plan`` (same node count and contact frames)."""
-        WI, N = info["W"], prob.n_nodes
+    def _guess_from_plan(self, prob: WholeBodyProblem, info: dict, plan: Plan, P: np.ndarray) -> np.ndarray:
+        """The decision vectors of ``plan`` (same node count and contact frames); parameters ``P`` (np, N)."""
+        WI, PI, N = info["W"], info["P"], prob.n_nodes
         if plan.n_nodes != N:
             raise ValueError(f"warm start has {plan.n_nodes} nodes; the problem has {N}")
         W0 = np.zeros((WI["dt"].stop, N))
@@ -946,6 +1009,10 @@ class TrajectoryOptimizer:
         for ob in prob.obstacles:
             if ob.form == "homotopy":
                 W0[WI[f"a_{ob.name}"]] = plan.parameters.get("homotopy_alpha", {}).get(ob.name, np.ones(N))
+        if prob.free_footsteps:
+            for f in SOLES:
+                xy = plan.parameters.get("footstep_xy", {}).get(f)
+                W0[WI[f"fs_{f}"]] = P[PI[f"target_{f}"]][:2] if xy is None else np.asarray(xy).T
         return W0
 
     def _unpack(self, prob: WholeBodyProblem, info: dict, W: np.ndarray, stats: SolverStats) -> Plan:
@@ -982,9 +1049,15 @@ class TrajectoryOptimizer:
                 "in_contact": {f: sched.active(f).tolist() for f in frames},
                 "mu": prob.mu,
                 "slack_max": float(max(slack)) if slack else 0.0,
-                "footsteps": [
-                    [s.frame, list(s.pos), s.yaw] for ph in sched.phases for s in ph.contacts if s.frame in SOLES
+                "footsteps": [  # per phase and stance sole: where it stood (the solved one with free footsteps)
+                    [s.frame, [*map(float, W[WI[f"fs_{s.frame}"], starts[i + 1] - 1]), s.pos[2]], s.yaw]
+                    if prob.free_footsteps
+                    else [s.frame, list(s.pos), s.yaw]
+                    for i, ph in enumerate(sched.phases)
+                    for s in ph.contacts
+                    if s.frame in SOLES
                 ],
+                "footstep_xy": {f: W[WI[f"fs_{f}"]].T.tolist() for f in SOLES} if prob.free_footsteps else {},
                 "object_mass": {o.name: o.mass for o in prob.objects},
                 "object_velocity": {o.name: W[WI[f"v_{o.name}"]].T.tolist() for o in prob.objects},
                 "object_yaw_rate": {o.name: W[WI[f"r_{o.name}"]][1].tolist() for o in prob.objects},

@@ -217,6 +217,7 @@ def perceive_subtask(
             "agreeing": reg.agreeing,
             "queries": int(len(obs.query_uv)),
         },
+        "object_pose": [*map(float, p0), math.atan2(R[1, 0], R[0, 0])],  # the object's body frame: x y z [m], yaw
         "retarget_errors_m": ik.errors,
         "retarget_iterations": ik.iterations,
         "wall_s": time.perf_counter() - t0,

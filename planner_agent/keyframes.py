@@ -15,11 +15,38 @@ The subtask-like warm start (Sec. IV-C-2) is the problem's ``q_guess``, which th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 KEYFRAME_NODES = ("first", "last")
+
+
+@dataclass(frozen=True)
+class KeyframeTerms:
+    """Which uses of keyframes are on (the paper's ablation, Sec. V-C): the base cost eq. (9), the foot cost
+    eq. (10) and the subtask-like warm start (Sec. IV-C-2). All on: AllKeyframe; all off: NoKeyframe."""
+
+    base: bool = True
+    foot: bool = True
+    warm_start: bool = True
+
+    NAMES = ("base", "foot", "warm_start")
+
+    @classmethod
+    def parse(cls, text: str) -> KeyframeTerms:
+        """From a comma list of :attr:`NAMES` (or ``all``, ``none``), as the CLI takes it."""
+        words = {w.strip() for w in text.split(",") if w.strip()}
+        if words == {"all"}:
+            return cls()
+        if words == {"none"}:
+            return cls(False, False, False)
+        unknown = words - set(cls.NAMES)
+        if unknown or not words:
+            raise ValueError(f"unknown keyframe terms {sorted(unknown)}; valid: {list(cls.NAMES)}, all, none")
+        return cls(*(n in words for n in cls.NAMES))
 
 
 @dataclass(frozen=True)
@@ -52,3 +79,82 @@ class KeyframeTarget:
         """The keyframe of a 35-D configuration ``q`` (base xyz, roll pitch yaw, joints), as eq. (9) reads it."""
         q = np.asarray(q, float)
         return cls(phase, float(q[2]), tuple(float(v) for v in q[3:6]), None if feet_xy is None else tuple(feet_xy), at)
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# Perception's keyframes (``perception.keyframes.KeyframeSet``, world frame of the scene they were perceived in)
+# in the scene being planned: everything relative to the subtask's object, which may stand elsewhere now.
+
+CONTACT_TOLERANCE = 0.03  # [m] a keyframe contact farther than this from its object's surface is rejected
+RETARGET_TOLERANCE = 0.05  # [m] a keyframe whose IK missed a target by more is infeasible
+
+
+class ScenePose(NamedTuple):
+    """An object's body frame in a scene: position (x, y, z) [m], yaw [rad] (objects stand upright)."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float
+
+    def to_world(self, local) -> np.ndarray:
+        """Points (..., 3) from this frame to the world."""
+        c_, s_ = math.cos(self.yaw), math.sin(self.yaw)
+        R = np.array([[c_, -s_, 0.0], [s_, c_, 0.0], [0.0, 0.0, 1.0]])
+        return np.asarray(local, float) @ R.T + [self.x, self.y, self.z]
+
+    def to_local(self, world) -> np.ndarray:
+        c_, s_ = math.cos(self.yaw), math.sin(self.yaw)
+        R = np.array([[c_, -s_, 0.0], [s_, c_, 0.0], [0.0, 0.0, 1.0]])
+        return (np.asarray(world, float) - [self.x, self.y, self.z]) @ R
+
+
+def perceived_pose(kf) -> ScenePose:
+    """The pose of ``kf``'s object in the scene it was perceived in (its provenance ``object_pose``)."""
+    pose = kf.provenance.get("object_pose")
+    if pose is None or len(pose) != 4:
+        raise ValueError(
+            f"keyframe {kf.subtask!r}: its provenance has no object_pose (x, y, z, yaw); files written before it "
+            "was recorded need `locoman perceive` again"
+        )
+    return ScenePose(*map(float, pose))
+
+
+def check_keyframe(kf, surface=None, now: ScenePose | None = None) -> None:
+    """Raise ``ValueError`` naming the subtask where perception's keyframe ``kf`` is infeasible (its retargeting
+    missed a target by more than :data:`RETARGET_TOLERANCE`) or, given its object's ``surface``
+    (``perception.surfaces.ObjectSurface``) with the object at ``now``, where a contact lies farther than
+    :data:`CONTACT_TOLERANCE` from it."""
+    misses = kf.provenance.get("retarget_errors_m", {})
+    worst = max(misses.items(), key=lambda item: item[1], default=(None, 0.0))
+    if worst[1] > RETARGET_TOLERANCE:
+        raise ValueError(
+            f"keyframe {kf.subtask!r} is infeasible: its configuration misses the {worst[0]} target by "
+            f"{100 * worst[1]:.1f} cm (tolerance {100 * RETARGET_TOLERANCE:.0f} cm)"
+        )
+    if surface is None:
+        return
+    then = perceived_pose(kf)
+    for contact in kf.contacts:
+        point = now.to_world(then.to_local(contact.position))
+        d = float(surface.closest(point[None])[1][0])
+        if d > CONTACT_TOLERANCE:
+            raise ValueError(
+                f"keyframe {kf.subtask!r}: the {contact.end_effector} contact is {100 * d:.1f} cm off the surface of "
+                f"{contact.object!r} (tolerance {100 * CONTACT_TOLERANCE:.0f} cm)"
+            )
+
+
+def keyframe_in_scene(kf, now: ScenePose) -> tuple[np.ndarray, tuple[float, float] | None]:
+    """Perception's keyframe ``kf`` moved with its object from where it was perceived to ``now``: (the 35-D
+    configuration: base position and yaw moved rigidly, roll, pitch and joints as perceived; the soles' desired
+    midpoint (x, y) [m] from its ``foot_positions_in_object``, None without them)."""
+    then = perceived_pose(kf)
+    q = np.array(kf.q, float)
+    q[:3] = now.to_world(then.to_local(q[:3]))
+    q[5] += now.yaw - then.yaw
+    feet = kf.foot_positions_in_object
+    if not all(f in feet for f in ("left_foot", "right_foot")):
+        return q, None
+    mid = now.to_world(0.5 * (np.asarray(feet["left_foot"]) + np.asarray(feet["right_foot"])))
+    return q, (float(mid[0]), float(mid[1]))

@@ -31,6 +31,13 @@ import numpy as np
 
 from locoman.envs import constants as c
 from locoman.planner_agent.collision import Obstacle
+from locoman.planner_agent.keyframes import (
+    KeyframeTarget,
+    KeyframeTerms,
+    ScenePose,
+    check_keyframe,
+    keyframe_in_scene,
+)
 from locoman.planner_agent.model import G1Symbolic
 from locoman.planner_agent.phases import ObjectSupport, Pose2D, Schedule, double_support
 from locoman.planner_agent.plan import Plan, SolverStats
@@ -98,13 +105,21 @@ def plan_trolley_scenario(
     max_iter: int = 300,
     on_iteration: Callable[[Iteration], None] | None = None,
     walking: dict | None = None,
+    keyframes=None,
+    terms: KeyframeTerms | None = None,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed; ``progress(name,
     plan)`` is called after each subtask, ``on_iteration`` after each IPOPT iteration. A subtask that does not
     converge ends the chain (its plan, with the solver's status, is the last one returned). ``walking``: settings
     of ``primitives.walk_to`` (e.g. ``step_duration``, ``max_step``, ``cop_margin``) for the empty-handed walks
-    (approach, to_handle); its ``cop_margin`` also for the carry (whose steps are :data:`CARRY`'s)."""
+    (approach, to_handle); its ``cop_margin`` also for the carry (whose steps are :data:`CARRY`'s).
+
+    ``keyframes`` (``perception.keyframes.KeyframeSet`` of the trolley scenario; None: the IK keyframes only) guide
+    the subtasks as :data:`S2_KEYFRAMES` maps them, with the ``terms`` switched on (None: all): eq. (9) at the
+    keyframe's node, eq. (10) on the final stance of the walk before it (whose footsteps become free), the warm
+    start of the keyframe's phase (its configuration, moved with its object, over the phase's stance). A keyframe
+    that is infeasible, or whose contacts are off its object, raises ``ValueError`` naming its subtask."""
     walking = dict(walking or {})
     carrying = {"cop_margin": walking["cop_margin"]} if "cop_margin" in walking else {}
     unknown = [s for s in subtasks if s not in SUBTASKS]
@@ -121,8 +136,12 @@ def plan_trolley_scenario(
     out: list[SubtaskResult] = []
     q = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
 
+    guides = _keyframe_guides(env, keyframes, distance) if keyframes is not None else {}
+    terms = terms or KeyframeTerms()
+
     def solve(name: str, problem: WholeBodyProblem) -> bool:
         nonlocal q
+        problem = _guided(problem, name, guides, terms)
         plan = opt.solve(problem, max_iter=max_iter, progress=on_iteration)
         plan.scenario = env.scenario.name
         out.append(SubtaskResult(name, problem, plan))
@@ -231,6 +250,81 @@ def plan_trolley_scenario(
         # (:func:`chain`'s riders; its friction on the deck during the push is not part of the TO).
         out[-1].plan.parameters["riders"] = {box.name: trolley.name}
     return out
+
+
+# Perception's S2 keyframes on the chain: subtask -> (the planner subtask and its phase and node for eq. (9) and the
+# warm start, the walk whose final stance takes eq. (10)). The placing keyframe's object pose is where the box will
+# stand on the deck (see plan_trolley_scenario), the pushed one's the trolley pushed by the distance.
+S2_KEYFRAMES = {
+    "box_picked": ("pickup", "hold", "last", "approach"),
+    "box_on_trolley": ("place", "set_down", "first", "carry"),
+    "trolley_grasped": ("push", "grasp", "first", "to_handle"),
+    "trolley_pushed": ("push", "stop", "last", "push"),
+}
+
+
+class _Guide(NamedTuple):
+    subtask: str
+    phase: str
+    at: str
+    walk: str
+    q: np.ndarray  # the keyframe's configuration in this scene
+    feet_xy: tuple[float, float] | None
+
+
+def _keyframe_guides(env, keyframes, distance: float) -> dict[str, _Guide]:
+    """:data:`S2_KEYFRAMES` of ``keyframes`` in ``env``'s scene, checked against the objects where they stand now."""
+    from locoman.perception.surfaces import ObjectSurface
+
+    if keyframes.scenario != env.scenario.name:
+        raise ValueError(f"keyframes are for {keyframes.scenario!r}, the env is {env.scenario.name!r}")
+    trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
+    out = {}
+    for kf in keyframes.keyframes:
+        if kf.subtask not in S2_KEYFRAMES:
+            raise ValueError(f"keyframe {kf.subtask!r}: S2's planner has none; mapped: {list(S2_KEYFRAMES)}")
+        name = next(s for s in env.scenario.subtasks if s.name == kf.subtask).obj
+        b = env.model.body(name).id
+        here = ScenePose(*map(float, env.data.xpos[b]), _yaw(env, name))
+        check_keyframe(kf, ObjectSurface(env.model, env.data, name), here)
+        if kf.subtask == "box_on_trolley":  # the box on the deck, turned a quarter with the robot
+            t_xy, t_yaw = env.data.xpos[env.model.body(trolley.name).id][:2], _yaw(env, trolley.name)
+            half_y = trolley.platform_size[1] / 2
+            box = env.scenario.object(name)
+            xy = t_xy + np.array([[math.cos(t_yaw), -math.sin(t_yaw)], [math.sin(t_yaw), math.cos(t_yaw)]]) @ [
+                0.0,
+                -half_y + box.size[0] / 2 + 0.03,
+            ]
+            here = ScenePose(float(xy[0]), float(xy[1]), trolley.platform_height, here.yaw + math.pi / 2)
+        elif kf.subtask == "trolley_pushed":
+            here = here._replace(x=here.x + distance * math.cos(here.yaw), y=here.y + distance * math.sin(here.yaw))
+        out[kf.subtask] = _Guide(*S2_KEYFRAMES[kf.subtask], *keyframe_in_scene(kf, here))
+    return out
+
+
+def _guided(problem: WholeBodyProblem, name: str, guides: dict[str, _Guide], terms: KeyframeTerms):
+    """``problem`` (subtask ``name``) with the keyframe terms its guides ask for."""
+    targets, free, q_guess = list(problem.keyframes), problem.free_footsteps, problem.q_guess
+    for g in guides.values():
+        if g.walk == name and terms.foot and g.feet_xy is not None:  # eq. (10) on the walk's final stance
+            targets.append(KeyframeTarget(problem.schedule.phases[-1].name, feet_xy=g.feet_xy))
+            free = True
+        if g.subtask != name:
+            continue
+        if terms.base:
+            targets.append(KeyframeTarget.from_configuration(g.phase, g.q, at=g.at))
+        if terms.warm_start:  # the keyframe over the phase's stance (the soles' midpoint of its first node)
+            nodes = problem.phase_nodes(g.phase)
+            soles = problem.schedule.sole_targets()
+            mid = 0.5 * sum(np.asarray(soles[f][nodes[0]][0].pos[:2]) for f in ("left_sole", "right_sole"))
+            q = np.array(g.q, float)
+            if g.feet_xy is not None:
+                q[:2] += mid - np.asarray(g.feet_xy)
+            q_guess = np.array(
+                problem.q_guess if problem.q_guess is not None else np.tile(problem.q0, (problem.n_nodes, 1))
+            )
+            q_guess[nodes[nodes > 0]] = q
+    return dataclasses.replace(problem, keyframes=tuple(targets), free_footsteps=free, q_guess=q_guess)
 
 
 def _ride(pose: np.ndarray, carrier: np.ndarray) -> np.ndarray:

@@ -82,3 +82,16 @@ def test_missing_sidecars_are_named(trolley_run, tmp_path):
         load_observations(tmp_path, "trolley")
     with pytest.raises(KeyError, match="valid"):
         load_observations(copy, "kitchen")
+
+
+def test_shipped_default_keyframes_are_the_pipelines_output(trolley_run):
+    """``perception/defaults/trolley.json`` is what the pipeline makes of its synthetic inputs (seed 0) today."""
+    from locoman.perception.keyframes import default_keyframes
+
+    _, _, ks = trolley_run
+    shipped = default_keyframes("trolley")
+    assert [k.subtask for k in shipped.keyframes] == [k.subtask for k in ks.keyframes]
+    for a, b in zip(shipped.keyframes, ks.keyframes, strict=True):
+        np.testing.assert_allclose(a.robot_q, b.robot_q, atol=1e-6)
+        np.testing.assert_allclose([c.position for c in a.contacts], [c.position for c in b.contacts], atol=1e-6)
+        np.testing.assert_allclose(a.provenance["object_pose"], b.provenance["object_pose"], atol=1e-9)

@@ -1,0 +1,86 @@
+"""Perception's keyframes guiding the S2 subtasks (eqs. 9-10 and the warm start), and their checks."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium
+import numpy as np
+import pytest
+
+pytest.importorskip("adam")
+pytest.importorskip("mink")
+
+from locoman.perception.keyframes import Contact, KeyframeSet, default_keyframes  # noqa: E402
+from locoman.planner_agent.keyframes import KeyframeTerms  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
+from locoman.planner_agent.trolley_scenario import _keyframe_guides, plan_trolley_scenario  # noqa: E402
+
+RESET = {"box_mass": 5.0, "robot_yaw": 0.6}
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gymnasium.make("G1Trolley-v0").unwrapped
+    e.reset(seed=0, options=RESET)
+    return e
+
+
+def _replace_keyframe(ks: KeyframeSet, subtask: str, **changes) -> KeyframeSet:
+    frames = tuple(dataclasses.replace(k, **changes) if k.subtask == subtask else k for k in ks.keyframes)
+    return KeyframeSet(ks.scenario, frames)
+
+
+def test_bad_keyframes_are_named(env):
+    ks = default_keyframes("trolley")
+    kf = ks.by_subtask("box_picked")
+    centre = np.asarray(kf.provenance["object_pose"][:3])
+
+    def outward(p, by=0.10):  # horizontally away from the box's centre
+        d = (np.asarray(p) - centre) * [1.0, 1.0, 0.0]
+        return tuple(np.asarray(p) + by * d / np.linalg.norm(d))
+
+    off = tuple(Contact(c.end_effector, outward(c.position), c.object) for c in kf.contacts)
+    with pytest.raises(ValueError, match=r"keyframe 'box_picked': the left_hand contact is \d+\.\d cm off .* 'box'"):
+        _keyframe_guides(env, _replace_keyframe(ks, "box_picked", contacts=off), 1.0)
+    missed = {**kf.provenance, "retarget_errors_m": {"left_hand": 0.2, "right_hand": 0.0}}
+    with pytest.raises(ValueError, match="keyframe 'box_picked' is infeasible: .* left_hand target by 20.0 cm"):
+        _keyframe_guides(env, _replace_keyframe(ks, "box_picked", provenance=missed), 1.0)
+    old = {k: v for k, v in kf.provenance.items() if k != "object_pose"}
+    with pytest.raises(ValueError, match="no object_pose"):
+        _keyframe_guides(env, _replace_keyframe(ks, "box_picked", provenance=old), 1.0)
+    with pytest.raises(ValueError, match="unknown keyframe terms \\['knee'\\]"):
+        KeyframeTerms.parse("base,knee")
+    assert KeyframeTerms.parse("base,warm_start") == KeyframeTerms(True, False, True)
+    assert KeyframeTerms.parse("none") == KeyframeTerms(False, False, False)
+
+
+def test_keyframes_move_with_their_objects(env):
+    """The keyframes' desired feet keep their place relative to the object: the pushed one is the grasped one
+    moved by the push (1 m along the trolley's heading), within the perception of two images (10 cm)."""
+    g = _keyframe_guides(env, default_keyframes("trolley"), 1.0)
+    yaw = float(np.arctan2(*env.data.xmat[env.model.body("trolley").id].reshape(3, 3)[[1, 0], 0]))
+    moved = np.subtract(g["trolley_pushed"].feet_xy, g["trolley_grasped"].feet_xy)
+    assert np.linalg.norm(moved - [np.cos(yaw), np.sin(yaw)]) < 0.10
+
+
+def test_keyframes_guide_the_approach_and_pickup(env):
+    """AllKeyframe on S2's first two subtasks: both converge; the approach, its footsteps free, ends with the soles'
+    midpoint nearer the box_picked keyframe's than its footstep plan put it (by >= 5 cm); the pick-up has eq. (9)
+    at its last node."""
+    env.reset(seed=0, options=RESET)
+    model = G1Symbolic()
+    ks = default_keyframes("trolley")
+    target = np.asarray(_keyframe_guides(env, ks, 1.0)["box_picked"].feet_xy)
+    res = plan_trolley_scenario(env, TrajectoryOptimizer(model), subtasks=("approach", "pickup"), keyframes=ks)
+    assert [r.plan.solver.status for r in res] == ["Solve_Succeeded"] * 2
+    approach, pickup = res
+    assert approach.problem.free_footsteps and approach.problem.keyframes[0].feet_xy == tuple(target)
+    planned = approach.problem.schedule.sole_targets()
+    mid_plan = 0.5 * sum(np.asarray(planned[f][-1][0].pos[:2]) for f in ("left_sole", "right_sole"))
+    q_end = approach.plan.q[-1]
+    mid = 0.5 * sum(np.array(model.frame_position(f)(q_end)).ravel()[:2] for f in ("left_sole", "right_sole"))
+    assert np.linalg.norm(mid - target) < np.linalg.norm(mid_plan - target) - 0.05
+    (base,) = pickup.problem.keyframes
+    assert base.phase == "hold" and base.at == "last" and base.base_z is not None

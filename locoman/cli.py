@@ -228,9 +228,18 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
             f"  {name}: {s.status} after {s.iterations} iterations, {s.wall_s:.1f} s ({plan.n_nodes} nodes)", flush=True
         )
 
+    guidance = {}
+    if args.keyframes is not None:
+        from locoman.perception.keyframes import KeyframeSet, default_keyframes
+        from locoman.planner_agent.keyframes import KeyframeTerms
+
+        keyframes = default_keyframes("trolley") if args.keyframes == "default" else KeyframeSet.load(args.keyframes)
+        guidance = {"keyframes": keyframes, "terms": KeyframeTerms.parse(args.keyframe_terms)}
+        names = ", ".join(k.subtask for k in keyframes.keyframes)
+        print(f"  keyframes {args.keyframes} ({names}), terms {guidance['terms']}")
     opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled, solver=args.solver))
     results = plan_trolley_scenario(
-        env, opt, subtasks=subtasks, progress=progress, max_iter=args.max_iter, on_iteration=on_iteration
+        env, opt, subtasks=subtasks, progress=progress, max_iter=args.max_iter, on_iteration=on_iteration, **guidance
     )
     done = [r for r in results if r.plan.solver.success]
     if not done:
@@ -534,6 +543,18 @@ def build_parser() -> argparse.ArgumentParser:
         default="push",
         choices=S2_SUBTASKS,
         help="--task: the last subtask to plan",
+    )
+    p.add_argument(
+        "--keyframes",
+        default=None,
+        help="--task: perception's keyframes that guide the subtasks (a `locoman perceive` file, or 'default' for "
+        "the shipped set); none: the IK keyframes only",
+    )
+    p.add_argument(
+        "--keyframe-terms",
+        default="all",
+        help="--task with --keyframes: which keyframe terms to use, a comma list of base (eq. 9), foot (eq. 10), "
+        "warm_start (or all, none)",
     )
     p.add_argument("--max-iter", type=int, default=300, help="IPOPT iterations per problem (subtask) at most")
     p.add_argument(

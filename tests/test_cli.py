@@ -108,6 +108,20 @@ def test_plan_task_trolley_until_approach(tmp_path, capsys):
     assert abs(plan.q[0, 5] - (-0.6)) < 1e-9  # from the reset pose
 
 
+def test_plan_task_trolley_with_keyframes(tmp_path, capsys):
+    """``--keyframes default --keyframe-terms foot``: the approach's footsteps are free and its final stance has
+    eq. (10) toward the box_picked keyframe; it converges. Bad terms are named."""
+    pytest.importorskip("casadi")
+    out_file = tmp_path / "s2.npz"
+    argv = ["plan", "--task", "trolley", "--until", "approach", "--out", str(out_file), "--keyframes", "default"]
+    assert main([*argv, "--keyframe-terms", "base,knee"]) == 2
+    assert "unknown keyframe terms ['knee']" in capsys.readouterr().err
+    rc = main([*argv, "--keyframe-terms", "foot"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "approach: Solve_Succeeded" in out and "base=False, foot=True, warm_start=False" in out, out
+    assert Plan.load(out_file).parameters["subtasks"][0][:2] == ["approach", "Solve_Succeeded"]
+
+
 def test_agent_runs_an_episode_and_names_the_failure(tmp_path, capsys):
     """``locoman agent``: the walk planned from the reset state (cached in --cache), executed open loop (the mode
     that falls: exit code 1, the env's failure named) with a 25 fps video up to the fall; the S2 subtask list the

@@ -9,6 +9,9 @@ rear-axle lateral speed, and the env's own predicates at the chained plan's last
 written to the JSON one by one (atomically) and a rerun skips the cells already there (``--fresh`` to redo them).
 
     python benchmarks/scenarios.py [--masses 2.5 5.0 7.5] [--yaws 0 0.6 -0.6 1.2 -1.2] [--out ...]
+        [--keyframes none|default|FILE] [--keyframe-terms all|base,foot,warm_start] [--collisions hard|paper]
+
+Each row records its variant (keyframes, terms, collision forms); a cell is done once per variant.
 """
 
 from __future__ import annotations
@@ -32,30 +35,55 @@ from tqdm import tqdm  # noqa: E402
 import locoman  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
+from locoman.perception.keyframes import KeyframeSet, default_keyframes  # noqa: E402
 from locoman.planner_agent.consistency import (  # noqa: E402
     contact_report,
     dynamics_residual,
     inverse_dynamics,
     kinematic_replay,
 )
+from locoman.planner_agent.keyframes import KeyframeTerms  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.trolley import rear_axle_lateral_speed  # noqa: E402
-from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario  # noqa: E402
+from locoman.planner_agent.trolley_scenario import (  # noqa: E402
+    COLLISION_SETS,
+    SUBTASKS,
+    chain,
+    plan_trolley_scenario,
+)
 
 
-def run_cell(opt: TrajectoryOptimizer, mass: float, yaw: float, seed: int, until: str = SUBTASKS[-1]) -> dict:
+def run_cell(
+    opt: TrajectoryOptimizer,
+    mass: float,
+    yaw: float,
+    seed: int,
+    until: str = SUBTASKS[-1],
+    keyframes: str = "none",
+    terms: str = "all",
+    collisions: str = "hard",
+) -> dict:
+    """One cell; ``keyframes``: "none" (the IK keyframes), "default" (the shipped set) or a keyframe file, with the
+    ``terms`` (``KeyframeTerms.parse``); ``collisions``: ``trolley_scenario.COLLISION_SETS``."""
     env = gymnasium.make("G1Trolley-v0").unwrapped
     reset = {"box_mass": mass, "robot_yaw": yaw}
     env.reset(seed=seed, options=reset)
+    guidance = {}
+    if keyframes != "none":
+        ks = default_keyframes("trolley") if keyframes == "default" else KeyframeSet.load(keyframes)
+        guidance = {"keyframes": ks, "terms": KeyframeTerms.parse(terms)}
     t0 = time.perf_counter()
-    results = plan_trolley_scenario(env, opt, subtasks=SUBTASKS[: SUBTASKS.index(until) + 1])
+    results = plan_trolley_scenario(
+        env, opt, subtasks=SUBTASKS[: SUBTASKS.index(until) + 1], collisions=collisions, **guidance
+    )
     wall = time.perf_counter() - t0
     row = {
         "box_mass": mass,
         "robot_yaw": yaw,
         "seed": seed,
         "until": until,
+        **_variant(keyframes, terms, collisions),
         "wall_s": wall,
         "subtasks": [
             {
@@ -105,6 +133,14 @@ def run_cell(opt: TrajectoryOptimizer, mass: float, yaw: float, seed: int, until
     return row
 
 
+def _variant(keyframes: str, terms: str, collisions: str) -> dict:
+    return {
+        "keyframes": keyframes,
+        "keyframe_terms": terms if keyframes != "none" else "none",
+        "collisions": collisions,
+    }
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--masses", type=float, nargs="+", default=[2.5, 5.0, 7.5], help="box masses [kg]")
@@ -113,7 +149,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "scenarios.json")
     ap.add_argument("--fresh", action="store_true", help="redo cells already in --out")
     ap.add_argument("--until", default=SUBTASKS[-1], choices=SUBTASKS, help="the last subtask planned per cell")
+    ap.add_argument("--keyframes", default="none", help="none (IK keyframes), default (the shipped set) or a file")
+    ap.add_argument("--keyframe-terms", default="all", help="with --keyframes: base,foot,warm_start | all | none")
+    ap.add_argument("--collisions", default="hard", choices=COLLISION_SETS, help="the collision forms")
     args = ap.parse_args(argv)
+    variant = _variant(args.keyframes, args.keyframe_terms, args.collisions)
     previous = json.loads(args.out.read_text()) if args.out.exists() and not args.fresh else {"rows": []}
     rows = previous["rows"]
     header = {
@@ -128,9 +168,14 @@ def main(argv: list[str] | None = None) -> dict:
     opt = TrajectoryOptimizer(G1Symbolic())  # one optimizer: solvers are reused across cells of one structure
     cells = [(m, y) for m in args.masses for y in args.yaws]
     for mass, yaw in tqdm(cells, desc="S2 cells", file=sys.stdout):
-        if any(r["box_mass"] == mass and r["robot_yaw"] == yaw and r["seed"] == args.seed for r in rows):
+        if any(
+            r["box_mass"] == mass and r["robot_yaw"] == yaw and r["seed"] == args.seed and _same(r, variant)
+            for r in rows
+        ):
             continue  # resume: done in an earlier run
-        rows.append(run_cell(opt, mass, yaw, args.seed, args.until))
+        rows.append(
+            run_cell(opt, mass, yaw, args.seed, args.until, args.keyframes, args.keyframe_terms, args.collisions)
+        )
         out = {"header": header, "rows": rows}
         atomic_write(args.out, lambda p, out=out: Path(p).write_text(json.dumps(out, indent=2)))
         r = rows[-1]
@@ -143,6 +188,11 @@ def main(argv: list[str] | None = None) -> dict:
             + (f" | stopped at {last['name']}" if not r["all_converged"] else "")
         )
     return {"header": header, "rows": rows}
+
+
+def _same(row: dict, variant: dict) -> bool:
+    """Whether ``row`` was planned with ``variant`` (rows from before variants existed: no keyframes, hard)."""
+    return all(row.get(k, _variant("none", "all", "hard")[k]) == v for k, v in variant.items())
 
 
 if __name__ == "__main__":

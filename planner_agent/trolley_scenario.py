@@ -107,6 +107,7 @@ def plan_trolley_scenario(
     walking: dict | None = None,
     keyframes=None,
     terms: KeyframeTerms | None = None,
+    collisions: str = "hard",
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed; ``progress(name,
@@ -119,7 +120,13 @@ def plan_trolley_scenario(
     the subtasks as :data:`S2_KEYFRAMES` maps them, with the ``terms`` switched on (None: all): eq. (9) at the
     keyframe's node, eq. (10) on the final stance of the walk before it (whose footsteps become free), the warm
     start of the keyframe's phase (its configuration, moved with its object, over the phase's stance). A keyframe
-    that is infeasible, or whose contacts are off its object, raises ``ValueError`` naming its subtask."""
+    that is infeasible, or whose contacts are off its object, raises ``ValueError`` naming its subtask.
+
+    ``collisions`` (:data:`COLLISION_SETS`): ``"hard"``, every obstacle by eq. (11); ``"paper"``, the paper's S2
+    forms (Sec. V-A): the hands (and arms) vs the box by the penalty eq. (12), the legs vs the trolley's platform
+    by the homotopy eq. (13), the knees apart by eq. (11); the tables stay eq. (11)."""
+    if collisions not in COLLISION_SETS:
+        raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     walking = dict(walking or {})
     carrying = {"cop_margin": walking["cop_margin"]} if "cop_margin" in walking else {}
     unknown = [s for s in subtasks if s not in SUBTASKS]
@@ -142,6 +149,8 @@ def plan_trolley_scenario(
     def solve(name: str, problem: WholeBodyProblem) -> bool:
         nonlocal q
         problem = _guided(problem, name, guides, terms)
+        if collisions == "paper":
+            problem = _paper_collisions(problem, box_body.name, platform.name)
         plan = opt.solve(problem, max_iter=max_iter, progress=on_iteration)
         plan.scenario = env.scenario.name
         out.append(SubtaskResult(name, problem, plan))
@@ -261,6 +270,23 @@ S2_KEYFRAMES = {
     "trolley_grasped": ("push", "grasp", "first", "to_handle"),
     "trolley_pushed": ("push", "stop", "last", "push"),
 }
+
+
+COLLISION_SETS = ("hard", "paper")
+
+
+def _paper_collisions(problem: WholeBodyProblem, box: str, platform: str) -> WholeBodyProblem:
+    """``problem`` with the paper's S2 collision forms: the box kept from the hands and arms by eq. (12), the
+    trolley's platform from the legs by eq. (13); the rest (tables, the legs vs the box) as they are."""
+
+    def form(ob: Obstacle) -> Obstacle:
+        if ob.name == box and "feet" not in ob.parts:
+            return dataclasses.replace(ob, form="penalty")
+        if ob.name == platform:
+            return dataclasses.replace(ob, form="homotopy")
+        return ob
+
+    return dataclasses.replace(problem, obstacles=tuple(form(ob) for ob in problem.obstacles))
 
 
 class _Guide(NamedTuple):

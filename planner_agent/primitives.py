@@ -36,6 +36,7 @@ from locoman.planner_agent.problem import (
     TrolleySpec,
     WholeBodyProblem,
     WholeBodyWeights,
+    face_normal,
 )
 from locoman.tasks.spec import TableObject, TrolleyObject
 
@@ -323,6 +324,7 @@ def pickup_from_scenario(
     lift: float = 0.2,
     nodes: tuple[int, int, int, int] = (8, 3, 8, 3),
     dt: float = 0.2,
+    grasp_points: dict[str, tuple[float, float, float]] | None = None,
     **kw,
 ) -> WholeBodyProblem:
     """The pick-up primitive in a scenario env (S2: the box on the table; S1: the box on the floor), in double
@@ -332,6 +334,8 @@ def pickup_from_scenario(
     still rests), ``lift`` (carried) and ``hold`` (held ``lift`` [m] up), of ``nodes`` shooting nodes with nominal
     time steps ``dt`` [s]. The box mass is the env's current one (the reset's ``box_mass``) unless given [kg].
     ``q0``: the start configuration (at rest; e.g. where a walk ended), else bent knees at the standoff.
+    ``grasp_points``: where each palm touches the box (``left_hand``, ``right_hand`` -> a point on a side face, in
+    the box's body frame [m], e.g. a keyframe's contacts); None: the centres of its +-y faces.
 
     Warm start: IK keyframes from ``perception.retarget``: pre-grasp (palms ``approach`` [m] outside the side
     faces), grasp and lifted, blended over the phases (start -> pre-grasp over 70 % of the reach, -> grasp).
@@ -347,8 +351,18 @@ def pickup_from_scenario(
     b = env.model.body(box.name).id
     centre = env.data.xpos[b] + np.array([0.0, 0.0, box.size[2] / 2])
     box_yaw = float(np.arctan2(env.data.xmat[b][3], env.data.xmat[b][0]))  # the reset's yaw noise
-    half_y = box.size[1] / 2 + c.HAND_SPHERE_RADIUS
-    offsets = {"left_hand": (0.0, half_y, 0.0), "right_hand": (0.0, -half_y, 0.0)}
+    if grasp_points is None:
+        grasp_points = {
+            "left_hand": (0.0, box.size[1] / 2, box.size[2] / 2),
+            "right_hand": (0.0, -box.size[1] / 2, box.size[2] / 2),
+        }
+    if set(grasp_points) != {"left_hand", "right_hand"}:
+        raise ValueError(f"grasp_points names left_hand and right_hand, got {sorted(grasp_points)}")
+    surface, normals, offsets = {}, {}, {}  # per hand: the contact point (from the centre), face normal, palm centre
+    for hand, point in grasp_points.items():
+        surface[hand] = np.asarray(point, float) - [0.0, 0.0, box.size[2] / 2]
+        normals[hand] = face_normal(surface[hand], box.size)
+        offsets[hand] = tuple(map(float, surface[hand] + c.HAND_SPHERE_RADIUS * normals[hand]))
     q0 = standing_q0(model, x=centre[0] - standoff, y=centre[1]) if q0 is None else np.asarray(q0, float)
     left, right = sole_footsteps(model, q0)
     soles = {"left_foot": np.asarray(left.pos), "right_foot": np.asarray(right.pos)}
@@ -356,10 +370,7 @@ def pickup_from_scenario(
 
     def keyframe(out: float, up: float, initial=None):
         """IK with the palm *surface points* ``out`` [m] outside the side faces and ``up`` [m] above the grasp."""
-        palms = {}
-        for hand, side in (("left_hand", 1.0), ("right_hand", -1.0)):
-            normal = np.array([0.0, side, 0.0])  # outward normal of the box's side face
-            palms[hand] = (centre + (box.size[1] / 2 + out) * normal + [0.0, 0.0, up], normal)
+        palms = {h: (centre + surface[h] + out * normals[h] + [0.0, 0.0, up], normals[h]) for h in surface}
         targets = RetargetTargets(palms, soles, {k: v[:2] for k, v in soles.items()}, {k: 0.0 for k in soles}, 0.0, {})
         res = ik.solve(targets, initial_qpos=initial)
         return G1Symbolic.from_mujoco(res.qpos), res.qpos
@@ -439,6 +450,7 @@ def push_from_scenario(
     stop_nodes: int = 4,
     q_start: np.ndarray | None = None,
     reach_nodes: int = 5,
+    grasp_y: tuple[float, float] | None = None,
     **kw,
 ) -> WholeBodyProblem:
     """Push the S2 trolley ``distance`` [m] along its heading, from where the env placed it: the robot stands
@@ -452,7 +464,10 @@ def push_from_scenario(
     ``reach`` phase of ``reach_nodes`` nodes that brings the palms to the handle.
 
     Warm start: per node, whole-body IK with the soles on their footsteps or swing profile and the palms on the
-    handle moved along with the soles' midpoint."""
+    handle moved along with the soles' midpoint.
+
+    ``grasp_y``: where the left and right palms hold the bar, along it (chassis y [m], e.g. a keyframe's contacts);
+    None: at +-0.35 of the handle's width."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
     from locoman.planner_agent.trolley import TrolleyModel
 
@@ -466,15 +481,22 @@ def push_from_scenario(
     heading = np.array([np.cos(yaw), np.sin(yaw)])
     R2 = np.array([[heading[0], -heading[1]], [heading[1], heading[0]]])
     back = spec.handle_radius + c.HAND_SPHERE_RADIUS  # palm centres behind the bar's axis [m]
-    grasp = spec.handle_grasp_points() - [back, 0.0, 0.0]  # (2, 3) palm centres, chassis frame
+    bar = spec.handle_grasp_points()  # (2, 3) grasp points on the bar's axis, chassis frame
+    if grasp_y is not None:
+        if not all(abs(y) <= spec.handle_width / 2 for y in grasp_y) or grasp_y[0] <= grasp_y[1]:
+            raise ValueError(
+                f"grasp_y {grasp_y} must be left > right within the handle's +-{spec.handle_width / 2:.2f} m"
+            )
+        bar[:, 1] = grasp_y
+    grasp = bar - [back, 0.0, 0.0]  # (2, 3) palm centres, chassis frame
 
     def palm_targets(x_xy: np.ndarray) -> dict:
         """Palm surface points on the bar's rear side and their outward normal, trolley origin at ``x_xy``."""
         normal = np.array([-heading[0], -heading[1], 0.0])
         out = {}
-        for hand, g in zip(("left_hand", "right_hand"), spec.handle_grasp_points(), strict=True):
-            bar = np.array([*(x_xy + R2 @ g[:2]), g[2]])
-            out[hand] = (bar + spec.handle_radius * normal, normal)
+        for hand, g in zip(("left_hand", "right_hand"), bar, strict=True):
+            axis = np.array([*(x_xy + R2 @ g[:2]), g[2]])
+            out[hand] = (axis + spec.handle_radius * normal, normal)
         return out
 
     palms_mid = np.asarray(x0[:2]) + R2 @ grasp[:, :2].mean(axis=0)

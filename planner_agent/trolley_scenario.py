@@ -37,6 +37,7 @@ from locoman.planner_agent.keyframes import (
     ScenePose,
     check_keyframe,
     keyframe_in_scene,
+    perceived_pose,
 )
 from locoman.planner_agent.model import G1Symbolic
 from locoman.planner_agent.phases import ObjectSupport, Pose2D, Schedule, double_support
@@ -117,9 +118,11 @@ def plan_trolley_scenario(
     (approach, to_handle); its ``cop_margin`` also for the carry (whose steps are :data:`CARRY`'s).
 
     ``keyframes`` (``perception.keyframes.KeyframeSet`` of the trolley scenario; None: the IK keyframes only) guide
-    the subtasks as :data:`S2_KEYFRAMES` maps them, with the ``terms`` switched on (None: all): eq. (9) at the
-    keyframe's node, eq. (10) on the final stance of the walk before it (whose footsteps become free), the warm
-    start of the keyframe's phase (its configuration, moved with its object, over the phase's stance). A keyframe
+    the subtasks as :data:`S2_KEYFRAMES` maps them: their hand contacts are the pick-up's grasp points on the box
+    and the push's on the handle (always: the paper's naive baseline keeps the contacts), and with the ``terms``
+    switched on (None: all), eq. (9) at the keyframe's node, eq. (10) on the final stance of the walk before it
+    (whose footsteps become free), the warm start of the keyframe's phase (its configuration, moved with its
+    object, over the phase's stance). A keyframe
     that is infeasible, or whose contacts are off its object, raises ``ValueError`` naming its subtask.
 
     ``collisions`` (:data:`COLLISION_SETS`): ``"hard"``, every obstacle by eq. (11); ``"paper"``, the paper's S2
@@ -171,7 +174,8 @@ def plan_trolley_scenario(
             return out
     if "pickup" not in subtasks:
         return out
-    if not solve("pickup", pickup_from_scenario(env, model, q0=q, standoff=standoff)):
+    grasp = {"grasp_points": guides["box_picked"].contacts} if "box_picked" in guides else {}  # the keyframe's contacts
+    if not solve("pickup", pickup_from_scenario(env, model, q0=q, standoff=standoff, **grasp)):
         return out
     box = _box_state(out[-1].plan, out[-1].problem.objects[0])
     grips = tuple(s for s in out[-1].problem.schedule.phases[-1].contacts if s.obj == box.name)
@@ -254,7 +258,11 @@ def plan_trolley_scenario(
         )
         if not solve("to_handle", problem):
             return out
-    if "push" in subtasks and solve("push", push_from_scenario(env, model, distance=distance, q_start=q)):
+    handle = {}
+    if "trolley_grasped" in guides:  # the keyframe's contacts, along the bar
+        points = guides["trolley_grasped"].contacts
+        handle = {"grasp_y": (float(points["left_hand"][1]), float(points["right_hand"][1]))}
+    if "push" in subtasks and solve("push", push_from_scenario(env, model, distance=distance, q_start=q, **handle)):
         # The push plans the trolley, not the box on its deck: the chained plan carries the box with the deck
         # (:func:`chain`'s riders; its friction on the deck during the push is not part of the TO).
         out[-1].plan.parameters["riders"] = {box.name: trolley.name}
@@ -296,6 +304,7 @@ class _Guide(NamedTuple):
     walk: str
     q: np.ndarray  # the keyframe's configuration in this scene
     feet_xy: tuple[float, float] | None
+    contacts: dict[str, tuple[float, float, float]]  # end effector -> contact point in its object's body frame
 
 
 def _keyframe_guides(env, keyframes, distance: float) -> dict[str, _Guide]:
@@ -324,7 +333,8 @@ def _keyframe_guides(env, keyframes, distance: float) -> dict[str, _Guide]:
             here = ScenePose(float(xy[0]), float(xy[1]), trolley.platform_height, here.yaw + math.pi / 2)
         elif kf.subtask == "trolley_pushed":
             here = here._replace(x=here.x + distance * math.cos(here.yaw), y=here.y + distance * math.sin(here.yaw))
-        out[kf.subtask] = _Guide(*S2_KEYFRAMES[kf.subtask], *keyframe_in_scene(kf, here))
+        local = {x.end_effector: tuple(map(float, perceived_pose(kf).to_local(x.position))) for x in kf.contacts}
+        out[kf.subtask] = _Guide(*S2_KEYFRAMES[kf.subtask], *keyframe_in_scene(kf, here), local)
     return out
 
 

@@ -11,6 +11,7 @@ import pytest
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
+from locoman.envs.constants import HAND_SPHERE_RADIUS  # noqa: E402
 from locoman.perception.keyframes import Contact, KeyframeSet, default_keyframes  # noqa: E402
 from locoman.planner_agent.keyframes import KeyframeTerms  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
@@ -84,3 +85,12 @@ def test_keyframes_guide_the_approach_and_pickup(env):
     assert np.linalg.norm(mid - target) < np.linalg.norm(mid_plan - target) - 0.05
     (base,) = pickup.problem.keyframes
     assert base.phase == "hold" and base.at == "last" and base.base_z is not None
+    # The keyframe's hand contacts are the pick-up's grasp points: each palm centre one palm radius out of the
+    # side face at the contact (box frame, from its centre).
+    box = env.scenario.object("box")
+    contacts = _keyframe_guides(env, ks, 1.0)["box_picked"].contacts
+    for spec in pickup.problem.schedule.phases[-1].contacts:
+        if spec.obj == "box":
+            point = np.asarray(contacts[spec.frame]) - [0.0, 0.0, box.size[2] / 2]
+            side = 1.0 if spec.frame == "left_hand" else -1.0
+            np.testing.assert_allclose(spec.pos, point + [0.0, side * HAND_SPHERE_RADIUS, 0.0], atol=1e-9)

@@ -9,7 +9,8 @@ rear-axle lateral speed, and the env's own predicates at the chained plan's last
 written to the JSON one by one (atomically) and a rerun skips the cells already there (``--fresh`` to redo them).
 
     python benchmarks/scenarios.py [--masses 2.5 5.0 7.5] [--yaws 0 0.6 -0.6 1.2 -1.2] [--out ...]
-        [--keyframes none|default|FILE] [--keyframe-terms all|base,foot,warm_start] [--collisions hard|paper]
+        [--keyframes none|default|FILE] [--keyframe-terms all|base,foot,warm_start] [--contacts refined|semantic_top1]
+        [--collisions hard|paper]
 
 Each row records its variant (keyframes, terms, collision forms); a cell is done once per variant.
 """
@@ -35,7 +36,12 @@ from tqdm import tqdm  # noqa: E402
 import locoman  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
-from locoman.perception.keyframes import KeyframeSet, default_keyframes  # noqa: E402
+from locoman.perception.keyframes import (  # noqa: E402
+    CONTACT_SOURCES,
+    KeyframeSet,
+    default_keyframes,
+    with_contacts,
+)
 from locoman.planner_agent.consistency import (  # noqa: E402
     contact_report,
     dynamics_residual,
@@ -63,27 +69,35 @@ def run_cell(
     keyframes: str = "none",
     terms: str = "all",
     collisions: str = "hard",
+    contacts: str = "refined",
 ) -> dict:
     """One cell; ``keyframes``: "none" (the IK keyframes), "default" (the shipped set) or a keyframe file, with the
-    ``terms`` (``KeyframeTerms.parse``); ``collisions``: ``trolley_scenario.COLLISION_SETS``."""
+    ``terms`` (``KeyframeTerms.parse``) and its ``contacts`` (``perception.keyframes.CONTACT_SOURCES``);
+    ``collisions``: ``trolley_scenario.COLLISION_SETS``. A cell whose planning raises records the error."""
     env = gymnasium.make("G1Trolley-v0").unwrapped
     reset = {"box_mass": mass, "robot_yaw": yaw}
     env.reset(seed=seed, options=reset)
     guidance = {}
     if keyframes != "none":
         ks = default_keyframes("trolley") if keyframes == "default" else KeyframeSet.load(keyframes)
-        guidance = {"keyframes": ks, "terms": KeyframeTerms.parse(terms)}
-    t0 = time.perf_counter()
-    results = plan_trolley_scenario(
-        env, opt, subtasks=SUBTASKS[: SUBTASKS.index(until) + 1], collisions=collisions, **guidance
-    )
-    wall = time.perf_counter() - t0
+        guidance = {"keyframes": with_contacts(ks, contacts), "terms": KeyframeTerms.parse(terms)}
     row = {
         "box_mass": mass,
         "robot_yaw": yaw,
         "seed": seed,
         "until": until,
-        **_variant(keyframes, terms, collisions),
+        **_variant(keyframes, terms, collisions, contacts),
+    }
+    t0 = time.perf_counter()
+    try:
+        results = plan_trolley_scenario(
+            env, opt, subtasks=SUBTASKS[: SUBTASKS.index(until) + 1], collisions=collisions, **guidance
+        )
+    except ValueError as e:  # e.g. a keyframe whose contacts are not on its object
+        return {**row, "error": str(e), "subtasks": [], "converged": [], "all_converged": False}
+    wall = time.perf_counter() - t0
+    row = {
+        **row,
         "wall_s": wall,
         "subtasks": [
             {
@@ -133,10 +147,12 @@ def run_cell(
     return row
 
 
-def _variant(keyframes: str, terms: str, collisions: str) -> dict:
+def _variant(keyframes: str, terms: str, collisions: str, contacts: str = "refined") -> dict:
+    guided = keyframes != "none"
     return {
         "keyframes": keyframes,
-        "keyframe_terms": terms if keyframes != "none" else "none",
+        "keyframe_terms": terms if guided else "none",
+        "contacts": contacts if guided else "none",
         "collisions": collisions,
     }
 
@@ -152,8 +168,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--keyframes", default="none", help="none (IK keyframes), default (the shipped set) or a file")
     ap.add_argument("--keyframe-terms", default="all", help="with --keyframes: base,foot,warm_start | all | none")
     ap.add_argument("--collisions", default="hard", choices=COLLISION_SETS, help="the collision forms")
+    ap.add_argument("--contacts", default="refined", choices=CONTACT_SOURCES, help="with --keyframes: their contacts")
     args = ap.parse_args(argv)
-    variant = _variant(args.keyframes, args.keyframe_terms, args.collisions)
+    variant = _variant(args.keyframes, args.keyframe_terms, args.collisions, args.contacts)
     previous = json.loads(args.out.read_text()) if args.out.exists() and not args.fresh else {"rows": []}
     rows = previous["rows"]
     header = {
@@ -174,20 +191,40 @@ def main(argv: list[str] | None = None) -> dict:
         ):
             continue  # resume: done in an earlier run
         rows.append(
-            run_cell(opt, mass, yaw, args.seed, args.until, args.keyframes, args.keyframe_terms, args.collisions)
+            run_cell(
+                opt,
+                mass,
+                yaw,
+                args.seed,
+                args.until,
+                args.keyframes,
+                args.keyframe_terms,
+                args.collisions,
+                args.contacts,
+            )
         )
         out = {"header": header, "rows": rows}
         atomic_write(args.out, lambda p, out=out: Path(p).write_text(json.dumps(out, indent=2)))
         r = rows[-1]
-        tqdm.write(f"{mass} kg, yaw {yaw}: converged {r['converged']} ({r['wall_s']:.0f} s)")
+        tqdm.write(
+            f"{mass} kg, yaw {yaw}: converged {r['converged']} ({r.get('wall_s', 0.0):.0f} s) {r.get('error', '')}"
+        )
     for r in rows:
+        if "error" in r:
+            print(f"{r['box_mass']:4.1f} kg {r['robot_yaw']:+.1f} rad | {_variant_label(r)} | error: {r['error']}")
+            continue
         last = r["subtasks"][-1]
         print(
-            f"{r['box_mass']:4.1f} kg {r['robot_yaw']:+.1f} rad | "
+            f"{r['box_mass']:4.1f} kg {r['robot_yaw']:+.1f} rad | {_variant_label(r)} | "
             + ", ".join(f"{s['name']} {s['status']} ({s['iterations']} it, {s['wall_s']:.0f} s)" for s in r["subtasks"])
             + (f" | stopped at {last['name']}" if not r["all_converged"] else "")
         )
     return {"header": header, "rows": rows}
+
+
+def _variant_label(row: dict) -> str:
+    v = {k: row.get(k, d) for k, d in _variant("none", "all", "hard").items()}
+    return ", ".join(f"{k} {x}" for k, x in v.items())
 
 
 def _same(row: dict, variant: dict) -> bool:

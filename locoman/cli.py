@@ -230,13 +230,14 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
 
     guidance = {}
     if args.keyframes is not None:
-        from locoman.perception.keyframes import KeyframeSet, default_keyframes
+        from locoman.perception.keyframes import KeyframeSet, default_keyframes, with_contacts
         from locoman.planner_agent.keyframes import KeyframeTerms
 
         keyframes = default_keyframes("trolley") if args.keyframes == "default" else KeyframeSet.load(args.keyframes)
+        keyframes = with_contacts(keyframes, args.contacts)
         guidance = {"keyframes": keyframes, "terms": KeyframeTerms.parse(args.keyframe_terms)}
         names = ", ".join(k.subtask for k in keyframes.keyframes)
-        print(f"  keyframes {args.keyframes} ({names}), terms {guidance['terms']}")
+        print(f"  keyframes {args.keyframes} ({names}), {args.contacts} contacts, terms {guidance['terms']}")
     opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled, solver=args.solver))
     results = plan_trolley_scenario(
         env, opt, subtasks=subtasks, progress=progress, max_iter=args.max_iter, on_iteration=on_iteration, **guidance
@@ -555,6 +556,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="all",
         help="--task with --keyframes: which keyframe terms to use, a comma list of base (eq. 9), foot (eq. 10), "
         "warm_start (or all, none)",
+    )
+    p.add_argument(
+        "--contacts",
+        default="refined",
+        choices=["refined", "semantic_top1"],
+        help="--task with --keyframes: the keyframes' contacts, from the geometry-refined registration or the top-1 "
+        "semantic matches (geometry-unaware: the paper's naive baseline)",
     )
     p.add_argument("--max-iter", type=int, default=300, help="IPOPT iterations per problem (subtask) at most")
     p.add_argument(

@@ -6,7 +6,8 @@ joints in ``envs.constants.JOINT_NAMES`` order [rad]), the contact points per en
 the desired foot positions relative to the manipulated object (its body frame), and where it came from
 (``provenance``: the registration's figures, the retargeting's errors per target [m], and ``object_pose``, the
 object's body frame x, y, z [m] and yaw [rad] in the scene it was perceived in, which the planner needs to move the
-keyframe with its object).
+keyframe with its object, and ``semantic_top1_contacts``, the contacts of the geometry-unaware transfer, the paper's
+naive baseline: :func:`with_contacts` swaps them in).
 
 Files are JSON (``KeyframeSet.save`` writes atomically); :meth:`KeyframeSet.load` validates them and names what
 is wrong. :data:`JSON_SCHEMA` documents the format (JSON Schema 2020-12).
@@ -246,3 +247,27 @@ def default_keyframes(scenario: str) -> KeyframeSet:
         shipped = sorted(p.stem for p in DEFAULTS.glob("*.json"))
         raise KeyframeError(f"no keyframes are shipped for {scenario!r}; shipped: {shipped}")
     return KeyframeSet.load(path)
+
+
+CONTACT_SOURCES = ("refined", "semantic_top1")
+
+
+def with_contacts(ks: KeyframeSet, source: str) -> KeyframeSet:
+    """``ks`` with the contacts of ``source`` (:data:`CONTACT_SOURCES`): ``refined``, the registration's
+    (geometry-aware, the file's ``contacts``), or ``semantic_top1``, the top-1 semantic matches (geometry-unaware,
+    the paper's naive baseline; the provenance's ``semantic_top1_contacts``)."""
+    if source not in CONTACT_SOURCES:
+        raise KeyframeError(f"unknown contact source {source!r}; valid: {list(CONTACT_SOURCES)}")
+    if source == "refined":
+        return ks
+    frames = []
+    for k in ks.keyframes:
+        top1 = k.provenance.get("semantic_top1_contacts")
+        if top1 is None or set(top1) != {x.end_effector for x in k.contacts}:
+            raise KeyframeError(
+                f"keyframe {k.subtask!r} has no semantic_top1_contacts for {[x.end_effector for x in k.contacts]} "
+                "in its provenance: run `locoman perceive` again"
+            )
+        contacts = tuple(Contact(x.end_effector, tuple(top1[x.end_effector]), x.object) for x in k.contacts)
+        frames.append(Keyframe(k.subtask, k.robot_q, contacts, k.foot_positions_in_object, k.provenance))
+    return KeyframeSet(ks.scenario, tuple(frames), ks.version)

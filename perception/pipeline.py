@@ -175,12 +175,24 @@ def perceive_subtask(
             return np.mean([world(n) for n in parts], axis=0)
         return world(f"{side}_ankle")
 
+    def top1(ee: str) -> np.ndarray:
+        """The geometry-unaware transfer (the paper's naive baseline): the top-1 semantic match of the pool's
+        query nearest to the end effector's pixel, on the object's surface."""
+        names = [ee] if ee.endswith("_hand") else [f"{ee.split('_')[0]}_{k}" for k in ("heel", "foot_index")]
+        uv = np.mean([pose.point_2d(n) for n in names], axis=0)
+        order = np.argsort(np.linalg.norm(obs.query_uv - uv, axis=1))
+        i = next((int(i) for i in order if pool.valid[i].any()), int(order[0]))
+        j = int(np.argmax(np.where(pool.valid[i], pool.scores[i], -np.inf)))  # the best-scored usable candidate
+        return surface.closest(pool.match_xyz[i, j][None])[0][0]
+
+    top1_contacts = {}
     for ee in subtask.contacts:
         point = world(ee) if ee.endswith("_hand") else foot_point(ee.split("_")[0])
         p = surface.closest(point[None])[0][0]
         if ee.endswith("_foot") and name != support_of(env, subtask):
             continue  # feet on the floor are not object contacts
         contacts.append(Contact(ee, tuple(map(float, p)), name))
+        top1_contacts[ee] = [float(v) for v in top1(ee)]
         if ee.endswith("_hand"):
             hands[ee] = (p, outward_normals(surface, p[None], centre)[0])
         else:
@@ -218,6 +230,7 @@ def perceive_subtask(
             "queries": int(len(obs.query_uv)),
         },
         "object_pose": [*map(float, p0), math.atan2(R[1, 0], R[0, 0])],  # the object's body frame: x y z [m], yaw
+        "semantic_top1_contacts": top1_contacts,  # end effector -> world point [m]: the naive baseline's contacts
         "retarget_errors_m": ik.errors,
         "retarget_iterations": ik.iterations,
         "wall_s": time.perf_counter() - t0,

@@ -32,6 +32,7 @@ import numpy as np
 from locoman.envs import constants as c
 from locoman.planner_agent.collision import Obstacle
 from locoman.planner_agent.keyframes import (
+    CONTACT_TOLERANCE,
     KeyframeTarget,
     KeyframeTerms,
     ScenePose,
@@ -51,7 +52,7 @@ from locoman.planner_agent.primitives import (
     table_obstacles,
     walk_to,
 )
-from locoman.planner_agent.problem import ObjectSpec, TrajectoryOptimizer, WholeBodyProblem, WholeBodyWeights
+from locoman.planner_agent.problem import HANDS, ObjectSpec, TrajectoryOptimizer, WholeBodyProblem, WholeBodyWeights
 from locoman.planner_agent.transcription import Iteration
 from locoman.tasks.spec import TrolleyObject
 
@@ -260,8 +261,9 @@ def plan_trolley_scenario(
             return out
     handle = {}
     if "trolley_grasped" in guides:  # the keyframe's contacts, along the bar
-        points = guides["trolley_grasped"].contacts
-        handle = {"grasp_y": (float(points["left_hand"][1]), float(points["right_hand"][1]))}
+        points = guides["trolley_grasped"].contacts  # on the handle (checked by _keyframe_guides)
+        ys = [float(np.clip(points[h][1], -trolley.handle_width / 2, trolley.handle_width / 2)) for h in HANDS]
+        handle = {"grasp_y": tuple(ys)}
     if "push" in subtasks and solve("push", push_from_scenario(env, model, distance=distance, q_start=q, **handle)):
         # The push plans the trolley, not the box on its deck: the chained plan carries the box with the deck
         # (:func:`chain`'s riders; its friction on the deck during the push is not part of the TO).
@@ -334,8 +336,24 @@ def _keyframe_guides(env, keyframes, distance: float) -> dict[str, _Guide]:
         elif kf.subtask == "trolley_pushed":
             here = here._replace(x=here.x + distance * math.cos(here.yaw), y=here.y + distance * math.sin(here.yaw))
         local = {x.end_effector: tuple(map(float, perceived_pose(kf).to_local(x.position))) for x in kf.contacts}
+        if name == trolley.name:
+            _check_handle_contacts(kf.subtask, local, trolley)
         out[kf.subtask] = _Guide(*S2_KEYFRAMES[kf.subtask], *keyframe_in_scene(kf, here), local)
     return out
+
+
+def _check_handle_contacts(subtask: str, points: dict, trolley: TrolleyObject) -> None:
+    """The hands' contacts (chassis frame) on the trolley's handle bar, left of right, or ``ValueError``."""
+    bar = trolley.handle_grasp_points()[0]  # on the bar's axis (x, z)
+    for hand, p in points.items():
+        off = math.hypot(p[0] - bar[0], p[2] - bar[2]) - trolley.handle_radius
+        if off > CONTACT_TOLERANCE or abs(p[1]) > trolley.handle_width / 2 + CONTACT_TOLERANCE:
+            raise ValueError(
+                f"keyframe {subtask!r}: the {hand} contact is not on the handle ({100 * off:.1f} cm off its bar, "
+                f"{p[1]:+.2f} m along it; the bar is {trolley.handle_width:.2f} m wide)"
+            )
+    if set(HANDS) <= set(points) and points["left_hand"][1] <= points["right_hand"][1]:
+        raise ValueError(f"keyframe {subtask!r}: the left hand's contact is not left of the right hand's on the handle")
 
 
 def _guided(problem: WholeBodyProblem, name: str, guides: dict[str, _Guide], terms: KeyframeTerms):

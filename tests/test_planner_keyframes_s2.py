@@ -12,8 +12,14 @@ pytest.importorskip("adam")
 pytest.importorskip("mink")
 
 from locoman.envs.constants import HAND_SPHERE_RADIUS  # noqa: E402
-from locoman.perception.keyframes import Contact, KeyframeSet, default_keyframes  # noqa: E402
-from locoman.planner_agent.keyframes import KeyframeTerms  # noqa: E402
+from locoman.perception.keyframes import (  # noqa: E402
+    Contact,
+    KeyframeError,
+    KeyframeSet,
+    default_keyframes,
+    with_contacts,
+)
+from locoman.planner_agent.keyframes import KeyframeTerms, perceived_pose  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.trolley_scenario import _keyframe_guides, plan_trolley_scenario  # noqa: E402
@@ -51,6 +57,28 @@ def test_bad_keyframes_are_named(env):
     old = {k: v for k, v in kf.provenance.items() if k != "object_pose"}
     with pytest.raises(ValueError, match="no object_pose"):
         _keyframe_guides(env, _replace_keyframe(ks, "box_picked", provenance=old), 1.0)
+    grasped = ks.by_subtask("trolley_grasped")
+    swapped = tuple(
+        Contact("right_hand" if c.end_effector == "left_hand" else "left_hand", c.position, c.object)
+        for c in grasped.contacts
+    )
+    with pytest.raises(ValueError, match="'trolley_grasped': the left hand's contact is not left of the right"):
+        _keyframe_guides(env, _replace_keyframe(ks, "trolley_grasped", contacts=swapped), 1.0)
+    deck = env.scenario.object("trolley").platform_height  # on the trolley's deck, not its handle
+    then = perceived_pose(grasped)
+    side = {"left_hand": 0.1, "right_hand": -0.1}
+    on_deck = tuple(
+        Contact(c.end_effector, tuple(then.to_world([0.0, side[c.end_effector], deck])), c.object)
+        for c in grasped.contacts
+    )
+    with pytest.raises(ValueError, match="'trolley_grasped': the left_hand contact is not on the handle"):
+        _keyframe_guides(env, _replace_keyframe(ks, "trolley_grasped", contacts=on_deck), 1.0)
+    naive = with_contacts(ks, "semantic_top1")  # the naive baseline's contacts, from the provenance
+    for k, n in zip(ks.keyframes, naive.keyframes, strict=True):
+        top1 = k.provenance["semantic_top1_contacts"]
+        assert [c.position for c in n.contacts] == [tuple(top1[c.end_effector]) for c in k.contacts]
+    with pytest.raises(KeyframeError, match="unknown contact source 'best'"):
+        with_contacts(ks, "best")
     with pytest.raises(ValueError, match="unknown keyframe terms \\['knee'\\]"):
         KeyframeTerms.parse("base,knee")
     assert KeyframeTerms.parse("base,warm_start") == KeyframeTerms(True, False, True)

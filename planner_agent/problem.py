@@ -352,7 +352,7 @@ class _Structure:
         for t in self.trolleys:
             P[f"start_{t.name}"] = 5  # start position (x, y), heading (cos, sin), distance to push by [m]
         for h, o, _ in self.grasps:
-            P.update({f"on_{h}_{o}": 1, f"offset_{h}_{o}": 3, f"normal_{h}_{o}": 3, f"grip_min_{h}_{o}": 1})
+            P.update({f"on_{h}_{o}": 1, f"offset_{h}_{o}": 3, f"grip_min_{h}_{o}": 1})
         return W, P
 
 
@@ -361,18 +361,6 @@ def _footsteps(st: _Structure, w, p, WI, PI) -> dict:
     if st.free_footsteps:
         return {f: w[WI[f"fs_{f}"]] for f in SOLES}
     return {f: p[PI[f"target_{f}"]][:2] for f in SOLES}
-
-
-def face_normal(offset, size) -> np.ndarray:
-    """The outward normal (object frame) of the vertical face of a box of ``size`` [m] that a grasp point at
-    ``offset`` from its centre lies on: the horizontal axis along which the point is farthest out, relative to the
-    half size (without a size: along the offset's larger horizontal component)."""
-    off = np.asarray(offset, float)
-    half = np.ones(2) if size is None or not np.all(np.asarray(size)[:2] > 0) else np.asarray(size)[:2] / 2
-    i = int(np.argmax(np.abs(off[:2]) / half))
-    n = np.zeros(3)
-    n[i] = np.sign(off[i]) or 1.0
-    return n
 
 
 def _rot_z(yaw):
@@ -507,8 +495,9 @@ class TrajectoryOptimizer:
                 target = get(f"p_{o}") + off
             add(f"grasp_{hnd}_{o}", pos[hnd] - target + get(f"s_{hnd}"))
             if kind == "grip":  # the palm force in the friction pyramid about the gripped face's normal
-                n = _rot_z(get(f"r_{o}")[0]) @ par(f"normal_{hnd}_{o}")  # the gripped face's outward normal: the
-                # object pushes the palm along it
+                n = off / cs.norm_2(off)  # outward normal of the gripped face: the object pushes the palm along it
+                # (the palm centre's direction from the box centre: the face normal for a grasp at the face's centre
+                # line, tilted by the grasp's offset from it otherwise)
                 t1 = cs.cross(np.array([0.0, 0.0, 1.0]), n)  # horizontal tangent (the faces are vertical)
                 t2 = cs.cross(n, t1)
                 fn = cs.dot(f_h, n)
@@ -759,12 +748,10 @@ class TrajectoryOptimizer:
         for o in prob.objects:
             P[PI[f"mass_{o.name}"]] = o.mass
             P[PI[f"inertia_{o.name}"]] = o.yaw_inertia
-        sizes = {o.name: np.asarray(o.size, float) for o in prob.objects}
-        for ph in reversed(sched.phases):  # every node gets a grasp offset and face normal (a zero one is a NaN)
+        for ph in reversed(sched.phases):  # every node gets a grasp offset (a zero one is a NaN face normal)
             for s in ph.contacts:
                 if s.obj is not None:
                     P[PI[f"offset_{s.frame}_{s.obj}"]] = np.asarray(s.pos, float)[:, None]
-                    P[PI[f"normal_{s.frame}_{s.obj}"]] = face_normal(s.pos, sizes.get(s.obj))[:, None]
         targets = sched.sole_targets()
         floors = {  # the lowest support of each object (its resting centres' heights)
             o.name: min(
@@ -879,7 +866,6 @@ class TrajectoryOptimizer:
                     hnd = s.frame
                     P[PI[f"on_{hnd}_{o.name}"], k] = 1.0
                     P[PI[f"offset_{hnd}_{o.name}"], k] = s.pos
-                    P[PI[f"normal_{hnd}_{o.name}"], k] = face_normal(s.pos, sizes[o.name])
                     P[PI[f"grip_min_{hnd}_{o.name}"], k] = ramp * share / prob.grip_mu if s.kind == "grip" else 0.0
                     rows.append(groups[f"grasp_{hnd}_{o.name}"])
                     rows += [groups[g] for g in (f"grip_{hnd}_{o.name}", f"wrist_torque_{hnd}") if g in groups]

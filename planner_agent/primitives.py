@@ -36,6 +36,7 @@ from locoman.planner_agent.problem import (
     TrolleySpec,
     WholeBodyProblem,
     WholeBodyWeights,
+    face_normal,
 )
 from locoman.tasks.spec import TableObject, TrolleyObject
 
@@ -311,18 +312,6 @@ def table_obstacles(env, margin: float = 0.03, legs: bool = True) -> tuple[Obsta
     return tuple(out)
 
 
-def _face_normal(offset, size) -> np.ndarray:
-    """The outward normal (object frame) of the vertical face of a box of ``size`` [m] that a grasp point at
-    ``offset`` from its centre lies on: the horizontal axis along which the point is farthest out, relative to the
-    half size (without a size: along the offset's larger horizontal component)."""
-    off = np.asarray(offset, float)
-    half = np.ones(2) if size is None or not np.all(np.asarray(size)[:2] > 0) else np.asarray(size)[:2] / 2
-    i = int(np.argmax(np.abs(off[:2]) / half))
-    n = np.zeros(3)
-    n[i] = np.sign(off[i]) or 1.0
-    return n
-
-
 def pickup_from_scenario(
     env,
     model: G1Symbolic | None = None,
@@ -372,7 +361,7 @@ def pickup_from_scenario(
     surface, normals, offsets = {}, {}, {}  # per hand: the contact point (from the centre), face normal, palm centre
     for hand, point in grasp_points.items():
         surface[hand] = np.asarray(point, float) - [0.0, 0.0, box.size[2] / 2]
-        normals[hand] = _face_normal(surface[hand], box.size)
+        normals[hand] = face_normal(surface[hand], box.size)
         offsets[hand] = tuple(map(float, surface[hand] + c.HAND_SPHERE_RADIUS * normals[hand]))
     q0 = standing_q0(model, x=centre[0] - standoff, y=centre[1]) if q0 is None else np.asarray(q0, float)
     left, right = sole_footsteps(model, q0)

@@ -295,6 +295,7 @@ class _Structure:
     keep_out_midpoints: bool
     leg_self_collision: bool
     free_footsteps: bool
+    grip_normals: tuple[tuple[str, str, tuple[float, float, float]], ...]  # (hand, box, face normal): off-centre grips
 
     @classmethod
     def of(cls, prob: WholeBodyProblem) -> _Structure:
@@ -314,7 +315,21 @@ class _Structure:
             prob.keep_out_midpoints,
             prob.leg_self_collision,
             prob.free_footsteps,
+            cls._grip_normals(prob),
         )
+
+    @staticmethod
+    def _grip_normals(prob: WholeBodyProblem) -> tuple:
+        """The face normal (box frame) of each grip whose palm centre is off its face's centre line (where the
+        direction from the box centre, eq. (4)'s offset, is not the normal), e.g. at a keyframe's contact."""
+        sizes, out = {o.name: o.size for o in prob.objects}, {}
+        for ph in prob.schedule.phases:
+            for s in ph.contacts:
+                if s.kind == "grip" and s.obj in sizes and (s.frame, s.obj) not in out:
+                    off = np.asarray(s.pos, float)
+                    n = face_normal(off, sizes[s.obj])
+                    out[s.frame, s.obj] = None if n @ off >= (1 - 1e-9) * np.linalg.norm(off) else tuple(n)
+        return tuple((h, o, n) for (h, o), n in out.items() if n is not None)
 
     @staticmethod
     def _grasped_model(prob: WholeBodyProblem, t: TrolleySpec) -> TrolleyModel:
@@ -361,6 +376,18 @@ def _footsteps(st: _Structure, w, p, WI, PI) -> dict:
     if st.free_footsteps:
         return {f: w[WI[f"fs_{f}"]] for f in SOLES}
     return {f: p[PI[f"target_{f}"]][:2] for f in SOLES}
+
+
+def face_normal(offset, size) -> np.ndarray:
+    """The outward normal (object frame) of the vertical face of a box of ``size`` [m] that a grasp point at
+    ``offset`` from its centre lies on: the horizontal axis along which the point is farthest out, relative to the
+    half size (without a size: along the offset's larger horizontal component)."""
+    off = np.asarray(offset, float)
+    half = np.ones(2) if size is None or not np.all(np.asarray(size)[:2] > 0) else np.asarray(size)[:2] / 2
+    i = int(np.argmax(np.abs(off[:2]) / half))
+    n = np.zeros(3)
+    n[i] = np.sign(off[i]) or 1.0
+    return n
 
 
 def _rot_z(yaw):
@@ -495,9 +522,10 @@ class TrajectoryOptimizer:
                 target = get(f"p_{o}") + off
             add(f"grasp_{hnd}_{o}", pos[hnd] - target + get(f"s_{hnd}"))
             if kind == "grip":  # the palm force in the friction pyramid about the gripped face's normal
-                n = off / cs.norm_2(off)  # outward normal of the gripped face: the object pushes the palm along it
-                # (the palm centre's direction from the box centre: the face normal for a grasp at the face's centre
-                # line, tilted by the grasp's offset from it otherwise)
+                # The gripped face's outward normal (the object pushes the palm along it): the palm centre's direction
+                # from the box centre for a grip on the face's centre line, else the face's own normal.
+                normal = {(h_, o_): n_ for h_, o_, n_ in st.grip_normals}.get((hnd, o))
+                n = off / cs.norm_2(off) if normal is None else _rot_z(get(f"r_{o}")[0]) @ np.asarray(normal)
                 t1 = cs.cross(np.array([0.0, 0.0, 1.0]), n)  # horizontal tangent (the faces are vertical)
                 t2 = cs.cross(n, t1)
                 fn = cs.dot(f_h, n)

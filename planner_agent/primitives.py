@@ -370,7 +370,10 @@ def pickup_from_scenario(
 
     def keyframe(out: float, up: float, initial=None):
         """IK with the palm *surface points* ``out`` [m] outside the side faces and ``up`` [m] above the grasp."""
-        palms = {h: (centre + surface[h] + out * normals[h] + [0.0, 0.0, up], normals[h]) for h in surface}
+        palms = {}
+        for h, n in normals.items():  # the contact's offset along the face, then out along its normal
+            depth = float(surface[h] @ n)
+            palms[h] = (centre + (surface[h] - depth * n) + (depth + out) * n + [0.0, 0.0, up], n)
         targets = RetargetTargets(palms, soles, {k: v[:2] for k, v in soles.items()}, {k: 0.0 for k in soles}, 0.0, {})
         res = ik.solve(targets, initial_qpos=initial)
         return G1Symbolic.from_mujoco(res.qpos), res.qpos

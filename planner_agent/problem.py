@@ -296,6 +296,7 @@ class _Structure:
     leg_self_collision: bool
     free_footsteps: bool
     grip_normals: tuple[tuple[str, str, tuple[float, float, float]], ...]  # (hand, box, face normal): off-centre grips
+    keyframe_costs: bool  # eqs. (9)-(10) in the cost (only then: a term even at zero weight changes the iterates)
 
     @classmethod
     def of(cls, prob: WholeBodyProblem) -> _Structure:
@@ -316,6 +317,7 @@ class _Structure:
             prob.leg_self_collision,
             prob.free_footsteps,
             cls._grip_normals(prob),
+            bool(prob.keyframes),
         )
 
     @staticmethod
@@ -633,7 +635,9 @@ class TrajectoryOptimizer:
             add("obstacle_shins", cs.vertcat(*shins), 0.0, np.inf)
         add("self_collision", cs.vertcat(*self_collision_terms(body_pose, legs=st.leg_self_collision)), 0.0, np.inf)
 
-        L = self._cost(st, w, p, WI, PI, com, pos, rot, force) + sum(penalties)
+        L = self._cost(st, w, p, WI, PI, com, pos, rot, force)
+        if penalties:
+            L += sum(penalties)
         for ob in st.obstacles:  # eq. (13b)
             if ob.form == "homotopy":
                 L += ob.cost_weight * get(f"a_{ob.name}") ** 2
@@ -667,7 +671,9 @@ class TrajectoryOptimizer:
         for f in SOLES:
             ref, swing = par(f"ref_{f}"), par(f"swing_{f}")
             L_wk += swing * Wt.foot_clearance * (pos[f][2] - ref[2]) ** 2
-            path = ref[:2] + par(f"progress_{f}") * (foot_xy[f] - par(f"target_{f}")[:2])  # shifted with a free step
+            path = ref[:2]
+            if st.free_footsteps:  # the swing path shifted with the free footstep
+                path = path + par(f"progress_{f}") * (foot_xy[f] - par(f"target_{f}")[:2])
             L_wk += swing * Wt.swing_path * cs.sumsqr(pos[f][:2] - path)
             L_wk += swing * Wt.swing_flat * (rot[f][0, 2] ** 2 + rot[f][1, 2] ** 2)
         L_reg = Wt.force * cs.sumsqr(cs.vertcat(*(w[WI[f"w_{f}"]] for f in st.frames)))
@@ -698,12 +704,14 @@ class TrajectoryOptimizer:
         for weight, term in extras:
             if weight:
                 L_reg += weight * term()
-        kf_b, kf_f = par("kf_base"), par("kf_feet")  # eqs. (9) and (10), where a keyframe switches them on
-        L_kf = kf_b[0] * (Wt.keyframe_base_height * (q[2] - kf_b[1]) ** 2)
-        L_kf += kf_b[0] * Wt.keyframe_base_orientation * cs.sumsqr(q[3:6] - kf_b[2:5])
-        L_kf += kf_f[0] * Wt.keyframe_foot * cs.sumsqr(feet_mid - kf_f[1:3])
         stance = par("stance")
-        return stance * L_st + (1 - stance) * L_wk + L_reg + L_kf
+        L = stance * L_st + (1 - stance) * L_wk + L_reg
+        if st.keyframe_costs:  # eqs. (9) and (10), switched on per node by their parameters
+            kf_b, kf_f = par("kf_base"), par("kf_feet")
+            L += kf_b[0] * (Wt.keyframe_base_height * (q[2] - kf_b[1]) ** 2)
+            L += kf_b[0] * Wt.keyframe_base_orientation * cs.sumsqr(q[3:6] - kf_b[2:5])
+            L += kf_f[0] * Wt.keyframe_foot * cs.sumsqr(feet_mid - kf_f[1:3])
+        return L
 
     # ---------------------------------------------------------------------------------------------------------
     def solve(

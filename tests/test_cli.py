@@ -108,15 +108,33 @@ def test_plan_task_trolley_until_approach(tmp_path, capsys):
     assert abs(plan.q[0, 5] - (-0.6)) < 1e-9  # from the reset pose
 
 
+def _keyframe_argv(tmp_path) -> list[str]:
+    return [
+        "plan",
+        "--task",
+        "trolley",
+        "--until",
+        "approach",
+        "--out",
+        str(tmp_path / "s2.npz"),
+        "--keyframes",
+        "default",
+    ]
+
+
+def test_plan_names_bad_keyframe_terms(tmp_path, capsys):
+    pytest.importorskip("casadi")
+    assert main([*_keyframe_argv(tmp_path), "--keyframe-terms", "base,knee"]) == 2
+    assert "unknown keyframe terms ['knee']" in capsys.readouterr().err
+
+
+@pytest.mark.slow
 def test_plan_task_trolley_with_keyframes(tmp_path, capsys):
     """``--keyframes default --keyframe-terms foot``: the approach's footsteps are free and its final stance has
-    eq. (10) toward the box_picked keyframe; it converges. Bad terms are named."""
+    eq. (10) toward the box_picked keyframe; it converges (~1 min; the S2 keyframe test covers the same guidance)."""
     pytest.importorskip("casadi")
     out_file = tmp_path / "s2.npz"
-    argv = ["plan", "--task", "trolley", "--until", "approach", "--out", str(out_file), "--keyframes", "default"]
-    assert main([*argv, "--keyframe-terms", "base,knee"]) == 2
-    assert "unknown keyframe terms ['knee']" in capsys.readouterr().err
-    rc = main([*argv, "--keyframe-terms", "foot"])
+    rc = main([*_keyframe_argv(tmp_path), "--keyframe-terms", "foot"])
     out = capsys.readouterr().out
     assert rc == 0 and "approach: Solve_Succeeded" in out and "base=False, foot=True, warm_start=False" in out, out
     assert Plan.load(out_file).parameters["subtasks"][0][:2] == ["approach", "Solve_Succeeded"]

@@ -46,6 +46,8 @@ def test_wheel_maps_top_level_folders_under_the_locoman_namespace(wheel):
         "evaluation/runner.py",
         "learning/demos.py",
         "envs/dm_suite.py",
+        "planner_agent/keyframes.py",
+        "perception/defaults/trolley.json",  # package data: the shipped keyframes
     ):
         assert f"locoman/{module}" in names
     assert not any(n.startswith(("envs/", "tasks/", "tests/")) for n in names)  # no bare top-level names

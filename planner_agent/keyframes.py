@@ -97,16 +97,19 @@ class ScenePose(NamedTuple):
     z: float
     yaw: float
 
+    @property
+    def rotation(self) -> np.ndarray:
+        """The frame's axes in the world (3, 3): a turn by ``yaw`` about the vertical."""
+        c_, s_ = math.cos(self.yaw), math.sin(self.yaw)
+        return np.array([[c_, -s_, 0.0], [s_, c_, 0.0], [0.0, 0.0, 1.0]])
+
     def to_world(self, local) -> np.ndarray:
         """Points (..., 3) from this frame to the world."""
-        c_, s_ = math.cos(self.yaw), math.sin(self.yaw)
-        R = np.array([[c_, -s_, 0.0], [s_, c_, 0.0], [0.0, 0.0, 1.0]])
-        return np.asarray(local, float) @ R.T + [self.x, self.y, self.z]
+        return np.asarray(local, float) @ self.rotation.T + [self.x, self.y, self.z]
 
     def to_local(self, world) -> np.ndarray:
-        c_, s_ = math.cos(self.yaw), math.sin(self.yaw)
-        R = np.array([[c_, -s_, 0.0], [s_, c_, 0.0], [0.0, 0.0, 1.0]])
-        return (np.asarray(world, float) - [self.x, self.y, self.z]) @ R
+        """Points (..., 3) from the world to this frame."""
+        return (np.asarray(world, float) - [self.x, self.y, self.z]) @ self.rotation
 
 
 def perceived_pose(kf) -> ScenePose:

@@ -31,7 +31,7 @@ from locoman.perception import geometry as G
 from locoman.perception.backends.base import HumanPose
 from locoman.perception.keyframes import Contact, Keyframe, KeyframeSet
 from locoman.perception.registration import RegistrationConfig, SemanticPool, register
-from locoman.perception.retarget import Retargeter, RetargetTargets
+from locoman.perception.retarget import KEYFRAME_RETARGET, RetargetConfig, Retargeter, RetargetTargets
 from locoman.perception.surfaces import ObjectSurface
 from locoman.tasks.spec import BoxObject, Subtask
 
@@ -47,9 +47,12 @@ TASK_ALIASES = {
 
 @dataclass(frozen=True)
 class PerceptionConfig:
-    """voxel: cloud downsampling [m]; scene_size: scene render (width, height) [px]; seed: scene reset seed."""
+    """voxel: cloud downsampling [m]; scene_size: scene render (width, height) [px]; seed: scene reset seed;
+    retarget: the keyframes' IK (``retarget.KEYFRAME_RETARGET``: statically balanced, started from the human's
+    joint angles)."""
 
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
+    retarget: RetargetConfig = KEYFRAME_RETARGET
     voxel: float = 0.01
     scene_size: tuple[int, int] = (480, 360)
     seed: int = 0
@@ -311,7 +314,7 @@ def perceive(
     unknown = sorted(set(observations) - set(scenario.subtask_names))
     if unknown:
         raise KeyError(f"no subtasks {unknown} in {scenario.name}; subtasks: {list(scenario.subtask_names)}")
-    retargeter = Retargeter()
+    retargeter = Retargeter(cfg.retarget)
     frames = []
     todo = [s for s in scenario.subtasks if s.name in observations]
     for subtask in tqdm(todo, desc="keyframes", unit="subtask", disable=not progress):

@@ -5,12 +5,14 @@ human's planar foot positions and hip line, and the human's joint angles. The G1
 
     min  sum_hands w_h |p_palm - (contact + r n)|^2 + sum_feet w_f |p_foot - target_foot|^2
          + w_o |log(R_foot^T R_foot_target)|^2 + w_b |log(R_pelvis^T R_pelvis_target)|^2
-         + w_q |q_joints - q_human|^2
+         + w_c |(c_xy - (p_left_foot + p_right_foot)_xy / 2)|^2 + w_q |q_joints - q_human|^2
     s.t. joint limits (mink ConfigurationLimit),
 
 with the foot height set by the task (its support surface), the foot pitch given (flat by default), the foot
 and pelvis yaw from the human, and ``q_human`` the stand pose with the joints that have a human counterpart
-(knees, elbows) set from the human's angles, as a regularization only (the paper's design, after HumanPlus).
+(knees, elbows) set from the human's angles, as a regularization only (the paper's design, after HumanPlus). The
+CoM term (``c`` the whole-body CoM) keeps the keyframe statically balanced: without it a low reach (a box on the
+trolley's platform) left the pelvis 39 cm ahead of the heels, a pose the G1 cannot hold.
 mink solves it as a sequence of QPs (daqp) on the full floating-base G1.
 """
 
@@ -45,12 +47,28 @@ class RetargetConfig:
     foot_orientation_cost: float = 3.0
     pelvis_orientation_cost: float = 1.0
     pelvis_height_cost: float = 0.0
+    com_cost: float = 0.0  # the whole-body CoM over the feet's midpoint, horizontally (KEYFRAME_RETARGET)
     posture_cost: float = 0.05
     foot_pitch: float = 0.0  # [rad]
     iterations: int = 300
     dt: float = 0.05
     tolerance: float = 1e-4  # stop when the velocity norm falls below this [rad/s]
     solver: str = "daqp"
+    start: str = "stand"  # the IK's first guess: "stand" (the stand pose) or "posture" (see Retargeter.solve)
+
+    def __post_init__(self):
+        if self.start not in RETARGET_STARTS:
+            raise ValueError(f"unknown retarget start {self.start!r}; valid: {list(RETARGET_STARTS)}")
+
+
+RETARGET_STARTS = ("stand", "posture")
+
+
+# Perception's keyframes: statically balanced (the CoM term), the human's joint angles a lighter pull, and the
+# IK started from them. With the stand-pose defaults the box on the trolley's platform (a deep reach) stopped in a
+# local minimum, the left palm 20 cm from its contact, and without the CoM term the pelvis hung 39 cm ahead of the
+# heels. The defaults stay what the planner's warm-start IK uses (its plans depend on them bit for bit).
+KEYFRAME_RETARGET = RetargetConfig(com_cost=1.0, posture_cost=0.01, start="posture")
 
 
 class RetargetTargets(NamedTuple):
@@ -164,7 +182,9 @@ class Retargeter:
         if unknown:
             raise KeyError(f"unknown G1 joints {unknown}; valid: {list(c.JOINT_NAMES)}")
         q0 = np.zeros(m.nq)
-        if initial_qpos is None:
+        if initial_qpos is not None:
+            q0[:] = initial_qpos
+        else:
             feet = [targets.feet.get(f, None) for f in ("left_foot", "right_foot")]
             xy = np.mean(
                 [
@@ -173,11 +193,16 @@ class Retargeter:
                 ],
                 axis=0,
             )
-            z = c.STAND_BASE_HEIGHT + float(np.mean(list(targets.support_height.values()) or [0.0]))
-            q0[:7] = [*xy, z, *yaw_quat(targets.yaw)]
+            support = float(np.mean(list(targets.support_height.values()) or [0.0]))
+            q0[:7] = [*xy, c.STAND_BASE_HEIGHT + support, *yaw_quat(targets.yaw)]
             q0[7:] = c.STAND_JOINT_POS
-        else:
-            q0[:] = initial_qpos
+            if cfg.start == "posture":  # the human's joint angles (a crouching human starts the IK crouched),
+                for j, v in targets.joint_angles.items():  # lowered until the soles are on the support
+                    q0[m.jnt_qposadr[m.joint(j).id]] = v
+                d = mujoco.MjData(m)
+                d.qpos[:] = q0
+                mujoco.mj_kinematics(m, d)
+                q0[2] += support - min(d.site(s).xpos[2] - c.SOLE_HEIGHT_BELOW_FOOT_SITE for s in c.FOOT_SITES)
         config = mink.Configuration(m, q0)
         tasks, named = [], {}
         for hand, site in zip(("left_hand", "right_hand"), c.HAND_SITES, strict=True):
@@ -214,6 +239,10 @@ class Retargeter:
             )
         )
         tasks.append(pelvis)
+        if cfg.com_cost > 0:  # statically balanced: the CoM above the feet's midpoint (its height is free)
+            com = mink.ComTask(cost=[cfg.com_cost, cfg.com_cost, 0.0])
+            com.set_target(np.array([*np.mean([named[f][1][:2] for f in ("left_foot", "right_foot")], axis=0), 0.0]))
+            tasks.append(com)
         posture = mink.PostureTask(m, cost=cfg.posture_cost)
         q_reg = q0.copy()
         q_reg[7:] = c.STAND_JOINT_POS

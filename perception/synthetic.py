@@ -4,9 +4,10 @@ For an object of a scenario, :func:`make_trial` renders
 
 * the **scene view** (the env's fixed scene camera: exact RGB-D, intrinsics and pose, the paper's R_s / D_s);
 * a **"generated" view** standing in for an LDM image R_g: a camera ``azimuth_deg`` (15-45 deg) away around the
-  object, with an unknown focal length (the true one is the paper's heuristic times ``1 +- focal_jitter``;
-  lifting uses the heuristic), and a depth map corrupted like a monocular estimate (a global scale error of
-  up to ``depth_scale`` and a smooth multiplicative noise field of ``depth_noise`` relative amplitude);
+  object (to the side where a depicted person occludes less of it), with an unknown focal length (the true one is
+  the paper's heuristic times ``1 +- focal_jitter``; lifting uses the heuristic), and a depth map corrupted like a
+  monocular estimate (a global scale error of up to ``depth_scale`` and a smooth multiplicative noise field of
+  ``depth_noise`` relative amplitude);
 * a **semantic pool** as a correspondence model would return it: for ``n_queries`` pixels sampled on the
   generated mask, ``pool_size`` candidate pixels on the scene mask. With probability ``1 - outlier_rate`` the
   top candidate is the true match (plus ``pixel_noise`` px); otherwise it is wrong, for ``flip_fraction`` of
@@ -201,6 +202,11 @@ def make_trial(
             mujoco.mj_forward(m, d)
         rgb_g, depth_true, gid_g = _render(m, d, gen_r, cam)
         T_gen = _gl_camera_pose(gen_r)
+        if generated_qpos is not None:  # the side from which the depicted person hides less of the object
+            cam.azimuth = az0 - daz
+            other = _render(m, d, gen_r, cam)
+            if _object_mask(env, other[2], name).sum() > _object_mask(env, gid_g, name).sum():
+                (rgb_g, depth_true, gid_g), T_gen = other, _gl_camera_pose(gen_r)
     finally:
         m.vis.global_.fovy = old_fovy
         if saved_qpos is not None:

@@ -1,7 +1,9 @@
 """Write a folder of synthetic pipeline inputs (images + sidecars) with ground truth, from the MuJoCo scenes.
 
 For each subtask the G1 itself stands in for the depicted person: it is posed by IK doing the subtask (hands on
-the object's grasp points, feet on the floor or on the box), rendered from a "generated" viewpoint 15-45 deg
+the object's grasp points, feet on the floor or on the box; statically balanced, standing square to the grasp and
+clear of every other object, see ``_clear_stance``; a pose it cannot reach is an error, not a silent keyframe),
+rendered from a "generated" viewpoint 15-45 deg
 away from the scene camera with an unknown focal length and corrupted depth (``synthetic.SyntheticConfig``);
 its keypoints play the human pose, a simulated semantic pool the matcher. ``truth.json`` records the contacts
 and configurations used. ``locoman perceive --images DIR`` then runs the real pipeline on it.
@@ -58,6 +60,50 @@ def g1_keypoints(model, qpos) -> dict[str, np.ndarray]:
     return out
 
 
+DEMONSTRATOR_TOLERANCE = 0.02  # the posed G1's palms and soles from their targets, at most [m]
+STANCE_HALF_WIDTH = 0.12  # feet either side of the base [m]
+STANDOFF = 0.32  # base behind the grasp points' midpoint, when the floor there is free [m]
+FOOT_CLEARANCE = 0.03  # soles to any other object's footprint, at least [m]
+_TOE_EXTRA = 0.03  # the foot's toe beyond the sole's contact patch (c.SOLE_PATCH_X) [m]
+_KNEE_HEIGHT = 0.5  # objects reaching below this are obstacles for the feet and shins [m]
+
+
+def _footprints(env, exclude: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """World xy bounding rectangles (lo, hi) of the geoms of every scenario object but ``exclude`` that reach
+    below :data:`_KNEE_HEIGHT` (a table's legs, the trolley's platform and wheels, a box on the floor) [m]."""
+    m, d = env.model, env.data
+    out = []
+    for obj in env.scenario.objects:
+        if obj.name == exclude:
+            continue
+        root = m.body(obj.name).id
+        for g in np.flatnonzero(m.body_rootid[m.geom_bodyid] == root):
+            centre, half = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+            corners = centre + half * np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
+            world = d.geom_xpos[g] + corners @ d.geom_xmat[g].reshape(3, 3).T
+            if world[:, 2].min() < _KNEE_HEIGHT:
+                out.append((world[:, :2].min(axis=0), world[:, :2].max(axis=0)))
+    return out
+
+
+def _clear_stance(env, name: str, reach_from: np.ndarray, facing: np.ndarray) -> np.ndarray:
+    """The base position :data:`STANDOFF` behind ``reach_from`` along ``facing``, or further back, by 1 cm steps
+    up to 0.3 m, until both soles (the contact patch plus the toe) are :data:`FOOT_CLEARANCE` clear of the other
+    objects' footprints (a person does not stand inside a trolley); ``ValueError`` if no such stance exists."""
+    boxes = _footprints(env, name)
+    lateral = np.array([-facing[1], facing[0]])
+    u, v = np.meshgrid(np.linspace(c.SOLE_PATCH_X[0], c.SOLE_PATCH_X[1] + _TOE_EXTRA, 9), np.linspace(-0.04, 0.04, 3))
+    sole = np.outer(u.ravel(), facing) + np.outer(v.ravel(), lateral)  # sample points of one sole, base frame
+    for standoff in STANDOFF + 0.01 * np.arange(31):
+        base = reach_from - standoff * facing
+        points = np.concatenate([base + s * STANCE_HALF_WIDTH * lateral + sole for s in (1, -1)])
+        if not any(
+            np.any(np.all((points > lo - FOOT_CLEARANCE) & (points < hi + FOOT_CLEARANCE), axis=1)) for lo, hi in boxes
+        ):
+            return base
+    raise ValueError(f"no stance for the person handling {name!r} clears the other objects within 0.3 m")
+
+
 def _pose_for(env, subtask, retargeter: Retargeter):
     """IK targets and solution for the G1 doing ``subtask`` in the current scene state."""
     name = subtask.obj
@@ -80,15 +126,19 @@ def _pose_for(env, subtask, retargeter: Retargeter):
         feet = {"left_foot": pts[0], "right_foot": pts[1]}
         yaw = math.atan2(R[1, 0], R[0, 0])
         base_xy = pts[:, :2].mean(axis=0)
-    else:  # stand in front of the object, on the side the robot starts from
-        start = np.asarray(env.scenario.robot_start, float)
-        grasp_mid = env.grasp_points_world(name).mean(axis=0)[:2] if hands else centre[:2]
-        away = start - grasp_mid
-        away /= np.linalg.norm(away)
-        base_xy = grasp_mid + 0.32 * away
-        yaw = math.atan2(-away[1], -away[0])
+    else:  # stand on the floor facing the object, the feet clear of every other object
+        if hands:  # square to the grasp: the left palm's point on the left (facing the normal of the palms' line)
+            palms = env.grasp_points_world(name)
+            left = palms[0, :2] - palms[1, :2]
+            facing, reach_from = np.array([left[1], -left[0]]) / np.linalg.norm(left), palms.mean(axis=0)[:2]
+        else:  # towards the object from the side the robot starts from
+            reach_from = centre[:2]
+            facing = reach_from - np.asarray(env.scenario.robot_start, float)
+            facing /= np.linalg.norm(facing)
+        yaw = math.atan2(facing[1], facing[0])
+        base_xy = _clear_stance(env, name, reach_from, facing)
     lateral = np.array([-math.sin(yaw), math.cos(yaw)])
-    foot_xy = {"left_foot": base_xy + 0.12 * lateral, "right_foot": base_xy - 0.12 * lateral}
+    foot_xy = {"left_foot": base_xy + STANCE_HALF_WIDTH * lateral, "right_foot": base_xy - STANCE_HALF_WIDTH * lateral}
     targets = RetargetTargets(hands, feet, foot_xy, {"left_foot": support_h, "right_foot": support_h}, yaw, {})
     return targets, retargeter.solve(targets)
 
@@ -108,12 +158,19 @@ def write_synthetic_inputs(
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     env = make_scene_env(task, cfg)
-    retargeter = Retargeter()
+    retargeter = Retargeter(cfg.retarget)
     rng = np.random.default_rng(seed)
     truth = {"task": env.scenario.name, "config": synth.__dict__, "subtasks": {}}
     for subtask in env.scenario.subtasks:
         prepare_scene(env, subtask, cfg.seed)
         targets, ik = _pose_for(env, subtask, retargeter)
+        missed = {k: round(100 * e, 1) for k, e in ik.errors.items() if e > DEMONSTRATOR_TOLERANCE}
+        if missed:  # a demonstrator that does not reach its contacts would teach a wrong keyframe
+            raise ValueError(
+                f"the synthetic demonstrator of {env.scenario.name}'s {subtask.name!r} misses its targets by {missed} "
+                f"cm (tolerance {100 * DEMONSTRATOR_TOLERANCE:.0f} cm): the G1 cannot take that pose standing where "
+                "it is put"
+            )
         trial = make_trial(env, subtask.obj, rng, synth, generated_qpos=ik.qpos)
         gen = trial.generated
         iio.imwrite(folder / f"{subtask.name}.png", gen.rgb)

@@ -77,6 +77,19 @@ S2_TROLLEY = TrolleyObject(
     yaw=0.0,
     handle_height=0.88,
 )
+# Where the box is put on the trolley: from the trolley's right (-y) side, turned a quarter (its grasp faces along
+# the trolley's axis), its near face 3 cm inside the platform's edge. The G1 reaches neither over the handle at the
+# rear nor to the platform's centre from its side; the planner places it so (planner_agent/trolley_scenario.py), and
+# perception's scene for the subtask (its synthetic demonstrator) shows it so.
+S2_BOX_ON_TROLLEY = Placement(
+    object="box",
+    pos=(
+        S2_TROLLEY.pos[0],
+        S2_TROLLEY.pos[1] - S2_TROLLEY.platform_size[1] / 2 + S2_BOX.size[0] / 2 + 0.03,
+        S2_TROLLEY.platform_height,
+    ),
+    yaw=math.pi / 2,
+)
 
 TROLLEY_PUSHING = Scenario(
     name="trolley",
@@ -89,7 +102,7 @@ TROLLEY_PUSHING = Scenario(
             "place the box on the trolley",
             "box",
             ("left_hand", "right_hand"),
-            Placement(object="box", pos=(S2_TROLLEY.pos[0], S2_TROLLEY.pos[1], S2_TROLLEY.platform_height), yaw=0.0),
+            S2_BOX_ON_TROLLEY,
         ),
         Subtask("trolley_grasped", "grab the handle of the trolley", "trolley", ("left_hand", "right_hand")),
         Subtask("trolley_pushed", "push the trolley forward", "trolley", ("left_hand", "right_hand")),

@@ -70,10 +70,13 @@ def run_cell(
     terms: str = "all",
     collisions: str = "hard",
     contacts: str = "refined",
+    series: bool = False,
 ) -> dict:
     """One cell; ``keyframes``: "none" (the IK keyframes), "default" (the shipped set) or a keyframe file, with the
     ``terms`` (``KeyframeTerms.parse``) and its ``contacts`` (``perception.keyframes.CONTACT_SOURCES``);
-    ``collisions``: ``trolley_scenario.COLLISION_SETS``. A cell whose planning raises records the error."""
+    ``collisions``: ``trolley_scenario.COLLISION_SETS``. A cell whose planning raises records the error. ``series``:
+    also the chained plan's node times and the deepest penetration per node interval, per category
+    (``penetration_per_node``)."""
     env = gymnasium.make("G1Trolley-v0").unwrapped
     reset = {"box_mass": mass, "robot_yaw": yaw}
     env.reset(seed=seed, options=reset)
@@ -134,6 +137,9 @@ def run_cell(
             **{f"penetration_avg_{k}_m": v for k, v in pen.mean.items()},
         }
     )
+    if series:
+        row["node_t_s"] = plan.t.tolist()
+        row["penetration_per_node_m"] = {k: v.tolist() for k, v in pen.per_node.items()}
     push = [r for r in done if r.problem.trolleys]
     if push:
         t = push[-1].problem.trolleys[0]

@@ -92,6 +92,10 @@ HANDS = ("left_hand", "right_hand")
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
 LEG_ROLL = (7, 13)  # q indices of the hip roll joints
 WALK_BASE_HEIGHT = 0.742  # pelvis height above the soles in the bent-knee posture [m]
+# Free footsteps (eq. 10): the soles' distance across the left sole's heading, at least [m]. Eq. (10) places only
+# their midpoint: without it the S2 approach ended a step in a tandem stance (1.4 cm apart across the heading) and the
+# swinging ankle cut 12 mm into the stance knee. The footstep plans stand 0.24 m wide.
+MIN_STANCE_WIDTH = 0.16
 COM_HEIGHT = 0.65  # CoM height above the soles in that posture [m]: sets the capture-point frequency
 OMEGA = float(np.sqrt(9.81 / COM_HEIGHT))  # linear-inverted-pendulum frequency [1/s]
 
@@ -463,6 +467,10 @@ class TrajectoryOptimizer:
 
         # Sole patches (eqs. 2-3), swing clearance, capture point, swing feet out of the obstacles (eq. 11).
         foot_xy = _footsteps(st, w, p, WI, PI)
+        if st.free_footsteps:  # the feet side by side: the left footstep left of the right one, across the heading
+            tgt = par("target_left_sole")
+            lateral = cs.vertcat(-tgt[4], tgt[3])
+            add("stance_width", cs.dot(foot_xy["left_sole"] - foot_xy["right_sole"], lateral), MIN_STANCE_WIDTH, np.inf)
         for f in SOLES:
             if f not in st.frames:
                 continue
@@ -816,6 +824,8 @@ class TrajectoryOptimizer:
                 rows += [groups["keep_out_mid"]] if "keep_out_mid" in groups else []
                 if not first:
                     rows.append(groups["dt_tie"])
+            if prob.free_footsteps and k > 0:
+                rows.append(groups["stance_width"])
             # Soles: stance patches or swings.
             support = []
             for f in SOLES:

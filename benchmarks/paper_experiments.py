@@ -16,7 +16,8 @@ iterations per cell, the penetration per shooting node over the plan's time for 
 figures), and for the contact transfer the contact errors. S1 is not planned yet (issue 11), so each experiment
 is S2's alone; the JSON says so.
 
-    python benchmarks/paper_experiments.py [--experiments ...] [--grid paper|cell] [--seeds 3] [--out FILE]
+    python benchmarks/paper_experiments.py [--experiments ...] [--grid paper|cell] [--masses ...] [--yaws ...]
+        [--seeds 3] [--out FILE]
     python benchmarks/paper_experiments.py --quick     # 2 runs: AllKeyframe and NoKeyframe, one cell, the approach
 """
 
@@ -184,6 +185,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--experiments", nargs="+", default=list(EXPERIMENTS), choices=list(EXPERIMENTS))
     ap.add_argument("--grid", default="paper", choices=("paper", "cell"), help="cells of the first three experiments")
     ap.add_argument("--seeds", type=int, default=3, help="reset seeds per wide-grid cell")
+    ap.add_argument("--masses", type=float, nargs="+", help="only these box masses of the grid [kg]")
+    ap.add_argument("--yaws", type=float, nargs="+", help="only these robot yaws of the grid [rad]")
     ap.add_argument("--until", default=SUBTASKS[-1], choices=SUBTASKS, help="the last subtask planned per cell")
     ap.add_argument("--quick", action="store_true", help="smoke run: AllKeyframe and NoKeyframe, one cell, approach")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "paper_experiments.json")
@@ -191,9 +194,12 @@ def main(argv: list[str] | None = None) -> dict:
     experiments = QUICK["experiments"] if args.quick else tuple(args.experiments)
     until = QUICK["until"] if args.quick else args.until
     grid = "cell" if args.quick else args.grid
-    plans = {
-        e: (QUICK["variants"] if args.quick else EXPERIMENTS[e], cells_of(e, grid, args.seeds)) for e in experiments
-    }
+
+    def keep(cell) -> bool:
+        return (args.masses is None or cell[0] in args.masses) and (args.yaws is None or cell[1] in args.yaws)
+
+    variants = {e: QUICK["variants"] if args.quick else EXPERIMENTS[e] for e in experiments}
+    plans = {e: (variants[e], [c for c in cells_of(e, grid, args.seeds) if keep(c)]) for e in experiments}
     previous = json.loads(args.out.read_text()) if args.out.exists() else {}
     rows = previous.get("rows", [])
     done = {_key(r) for r in rows}

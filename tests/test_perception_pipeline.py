@@ -39,6 +39,33 @@ def test_pipeline_recovers_contacts_and_configurations(trolley_run):
     assert np.median(ik) < 0.01
 
 
+def test_demonstrator_stands_clear_of_the_scene(trolley_run):
+    """The synthetic demonstrator's soles are outside the trolley's platform (it places the box from the side: the
+    platform's footprint plus 3 cm), and a demonstrator that cannot reach its targets is an error."""
+    import mujoco
+
+    from locoman.envs import constants as c
+    from locoman.envs.g1_model import load_g1_spec
+    from locoman.perception.retarget import q35_to_qpos
+    from locoman.tasks.scenarios import TROLLEY_PUSHING
+
+    _, truth, _ = trolley_run
+    m = load_g1_spec().compile()
+    d = mujoco.MjData(m)
+    d.qpos[:] = q35_to_qpos(truth["subtasks"]["box_on_trolley"]["q35"])
+    mujoco.mj_kinematics(m, d)
+    trolley = TROLLEY_PUSHING.object("trolley")
+    half = np.asarray(trolley.platform_size[:2]) / 2
+    for site in c.FOOT_SITES:
+        offset = np.abs(d.site(site).xpos[:2] - np.asarray(trolley.pos)) - half
+        assert offset.max() > 0.03, (site, offset)  # the sole centre outside the platform, with the toe's length
+
+
+def test_unreachable_demonstrator_is_an_error(tmp_path):
+    with pytest.raises(ValueError, match="demonstrator of basket_retrieval's 'box_placed' misses its targets"):
+        write_synthetic_inputs("basket", tmp_path)
+
+
 def test_keyframes_round_trip_and_validate(trolley_run, tmp_path):
     _, _, ks = trolley_run
     path = ks.save(tmp_path / "kf.json")

@@ -226,14 +226,18 @@ def main(argv: list[str] | None = None) -> dict:
 
     summary = previous.get("summary", {})
     for v, (m, y, s) in tqdm(todo, desc="paper experiments", unit="run", file=sys.stdout):
-        row = run_cell(opt, m, y, s, until, series=True, **VARIANTS[v], collisions="hard")
+        try:
+            row = run_cell(opt, m, y, s, until, series=True, **VARIANTS[v], collisions="hard")
+        except Exception as e:  # a run that crashes is recorded and the grid goes on (run_cell records bad keyframes)
+            row = {"box_mass": m, "robot_yaw": y, "seed": s, "until": until, "error": f"{type(e).__name__}: {e}"}
+            row.update({"subtasks": [], "converged": [], "all_converged": False})
         rows.append({"variant": v, **row})
         save()
         tqdm.write(f"{v} {m:g} kg {y:+.1f} rad seed {s}: converged {row['converged']} ({row.get('wall_s', 0):.0f} s)")
-    for e, (variants, cells) in plans.items():
-        summary[e] = {"until": until, "cells": cells, "variants": summarize(rows, variants, cells, until)}
+    for e, (names, cells) in plans.items():
+        summary[e] = {"until": until, "cells": cells, "variants": summarize(rows, names, cells, until)}
         path = args.out.with_name(f"{args.out.stem}_{e}.png")
-        plot(e, rows, variants, cells, until, path, errors if e == "contact_transfer" else None)
+        plot(e, rows, names, cells, until, path, errors if e == "contact_transfer" else None)
         for s in summary[e]["variants"]:
             pen = [p for p in s["penetration_max_robot_object_m"] if p is not None]
             print(

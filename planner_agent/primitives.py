@@ -371,7 +371,10 @@ def pickup_from_scenario(
     def keyframe(out: float, up: float, initial=None):
         """IK with the palm *surface points* ``out`` [m] outside the side faces and ``up`` [m] above the grasp."""
         palms = {}
-        for h, n in normals.items():  # the contact's offset along the face, then out along its normal
+        # The contact's offset along the face, then out along its normal: equal to surface + out n, but summed in
+        # the order the face-centre targets always were, to the last bit (the S2 chain's iterates follow its
+        # warm start chaotically: a 9e-16 change in this guess made the default place end infeasible).
+        for h, n in normals.items():
             depth = float(surface[h] @ n)
             palms[h] = (centre + (surface[h] - depth * n) + (depth + out) * n + [0.0, 0.0, up], n)
         targets = RetargetTargets(palms, soles, {k: v[:2] for k, v in soles.items()}, {k: 0.0 for k in soles}, 0.0, {})

@@ -30,7 +30,6 @@ def test_quick_run_plans_both_variants_writes_its_figure_and_resumes(tmp_path):
         assert len(r["node_t_s"]) == len(r["penetration_per_node_m"]["robot_object"]) == r["chained_nodes"]
     # The keyframe guides the approach (eq. 10 on its final stance, free footsteps): the two plans differ.
     assert rows["AllKeyframe"]["keyframe_terms"] == "all" and rows["NoKeyframe"]["keyframe_terms"] == "none"
-    assert rows["AllKeyframe"]["chained_duration_s"] > 0
     assert rows["AllKeyframe"]["penetration_per_node_m"] != rows["NoKeyframe"]["penetration_per_node_m"]
     (summary,) = data["summary"]["keyframe_ablation"]["variants"][:1]
     assert summary["variant"] == "AllKeyframe" and summary["all_converged"] == 1

@@ -12,7 +12,7 @@ with the foot height set by the task (its support surface), the foot pitch given
 and pelvis yaw from the human, and ``q_human`` the stand pose with the joints that have a human counterpart
 (knees, elbows) set from the human's angles, as a regularization only (the paper's design, after HumanPlus). The
 CoM term (``c`` the whole-body CoM) keeps the keyframe statically balanced: without it a low reach (a box on the
-trolley's platform) left the pelvis 39 cm ahead of the heels, a pose the G1 cannot hold.
+trolley's platform) left the hips 39 cm ahead of the feet, a pose the G1 cannot hold.
 mink solves it as a sequence of QPs (daqp) on the full floating-base G1.
 """
 
@@ -66,7 +66,7 @@ RETARGET_STARTS = ("stand", "posture")
 
 # Perception's keyframes: statically balanced (the CoM term), the human's joint angles a lighter pull, and the
 # IK started from them. With the stand-pose defaults the box on the trolley's platform (a deep reach) stopped in a
-# local minimum, the left palm 20 cm from its contact, and without the CoM term the pelvis hung 39 cm ahead of the
+# local minimum, the left palm 20 cm from its contact, and without the CoM term the hips hung 39 cm ahead of the
 # heels. The defaults stay what the planner's warm-start IK uses (its plans depend on them bit for bit).
 KEYFRAME_RETARGET = RetargetConfig(com_cost=1.0, posture_cost=0.01, start="posture")
 

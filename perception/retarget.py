@@ -67,7 +67,7 @@ RETARGET_STARTS = ("stand", "posture")
 # Perception's keyframes: statically balanced (the CoM term), the human's joint angles a lighter pull, and the
 # IK started from them. With the stand-pose defaults the box on the trolley's platform (a deep reach) stopped in a
 # local minimum, the left palm 20 cm from its contact, and without the CoM term the hips hung 39 cm ahead of the
-# heels. The defaults stay what the planner's warm-start IK uses (its plans depend on them bit for bit).
+# feet. The defaults stay what the planner's warm-start IK uses (its plans depend on them bit for bit).
 KEYFRAME_RETARGET = RetargetConfig(com_cost=1.0, posture_cost=0.01, start="posture")
 
 

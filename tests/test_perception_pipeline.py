@@ -40,8 +40,8 @@ def test_pipeline_recovers_contacts_and_configurations(trolley_run):
 
 
 def test_demonstrator_stands_clear_of_the_scene(trolley_run):
-    """The synthetic demonstrator's soles are outside the trolley's platform (it places the box from the side: the
-    platform's footprint plus 3 cm), and a demonstrator that cannot reach its targets is an error."""
+    """The synthetic demonstrator's soles are outside the trolley's platform: it places the box from the side, each
+    sole centre more than 3 cm beyond the platform's footprint."""
     import mujoco
 
     from locoman.envs import constants as c
@@ -58,7 +58,7 @@ def test_demonstrator_stands_clear_of_the_scene(trolley_run):
     half = np.asarray(trolley.platform_size[:2]) / 2
     for site in c.FOOT_SITES:
         offset = np.abs(d.site(site).xpos[:2] - np.asarray(trolley.pos)) - half
-        assert offset.max() > 0.03, (site, offset)  # the sole centre outside the platform, with the toe's length
+        assert offset.max() > 0.03, (site, offset)  # the sole centre more than 3 cm outside the platform
 
 
 def test_unreachable_demonstrator_is_an_error(tmp_path):

@@ -16,12 +16,16 @@ the agent's cache):
   [N] survived (no fall, ending within the walk's tolerances).
 * ``carry`` / ``s2``: scenario S2 (``G1Trolley-v0``, 5 kg, yaw 0.6) planned up to the carry (walk to the box,
   pick it up, carry it to the trolley) and whole (the box onto the trolley, the push): tracked and open loop,
-  the failure, the subtasks reached (the env's latched flags) and ``info["success"]``.
+  the failure, the subtasks reached (the env's latched flags) and ``info["success"]``; while both palms touch the
+  box, its largest tilt, how far it slid between the palms, and the wrists' pitch and yaw torques (largest, and
+  the share of those steps with one at its limit).
+* ``carry_grip``: the carry planned with ``trolley_scenario.PATCH_GRIP`` (eq. (3) for the palms' patches, the
+  hold's grip, wrist and waist torque bounds).
 
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
 
-    python benchmarks/execution.py [--cases walk ablation push carry s2] [--seeds 3] [--out FILE.json]
+    python benchmarks/execution.py [--cases walk ablation push carry carry_grip s2] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -47,11 +51,12 @@ from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
 from locoman.planner_agent.agent import AgentConfig, PlannerAgent, default_cache_dir, make_env  # noqa: E402
 from locoman.planner_agent.tracking import WALKING_GAINS, TrackingGains  # noqa: E402
+from locoman.planner_agent.trolley_scenario import PATCH_GRIP  # noqa: E402
 from locoman.tasks.predicates import wrap_angle  # noqa: E402
 
 SETTLE_S = 1.0  # [s] held after the plan's end before the final pose is measured
 WALK_TOLERANCE = (0.10, 0.10)  # [m], [rad]: the issue's target for the walk's end
-CASES = ("walk", "ablation", "push", "carry", "s2")
+CASES = ("walk", "ablation", "push", "carry", "carry_grip", "s2")
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -125,16 +130,18 @@ def run_push(forces: list[float], cache: Path) -> list[dict]:
     return rows
 
 
-def _scenario_episode(mode: str, until: str, cache: Path) -> dict:
+def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = None) -> dict:
     env = make_env("G1Trolley-v0", mode)
-    agent = PlannerAgent("trolley", mode, config=AgentConfig(until=until), cache_dir=cache)
+    config = AgentConfig(until=until, grip=tuple((grip or {}).items()))
+    agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache)
     obs, _ = env.reset(seed=0, options={"box_mass": 5.0, "robot_yaw": 0.6})
     plan = agent.reset(env)
-    grip = _GripMonitor(env.unwrapped)
-    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S, on_step=grip)
+    monitor = _GripMonitor(env.unwrapped)
+    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S, on_step=monitor)
     return {
         "mode": mode,
         "until": until,
+        "grip": grip or {},
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
         "plan_s": float(plan.t[-1]),
@@ -144,20 +151,24 @@ def _scenario_episode(mode: str, until: str, cache: Path) -> dict:
         "success": ep.success,
         "act_ms": 1000 * ep.act_s,
         "real_time_factor": ep.real_time_factor,
-        **grip.summary(),
+        **monitor.summary(),
     }
 
 
 class _GripMonitor:
     """The box in the palms while both palm spheres touch it: its largest tilt (angle of its z axis from the
-    vertical [deg], ``predicates.TIP_ANGLE`` ends the episode) and how far it slid down between the palms [m]
-    (its height above the palms' midpoint, first grasped sample minus the lowest)."""
+    vertical [deg], ``predicates.TIP_ANGLE`` ends the episode), how far it slid down between the palms [m]
+    (its height above the palms' midpoint, first grasped sample minus the lowest), and the wrists' pitch and yaw
+    motor torques: the largest [N m] and the share of the samples with one within 1 % of its limit."""
 
     def __init__(self, env):
         m = env.model
         self.box = m.body(env.scenario.manipulated_box).id
         self.palms = [m.geom(g).id for g in c.HAND_GEOMS]
-        self.tilt, self.heights = 0.0, []
+        wrists = [n for n in c.JOINT_NAMES if "wrist_pitch" in n or "wrist_yaw" in n]
+        self.wrists = [m.actuator(n).id for n in wrists]
+        self.wrist_limit = np.array([m.jnt_actfrcrange[m.joint(n).id, 1] for n in wrists])
+        self.tilt, self.heights, self.wrist = 0.0, [], []
 
     def __call__(self, env) -> None:
         m, d = env.model, env.data
@@ -170,14 +181,22 @@ class _GripMonitor:
             return
         self.tilt = max(self.tilt, float(np.degrees(np.arccos(np.clip(d.xmat[self.box][8], -1.0, 1.0)))))
         self.heights.append(float(d.xpos[self.box][2] - np.mean([d.geom_xpos[g][2] for g in self.palms])))
+        self.wrist.append(np.abs(d.actuator_force[self.wrists]))
 
     def summary(self) -> dict:
-        slid = self.heights[0] - min(self.heights) if self.heights else None
-        return {"grip_max_tilt_deg": self.tilt, "grip_slide_m": slid}
+        if not self.heights:
+            return {"grip_max_tilt_deg": self.tilt, "grip_slide_m": None, "wrist_max_nm": None, "wrist_at_limit": None}
+        wrist = np.array(self.wrist)
+        return {
+            "grip_max_tilt_deg": self.tilt,
+            "grip_slide_m": self.heights[0] - min(self.heights),
+            "wrist_max_nm": float(wrist.max()),
+            "wrist_at_limit": float(np.mean(np.any(wrist >= 0.99 * self.wrist_limit, axis=1))),
+        }
 
 
-def run_scenario(until: str, cache: Path) -> list[dict]:
-    return [_scenario_episode(mode, until, cache) for mode in ("open_loop", "tracked")]
+def run_scenario(until: str, cache: Path, grip: dict | None = None) -> list[dict]:
+    return [_scenario_episode(mode, until, cache, grip) for mode in ("open_loop", "tracked")]
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -211,6 +230,7 @@ def main(argv: list[str] | None = None) -> dict:
         "ablation": lambda: run_ablation(args.cache),
         "push": lambda: run_push(args.forces, args.cache),
         "carry": lambda: run_scenario("carry", args.cache),
+        "carry_grip": lambda: run_scenario("carry", args.cache, PATCH_GRIP),
         "s2": lambda: run_scenario("push", args.cache),
     }
     for case in args.cases:

@@ -22,6 +22,7 @@ from locoman.io import atomic_write  # noqa: E402
 
 # trolley_scenario.SUBTASKS (tested equal), here without importing the planner's optional dependencies.
 S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
+GRIPS = ("shipped", "patch")  # --grip: the shipped settings or trolley_scenario.PATCH_GRIP
 # transcription.SOLVERS (tested equal): importing it would import casadi, absent from the core install.
 SOLVERS = ("ipopt", "fatrop")
 
@@ -240,7 +241,14 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
         print(f"  keyframes {args.keyframes} ({names}), {args.contacts} contacts, terms {guidance['terms']}")
     opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled, solver=args.solver))
     results = plan_trolley_scenario(
-        env, opt, subtasks=subtasks, progress=progress, max_iter=args.max_iter, on_iteration=on_iteration, **guidance
+        env,
+        opt,
+        subtasks=subtasks,
+        progress=progress,
+        max_iter=args.max_iter,
+        on_iteration=on_iteration,
+        grip=_grip(args.grip),
+        **guidance,
     )
     done = [r for r in results if r.plan.solver.success]
     if not done:
@@ -336,6 +344,13 @@ def _cache(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grip(name: str) -> dict:
+    """``--grip``: the trolley task's grip settings (``plan_trolley_scenario``'s ``grip``)."""
+    from locoman.planner_agent.trolley_scenario import PATCH_GRIP
+
+    return {"shipped": {}, "patch": dict(PATCH_GRIP)}[name]
+
+
 def _agent(args: argparse.Namespace) -> int:
     """One episode of a registered env with the planner agent, through gymnasium's loop."""
     import imageio.v3 as iio
@@ -346,7 +361,8 @@ def _agent(args: argparse.Namespace) -> int:
     from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env
 
     env = make_env(args.env, args.mode, width=args.width, height=args.height)
-    agent = PlannerAgent(args.task, args.mode, config=AgentConfig(until=args.until), cache_dir=args.cache)
+    config = AgentConfig(until=args.until, grip=tuple(_grip(args.grip).items()))
+    agent = PlannerAgent(args.task, args.mode, config=config, cache_dir=args.cache)
     obs, _ = env.reset(seed=args.seed, options={"box_mass": args.box_mass, "robot_yaw": args.yaw})
     print(f"planning {args.task} from the reset state of {args.env} (seed {args.seed}, yaw {args.yaw} rad) ...")
     plan = agent.reset(env)
@@ -546,6 +562,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="--task: the last subtask to plan",
     )
     p.add_argument(
+        "--grip",
+        default="shipped",
+        choices=GRIPS,
+        help="--task: how the plans hold the box; shipped: the grip of the published figures; patch: the palms as "
+        "eq. (3) patches with the hold's grip and wrist and waist torque bounds (trolley_scenario.PATCH_GRIP; "
+        "experimental: README, execution)",
+    )
+    p.add_argument(
         "--keyframes",
         default=None,
         help="--task: perception's keyframes that guide the subtasks (a `locoman perceive` file, or 'default' for "
@@ -637,6 +661,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="open_loop: the plan as pd_ff actions at 50 Hz; tracked: the whole-body tracking QP at 500 Hz",
     )
     p.add_argument("--until", default="push", choices=S2_SUBTASKS, help="trolley: the last subtask planned")
+    p.add_argument(
+        "--grip",
+        default="shipped",
+        choices=GRIPS,
+        help="trolley: how the plans hold the box; shipped: the grip of the published figures; patch: the palms as "
+        "eq. (3) patches with the hold's grip and wrist and waist torque bounds (trolley_scenario.PATCH_GRIP; "
+        "experimental: README, execution)",
+    )
     p.add_argument("--box-mass", type=float, default=5.0, help="reset option box_mass [kg]")
     p.add_argument("--yaw", type=float, default=0.0, help="reset option robot_yaw [rad]")
     p.add_argument("--seed", type=int, default=0, help="reset seed (the pose noise)")

@@ -159,6 +159,8 @@ class AgentConfig:
     CoP within 30 % of the patch, which leaves the tracker the rest to correct with (measured: with the full
     patch, or with 0.6 s steps, the tracked walk falls; ``benchmarks/execution.py``);
     until: the trolley task's last subtask (``trolley_scenario.SUBTASKS``);
+    grip: the trolley task's grip settings, as (name, value) pairs (``plan_trolley_scenario``'s ``grip``, e.g.
+    ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
     """
@@ -169,6 +171,7 @@ class AgentConfig:
     max_step: float = 0.25
     cop_margin: float = 0.3
     until: str = "push"
+    grip: tuple[tuple[str, object], ...] = ()
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -269,6 +272,8 @@ class PlannerAgent:
             settings |= {"distance": cfg.distance, "turn": cfg.turn, "problem": [list(p) for p in cfg.problem]}
         else:
             settings["until"] = cfg.until
+            if cfg.grip:  # only when set: the keys of plans made without it stay valid
+                settings["grip"] = [list(p) for p in cfg.grip]
         state = {
             "task": self.task,
             "planner": planner_fingerprint(),
@@ -312,7 +317,9 @@ class PlannerAgent:
             from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario
 
             subtasks = SUBTASKS[: SUBTASKS.index(cfg.until) + 1]
-            results = plan_trolley_scenario(env, opt, subtasks=subtasks, max_iter=cfg.max_iter, walking=cfg.walking)
+            results = plan_trolley_scenario(
+                env, opt, subtasks=subtasks, max_iter=cfg.max_iter, walking=cfg.walking, grip=dict(cfg.grip)
+            )
             plan = chain(results)
         plan.scenario = env.scenario.name
         return plan

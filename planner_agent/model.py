@@ -152,14 +152,27 @@ class G1Symbolic:
         p = self.frame_position(frame)(q)
         tau = []
         for name in joints:
-            if name not in c.JOINT_NAMES:
-                raise KeyError(f"unknown joint {name!r}; valid: {list(c.JOINT_NAMES)}")
+            i = self._joint_index(name)
             jid = self.mj_model.joint(name).id
             body = self.mj_model.body(int(self.mj_model.jnt_bodyid[jid])).name
             axis = self.frame_rotation(body)(q) @ self.mj_model.jnt_axis[jid]
-            dp = cs.jacobian(p, q[6 + c.JOINT_NAMES.index(name)])
+            dp = cs.jacobian(p, q[6 + i])
             tau.append(cs.dot(dp, f) + cs.dot(axis, m))
         return cs.Function(f"{frame}_static_torques", [q, f, m], [cs.vertcat(*tau)], ["q", "f", "m"], ["tau"])
+
+    def gravity_torques(self, joints: tuple[str, ...]) -> cs.Function:
+        """``tau(q)`` (len(joints),) [N m]: the torques at ``joints`` that hold the robot's own weight with the base
+        fixed, ``tau_j = m g dz_com / dq_j`` (the gradient of its potential energy)."""
+        q = self._q
+        z = self.com(q)[2]
+        tau = [self.mass * 9.81 * cs.jacobian(z, q[6 + self._joint_index(j)]) for j in joints]
+        return cs.Function("gravity_torques", [q], [cs.vertcat(*tau)], ["q"], ["tau"])
+
+    @staticmethod
+    def _joint_index(name: str) -> int:
+        if name not in c.JOINT_NAMES:
+            raise KeyError(f"unknown joint {name!r}; valid: {list(c.JOINT_NAMES)}")
+        return c.JOINT_NAMES.index(name)
 
     def state_bounds(self, base_rate: float, base_range: float = 1e3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q_lo, q_hi, v_max), each (35,): base position within +-``base_range`` [m], roll +-pi/2, pitch

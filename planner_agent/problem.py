@@ -89,6 +89,7 @@ from locoman.planner_agent.trolley import NODE0_ROWS, TrolleyModel
 
 SOLES = tuple(FOOT_OF.values())
 HANDS = ("left_hand", "right_hand")
+WAIST_TORQUE_JOINTS = ("waist_roll_joint", "waist_pitch_joint")  # 50 N m motors (the yaw has 88)
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
 LEG_ROLL = (7, 13)  # q indices of the hip roll joints
 WALK_BASE_HEIGHT = 0.742  # pelvis height above the soles in the bent-knee posture [m]
@@ -186,6 +187,16 @@ class WholeBodyProblem:
     within ``grasp_slack_bound`` [m]; ``grip_mu``: friction of a ``"grip"`` contact (the palm spheres have 1.2 in
     the MJCF; tracked, 0.7 and 0.6 lifted the box 15.5 cm at most, 0.5 19.3 cm); ``wrist_torque_max``: static
     wrist pitch / yaw torque of the palm wrenches [N m] (limit 5 N m: half is left to the tracker).
+    ``grip_patch``: half side [m] of the palm's patch on a gripped face in eq. (3), which bounds the palm moment
+    about the contact point on the face by ``grip_patch * f_n`` about the face's tangents and ``grip_mu *
+    grip_patch * f_n`` about its normal. None (the default, under which the shipped plans and figures were made):
+    ``hand_moment_max`` per axis only, under which the plans hold a box with opposed palm moments that cancel the
+    wrist torques of the palm forces on paper and that no palm applies (7 times what a 1 cm patch applies,
+    tests/test_planner_pickup.py); :data:`trolley_scenario.PATCH_GRIP` sets it to 1 cm (the physics' palm is a
+    sphere: torsional friction of 2 cm, no rolling friction). ``waist_torque_max``: static waist roll / pitch torque
+    [N m] while the hands hold something (the weight above the waist and the palm wrenches, base fixed:
+    ``G1Symbolic.gravity_torques`` less ``J^T w``); inf (default): unbounded (the G1's limit is 50 N m; in a
+    diagnostic run, the pick-up with the eq. (3) grip and no waist bound exceeded it in inverse dynamics).
 
     Collisions: ``leg_self_collision``: the two shins apart (:data:`collision.LEG_SPHERE_PAIRS`);
     ``obstacles`` (eq. 11 for the parts each names) checked at the nodes and, with
@@ -218,7 +229,9 @@ class WholeBodyProblem:
     hand_moment_max: float = 2.0
     grasp_slack_bound: float = 0.05
     grip_mu: float = 0.5
+    grip_patch: float | None = None
     wrist_torque_max: float = 2.5
+    waist_torque_max: float = np.inf
     keep_out_midpoints: bool = False
     leg_self_collision: bool = True
     q_guess: np.ndarray | None = None
@@ -295,7 +308,9 @@ class _Structure:
     cop_margin: float
     capture_margin: float | None
     grip_mu: float
+    grip_patch: float | None
     wrist_torque_max: float
+    waist_torque_max: float
     keep_out_midpoints: bool
     leg_self_collision: bool
     free_footsteps: bool
@@ -316,7 +331,9 @@ class _Structure:
             prob.cop_margin,
             prob.capture_margin,
             prob.grip_mu,
+            prob.grip_patch,
             prob.wrist_torque_max,
+            prob.waist_torque_max,
             prob.keep_out_midpoints,
             prob.leg_self_collision,
             prob.free_footsteps,
@@ -543,6 +560,13 @@ class TrajectoryOptimizer:
                 grip = [fn - par(f"grip_min_{hnd}_{o}")]
                 grip += [mu_g * fn - cs.dot(f_h, t1), mu_g * fn + cs.dot(f_h, t1)]
                 grip += [mu_g * fn - cs.dot(f_h, t2), mu_g * fn + cs.dot(f_h, t2)]
+                if st.grip_patch is not None:  # eq. (3) for the palm's patch on the face: CoP and torsion limits
+                    # The moment about the contact point on the face, r_c = r_hand - radius n: the planned wrench
+                    # acts at the palm sphere's centre.
+                    tau_c = tau_h + c.HAND_SPHERE_RADIUS * cs.cross(n, f_h)
+                    X = st.grip_patch
+                    for axis, limit in ((t1, X * fn), (t2, X * fn), (n, mu_g * X * fn)):
+                        grip += [limit - cs.dot(tau_c, axis), limit + cs.dot(tau_c, axis)]
                 add(f"grip_{hnd}_{o}", cs.vertcat(*grip), 0.0, np.inf)
         if np.isfinite(st.wrist_torque_max):
             for hnd in sorted({h_ for h_, _, _ in st.grasps}):
@@ -550,6 +574,11 @@ class TrajectoryOptimizer:
                 joints = (f"{side}_wrist_pitch_joint", f"{side}_wrist_yaw_joint")
                 tau = mdl.static_joint_torques(hnd, joints)(q, wrench[hnd][:3], wrench[hnd][3:])
                 add(f"wrist_torque_{hnd}", tau, -st.wrist_torque_max, st.wrist_torque_max)
+        if st.grasps and np.isfinite(st.waist_torque_max):  # the waist carries the torso, the arms and the load
+            tau = mdl.gravity_torques(WAIST_TORQUE_JOINTS)(q)
+            for hnd in sorted({h_ for h_, _, _ in st.grasps}):
+                tau -= mdl.static_joint_torques(hnd, WAIST_TORQUE_JOINTS)(q, wrench[hnd][:3], wrench[hnd][3:])
+            add("waist_torque", tau, -st.waist_torque_max, st.waist_torque_max)
         for o in st.objects:  # Newton-Euler, discretized like eq. (1); the object turns about the vertical only
             m_o, (p_o, v_o, r_o, f_o) = par(f"mass_{o}"), (get(f"{k}_{o}") for k in ("p", "v", "r", "f"))
             f_net, torque = m_o * GRAVITY + f_o[:3], cs.vertcat(0, 0, f_o[3])
@@ -883,6 +912,7 @@ class TrajectoryOptimizer:
                 rows += [groups["palms_out"]] + (
                     [groups["palms_out_mid"]] if k > 0 and "palms_out_mid" in groups else []
                 )
+            holding = False  # the waist rows once per node
             for o in prob.objects:
                 pi_, vi_, ri, fi = (WI[f"{k}_{o.name}"] for k in ("p", "v", "r", "f"))
                 sup = supports[i][o.name]
@@ -921,6 +951,9 @@ class TrajectoryOptimizer:
                         lbw[wx, k], ubw[wx, k] = -5.0, 5.0
                 if holders:
                     rows.append(groups[f"moment_{o.name}"])
+                    if "waist_torque" in groups and not holding:
+                        rows.append(groups["waist_torque"])
+                    holding = True
             for t in prob.trolleys:
                 sup, xi, fi = supports[i][t.name], WI[f"x_{t.name}"], WI[f"f_{t.name}"]
                 rows.append(groups[f"momentum_{t.name}"])

@@ -69,6 +69,18 @@ CARRY = {
     "wrist_torque_max": 4.0,
 }
 
+# The palms as the paper's interactive patch contacts (``plan_trolley_scenario(grip=PATCH_GRIP)``; not the default,
+# under which the shipped figures were made): eq. (3) for each palm's patch on its face, 1 cm half side
+# (``WholeBodyProblem.grip_patch``; the shipped plans hold the box with palm moments 7 times what such a patch
+# applies, tests/test_planner_pickup.py), the hold's grip (0.5) through the carry and the place, the wrists at 3 N m
+# and the waist's roll and pitch at 45 N m. ``benchmarks/execution.py --cases carry_grip`` measures the carry with it.
+PATCH_GRIP = {
+    "grip_patch": 0.01,
+    "grip_mu": 0.5,
+    "wrist_torque_max": 3.0,
+    "waist_torque_max": 45.0,
+}
+
 
 # Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without
 # it the carry twisted the waist to its limits and lifted the box through the head (found in the kinematic replay).
@@ -110,6 +122,7 @@ def plan_trolley_scenario(
     keyframes=None,
     terms: KeyframeTerms | None = None,
     collisions: str = "hard",
+    grip: dict | None = None,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed; ``progress(name,
@@ -128,10 +141,18 @@ def plan_trolley_scenario(
 
     ``collisions`` (:data:`COLLISION_SETS`): ``"hard"``, every obstacle by eq. (11); ``"paper"``, the paper's S2
     forms (Sec. V-A): the hands (and arms) vs the box by the penalty eq. (12), the legs vs the trolley's platform
-    by the homotopy eq. (13), the knees apart by eq. (11); the tables stay eq. (11)."""
+    by the homotopy eq. (13), the knees apart by eq. (11); the tables stay eq. (11).
+
+    ``grip``: ``WholeBodyProblem`` settings of the box's grip for the pick-up, the carry and the place (e.g.
+    :data:`PATCH_GRIP`; None: the pick-up's defaults and :data:`CARRY`'s ``grip_mu`` and ``wrist_torque_max``)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     walking = dict(walking or {})
+    grip = dict(grip or {})
+    unknown_grip = sorted(set(grip) - {f.name for f in dataclasses.fields(WholeBodyProblem)})
+    if unknown_grip:
+        raise ValueError(f"grip: {unknown_grip} are not WholeBodyProblem settings (e.g. {sorted(PATCH_GRIP)})")
+    held = {"grip_mu": CARRY["grip_mu"], "wrist_torque_max": CARRY["wrist_torque_max"]} | grip  # carry and place
     carrying = {"cop_margin": walking["cop_margin"]} if "cop_margin" in walking else {}
     unknown = [s for s in subtasks if s not in SUBTASKS]
     if unknown or list(subtasks) != list(SUBTASKS[: len(subtasks)]):
@@ -176,7 +197,7 @@ def plan_trolley_scenario(
     if "pickup" not in subtasks:
         return out
     grasp = {"grasp_points": guides["box_picked"].contacts} if "box_picked" in guides else {}  # the keyframe's contacts
-    if not solve("pickup", pickup_from_scenario(env, model, q0=q, standoff=standoff, **grasp)):
+    if not solve("pickup", pickup_from_scenario(env, model, q0=q, standoff=standoff, **grasp, **grip)):
         return out
     box = _box_state(out[-1].plan, out[-1].problem.objects[0])
     grips = tuple(s for s in out[-1].problem.schedule.phases[-1].contacts if s.obj == box.name)
@@ -204,7 +225,7 @@ def plan_trolley_scenario(
             objects=(box,),
             obstacles=(*keep_out, *(t for t in tables if "feet" in t.parts), platform),
             name="carry",
-            **CARRY,
+            **(CARRY | held),
             **carrying,
             **{**common, "weights": CARRY_WEIGHTS},
         )
@@ -234,8 +255,7 @@ def plan_trolley_scenario(
         cop_margin=0.6,
         base_rate=5.0,
         name="place",
-        grip_mu=CARRY["grip_mu"],  # the carry's grip and wrist limits: it ends at them (node 0 of the place)
-        wrist_torque_max=CARRY["wrist_torque_max"],
+        **held,  # the carry's grip and wrist limits: it ends at them (node 0 of the place)
         **{**common, "weights": CARRY_WEIGHTS},
     )
     if not solve("place", place):

@@ -158,3 +158,22 @@ def test_agent_runs_an_episode_and_names_the_failure(tmp_path, capsys):
     assert 0.5 < seconds < 5.0 and len(list((tmp_path / "plans").glob("walk-*.npz"))) == 1
     frames = iio.imread(vid)
     assert frames.shape[1:] == (64, 96, 3) and abs(len(frames) - 25 * seconds) <= 2
+
+
+def test_grip_option_and_bad_grip_settings(capsys):
+    """``--grip patch`` is ``trolley_scenario.PATCH_GRIP``, an unknown ``--grip`` is refused with the choices,
+    and a grip setting that is not a problem setting is an error naming the valid ones (before any planning)."""
+    pytest.importorskip("casadi")
+    import gymnasium
+
+    from locoman.cli import _grip
+    from locoman.planner_agent.trolley_scenario import PATCH_GRIP, plan_trolley_scenario
+
+    assert _grip("patch") == PATCH_GRIP and _grip("shipped") == {}
+    with pytest.raises(SystemExit):
+        main(["agent", "--task", "trolley", "--grip", "firm"])
+    assert "invalid choice: 'firm'" in capsys.readouterr().err
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="grip_squeeze.*not WholeBodyProblem settings.*grip_patch"):
+        plan_trolley_scenario(env, grip={"grip_squeeze": 30.0})

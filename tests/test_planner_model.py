@@ -77,6 +77,21 @@ def test_static_joint_torques_are_mujocos_jacobian_transpose(model, seed):
         model.static_joint_torques("right_hand", ("right_wrist_twist",))
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_gravity_torques_are_mujocos_gravity_force(model, seed):
+    """tau = m g dz_com/dq_j against MuJoCo's bias force at rest (gravity alone), for the waist joints."""
+    m = model.mj_model
+    d = mujoco.MjData(m)
+    q, _ = _random_state(m, np.random.default_rng(seed))
+    d.qpos[:] = model.to_mujoco(q)[0]
+    mujoco.mj_forward(m, d)  # qvel = 0: qfrc_bias is the generalized gravity force
+    joints = ("waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint")
+    tau = np.array(model.gravity_torques(joints)(q)).ravel()
+    dofs = [m.jnt_dofadr[m.joint(j).id] for j in joints]
+    assert np.abs(d.qfrc_bias[dofs]).max() > 1.0  # a configuration that loads the waist
+    np.testing.assert_allclose(tau, d.qfrc_bias[dofs], atol=1e-8)
+
+
 def test_sole_frame_is_the_centre_of_the_foot_contact_spheres(model):
     m = model.mj_model
     d = mujoco.MjData(m)

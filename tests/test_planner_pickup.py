@@ -21,6 +21,7 @@ from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, with_object_mass  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
+from locoman.planner_agent.trolley_scenario import PATCH_GRIP  # noqa: E402
 
 from helpers import assert_penetration_within  # noqa: E402
 
@@ -104,6 +105,52 @@ def test_grip_is_within_the_friction_pyramid_and_the_wrist_torque_limit(solved):
         for k in carried:
             tau = np.array(torques(plan.q[k], plan.forces[hand][k], plan.moments[hand][k])).ravel()
             assert np.all(np.abs(tau) <= problem.wrist_torque_max + 1e-6), (hand, k, tau)
+
+
+def test_patch_grip_applies_eq3_at_the_palms_and_keeps_the_torques_within_the_motors(solved):
+    """With ``trolley_scenario.PATCH_GRIP``: converged; eq. (3) for each palm's patch, about the contact point on
+    the face (the palm sphere's surface), the palm moment within ``grip_patch * f_n`` about the face's tangents and
+    ``grip_mu * grip_patch * f_n`` about its normal; the static wrist torques within their bound; every joint torque
+    of the plan's inverse dynamics within the G1's limits (the waist's roll and pitch by the static waist bound).
+    The shipped grip, by contrast, holds the box with palm moments beyond what a patch applies."""
+    env, problem, model, plan, optimizer = solved
+    grip_problem = pickup_from_scenario(env, model, **PATCH_GRIP)
+    grip = optimizer.solve(grip_problem)
+    assert grip.solver.status == "Solve_Succeeded", grip.solver
+    assert inverse_dynamics(grip).within_limits
+    carried = np.concatenate([problem.phase_nodes("lift"), problem.phase_nodes("hold")])
+    X = grip_problem.grip_patch
+    worst = {}
+    for name, p in (("patch", grip), ("shipped", plan)):
+        use = 0.0
+        for hand, side in (("left_hand", "left"), ("right_hand", "right")):
+            f = p.forces[hand][carried]
+            offset = np.asarray(grip_problem.schedule.phases[-1].contact(hand).pos)  # box frame
+            yaw = p.objects["box"][carried, 5]  # the face normal turns with the box's yaw
+            n_box = offset / np.linalg.norm(offset)
+            normal = np.stack(
+                [
+                    np.cos(yaw) * n_box[0] - np.sin(yaw) * n_box[1],
+                    np.sin(yaw) * n_box[0] + np.cos(yaw) * n_box[1],
+                    0 * yaw,
+                ],
+                1,
+            )
+            fn = np.sum(f * normal, axis=1)
+            moment_c = p.moments[hand][carried] + c.HAND_SPHERE_RADIUS * np.cross(normal, f)  # about the contact
+            t1 = np.cross([0.0, 0.0, 1.0], normal)
+            t2 = np.cross(normal, t1)
+            limits = np.stack([X * fn, X * fn, grip_problem.grip_mu * X * fn], axis=1)
+            along = np.stack([np.sum(moment_c * e, axis=1) for e in (t1, t2, normal)], axis=1)
+            use = max(use, float(np.max(np.abs(along) / limits)))
+            if name == "patch":
+                torques = model.static_joint_torques(hand, (f"{side}_wrist_pitch_joint", f"{side}_wrist_yaw_joint"))
+                for k in carried:
+                    tau = np.array(torques(p.q[k], p.forces[hand][k], p.moments[hand][k])).ravel()
+                    assert np.all(np.abs(tau) <= grip_problem.wrist_torque_max + 1e-6), (hand, k, tau)
+        worst[name] = use
+    # the rows' use within IPOPT's constraint tolerance; the shipped plan's palm moments use 7.1 times the patch's
+    assert worst["patch"] <= 1 + 1e-4 and worst["shipped"] > 2.0, worst
 
 
 def test_pickup_is_tracked_in_physics_without_a_fall(solved):

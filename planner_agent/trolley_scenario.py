@@ -74,6 +74,11 @@ CARRY = {
 # (``WholeBodyProblem.grip_patch``; the shipped plans hold the box with palm moments 7 times what such a patch
 # applies, tests/test_planner_pickup.py), the hold's grip (0.5) through the carry and the place, the wrists at 3 N m
 # and the waist's roll and pitch at 45 N m. ``benchmarks/execution.py --cases carry_grip`` measures the carry with it.
+# What the subtask problems set themselves (not ``grip`` settings): their schedules, objects, costs and walk settings.
+_SCENARIO_SETTINGS = frozenset(
+    {"schedule", "q0", "objects", "trolleys", "obstacles", "weights", "arm_range", "mu", "cop_margin", "name"}
+    | {"q_guess", "keep_out_midpoints", "base_rate", "base_height", "keyframes", "free_footsteps"}
+)
 PATCH_GRIP = {
     "grip_patch": 0.01,
     "grip_mu": 0.5,
@@ -152,6 +157,11 @@ def plan_trolley_scenario(
     unknown_grip = sorted(set(grip) - {f.name for f in dataclasses.fields(WholeBodyProblem)})
     if unknown_grip:
         raise ValueError(f"grip: {unknown_grip} are not WholeBodyProblem settings (e.g. {sorted(PATCH_GRIP)})")
+    scenario_set = sorted(set(grip) & _SCENARIO_SETTINGS)
+    if scenario_set:
+        raise ValueError(
+            f"grip: {scenario_set} are set by the scenario itself; grip settings are e.g. {sorted(PATCH_GRIP)}"
+        )
     held = {"grip_mu": CARRY["grip_mu"], "wrist_torque_max": CARRY["wrist_torque_max"]} | grip  # carry and place
     carrying = {"cop_margin": walking["cop_margin"]} if "cop_margin" in walking else {}
     unknown = [s for s in subtasks if s not in SUBTASKS]

@@ -177,3 +177,5 @@ def test_grip_option_and_bad_grip_settings(capsys):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="grip_squeeze.*not WholeBodyProblem settings.*grip_patch"):
         plan_trolley_scenario(env, grip={"grip_squeeze": 30.0})
+    with pytest.raises(ValueError, match="'mu'.*set by the scenario.*grip_patch"):
+        plan_trolley_scenario(env, grip={"mu": 0.5})

@@ -23,6 +23,11 @@ from locoman.io import atomic_write  # noqa: E402
 # trolley_scenario.SUBTASKS (tested equal), here without importing the planner's optional dependencies.
 S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
 GRIPS = ("shipped", "patch")  # --grip: the shipped settings or trolley_scenario.PATCH_GRIP
+GRIP_HELP = (
+    "how the plans hold the box; shipped: the grip of the published figures; patch: the palms as eq. (3) patches "
+    "with the hold's grip and wrist and waist torque bounds (trolley_scenario.PATCH_GRIP; experimental: README, "
+    "execution)"
+)
 # transcription.SOLVERS (tested equal): importing it would import casadi, absent from the core install.
 SOLVERS = ("ipopt", "fatrop")
 
@@ -565,9 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--grip",
         default="shipped",
         choices=GRIPS,
-        help="--task: how the plans hold the box; shipped: the grip of the published figures; patch: the palms as "
-        "eq. (3) patches with the hold's grip and wrist and waist torque bounds (trolley_scenario.PATCH_GRIP; "
-        "experimental: README, execution)",
+        help="--task: " + GRIP_HELP,
     )
     p.add_argument(
         "--keyframes",
@@ -665,9 +668,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--grip",
         default="shipped",
         choices=GRIPS,
-        help="trolley: how the plans hold the box; shipped: the grip of the published figures; patch: the palms as "
-        "eq. (3) patches with the hold's grip and wrist and waist torque bounds (trolley_scenario.PATCH_GRIP; "
-        "experimental: README, execution)",
+        help="trolley: " + GRIP_HELP,
     )
     p.add_argument("--box-mass", type=float, default=5.0, help="reset option box_mass [kg]")
     p.add_argument("--yaw", type=float, default=0.0, help="reset option robot_yaw [rad]")

@@ -912,7 +912,6 @@ class TrajectoryOptimizer:
                 rows += [groups["palms_out"]] + (
                     [groups["palms_out_mid"]] if k > 0 and "palms_out_mid" in groups else []
                 )
-            holding = False  # the waist rows once per node
             for o in prob.objects:
                 pi_, vi_, ri, fi = (WI[f"{k}_{o.name}"] for k in ("p", "v", "r", "f"))
                 sup = supports[i][o.name]
@@ -951,9 +950,8 @@ class TrajectoryOptimizer:
                         lbw[wx, k], ubw[wx, k] = -5.0, 5.0
                 if holders:
                     rows.append(groups[f"moment_{o.name}"])
-                    if "waist_torque" in groups and not holding:
-                        rows.append(groups["waist_torque"])
-                    holding = True
+            if "waist_torque" in groups and {s.obj for s in hands_on} & {o.name for o in prob.objects}:
+                rows.append(groups["waist_torque"])  # a box in the hands (not a trolley's handle)
             for t in prob.trolleys:
                 sup, xi, fi = supports[i][t.name], WI[f"x_{t.name}"], WI[f"f_{t.name}"]
                 rows.append(groups[f"momentum_{t.name}"])

@@ -25,9 +25,10 @@ import casadi as cs
 import numpy as np
 
 # The robot parts an obstacle can keep out (eq. 11): the swing feet's toe, heel and mid-sole spheres
-# (:data:`FOOT_SPHERES`, while swinging), the shins (:data:`SHIN_SPHERES`), the arms, torso and pelvis
-# (:data:`COLLISION_SPHERES`) and the palms (out of an object they grasp only while not grasping).
-PARTS = ("feet", "shins", "upper_body", "palms")
+# (:data:`FOOT_SPHERES`, while swinging), the shins (:data:`SHIN_SPHERES`), the thighs (:data:`THIGH_SPHERES`), the
+# arms, torso and pelvis (:data:`COLLISION_SPHERES`) and the palms (out of an object they grasp only while not
+# grasping).
+PARTS = ("feet", "shins", "thighs", "upper_body", "palms")
 FORMS = ("hard", "penalty", "homotopy")  # eqs. (11), (12), (13)
 PENALTY_WEIGHT = 1e3  # w_pen of eq. (12) (the paper gives none): 1 cm into a 0.2 m box costs ~1e1, Table I's scale
 HOMOTOPY_WEIGHT = 2e2  # w_hom of eq. (13b), the paper's
@@ -111,6 +112,11 @@ FOOT_SPHERES = (((0.12, 0.0, -0.015), 0.02), ((-0.05, 0.0, -0.015), 0.02), ((0.0
 # Shin spheres: (offset in the knee-link frame [m], radius [m]) along the shin mesh (its bounding box: centre
 # (0.012, 0, -0.123), half sizes (0.048, 0.057, 0.193)); a knee bent over a box edge is what they catch.
 SHIN_SPHERES = (((0.012, 0.0, 0.0), 0.05), ((0.012, 0.0, -0.12), 0.05), ((0.012, 0.0, -0.24), 0.045))
+
+# Thigh spheres: (offset in the hip-yaw-link frame [m], radius [m]) from the hip down to the knee along the thigh's
+# collision mesh (its convex hull: x -0.127 ... 0.052, y +-0.045, z -0.226 ... 0, slanting back toward the knee at
+# (-0.078, 0, -0.177)); a hip in a squat over a box it lowers is what they catch.
+THIGH_SPHERES = (((0.0, 0.0, -0.03), 0.055), ((-0.03, 0.0, -0.10), 0.055), ((-0.065, 0.0, -0.17), 0.06))
 
 
 # Self-collision proxies, from the G1 collision meshes' bounding boxes (body frame [m]): pairs of spheres that must

@@ -32,7 +32,9 @@ phase). Rows of node ``k`` (nonlinear in node k, linear in node k-1):
 * hands on a box, eq. (4): ``r_hand - (p_o + R_z(yaw_o) offset) + s = 0``; eq. (6), Newton's third law: the robot's
   hand wrenches enter eq. (1) and, negated, the object's dynamics; a ``"grip"`` keeps each palm force in a
   friction pyramid about the face normal (``grip_mu``), with a normal force that builds up over a grasp of a
-  resting object; the static wrist torques ``J^T w`` within ``wrist_torque_max``;
+  resting object and winds down over a set-down (a resting phase after one that carried it), its drag along the
+  support (the face's horizontal tangent) within ``RESTING_GRIP_DRAG``; the static wrist torques ``J^T w`` within
+  ``wrist_torque_max``;
 * collisions (scaled penetration of order-8 superellipsoids): per obstacle the robot parts it names
   (:data:`collision.PARTS`; a box's in its own frame), at the nodes and optionally half-way between them
   (``q - v dt / 2``), in the obstacle's form: eq. (11) ``p >= 0``, eq. (12) a penalty in the cost, or eq. (13)
@@ -64,6 +66,7 @@ from locoman.planner_agent.collision import (
     COLLISION_SPHERES,
     FOOT_SPHERES,
     SHIN_SPHERES,
+    THIGH_SPHERES,
     Obstacle,
     ellipsoid_penetration,
     homotopy_row,
@@ -89,6 +92,9 @@ from locoman.planner_agent.trolley import NODE0_ROWS, TrolleyModel
 
 SOLES = tuple(FOOT_OF.values())
 HANDS = ("left_hand", "right_hand")
+# A palm gripping a resting object drags it along its support with at most this force [N] (along the gripped face's
+# horizontal tangent, in the object's frame: the squeeze along the face normal is free).
+RESTING_GRIP_DRAG = 5.0
 WAIST_TORQUE_JOINTS = ("waist_roll_joint", "waist_pitch_joint")  # 50 N m motors (the yaw has 88)
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
 LEG_ROLL = (7, 13)  # q indices of the hip roll joints
@@ -200,8 +206,9 @@ class WholeBodyProblem:
 
     Collisions: ``leg_self_collision``: the two shins apart (:data:`collision.LEG_SPHERE_PAIRS`);
     ``obstacles`` (eq. 11 for the parts each names) checked at the nodes and, with
-    ``keep_out_midpoints``, half-way between them (the tracker interpolates joint positions: a reach that rounds
-    a table edge between two nodes would otherwise cut through it).
+    ``keep_out_midpoints`` (True or a count n), half-way between them or at n evenly spaced points between them
+    (the tracker interpolates joint positions: a reach that rounds a table edge between two nodes would otherwise
+    cut through it).
 
     ``q_guess`` (N, 35): per-node configurations of the initial guess (None: ``q0`` throughout).
 
@@ -232,7 +239,7 @@ class WholeBodyProblem:
     grip_patch: float | None = None
     wrist_torque_max: float = 2.5
     waist_torque_max: float = np.inf
-    keep_out_midpoints: bool = False
+    keep_out_midpoints: bool | int = False
     leg_self_collision: bool = True
     q_guess: np.ndarray | None = None
     keyframes: tuple[KeyframeTarget, ...] = ()
@@ -243,6 +250,8 @@ class WholeBodyProblem:
     def __post_init__(self):
         if np.shape(self.q0) != (NQ,):
             raise ValueError(f"q0 has shape {np.shape(self.q0)}, expected ({NQ},)")
+        if isinstance(self.keep_out_midpoints, float) or int(self.keep_out_midpoints) < 0:
+            raise ValueError(f"keep_out_midpoints is a bool or a count >= 0, got {self.keep_out_midpoints!r}")
         names = [o.name for o in self.objects] + [t.name for t in self.trolleys]
         for ph in self.schedule.phases:
             if not any(ph.contact(f) for f in SOLES):
@@ -311,7 +320,7 @@ class _Structure:
     grip_patch: float | None
     wrist_torque_max: float
     waist_torque_max: float
-    keep_out_midpoints: bool
+    keep_out_midpoints: int
     leg_self_collision: bool
     free_footsteps: bool
     grip_normals: tuple[tuple[str, str, tuple[float, float, float]], ...]  # (hand, box, face normal): off-centre grips
@@ -334,7 +343,7 @@ class _Structure:
             prob.grip_patch,
             prob.wrist_torque_max,
             prob.waist_torque_max,
-            prob.keep_out_midpoints,
+            int(prob.keep_out_midpoints),
             prob.leg_self_collision,
             prob.free_footsteps,
             cls._grip_normals(prob),
@@ -568,6 +577,8 @@ class TrajectoryOptimizer:
                     for axis, limit in ((t1, X * fn), (t2, X * fn), (n, mu_g * X * fn)):
                         grip += [limit - cs.dot(tau_c, axis), limit + cs.dot(tau_c, axis)]
                 add(f"grip_{hnd}_{o}", cs.vertcat(*grip), 0.0, np.inf)
+                # Gripping a resting object: no drag along its support (the face's horizontal tangent).
+                add(f"slide_{hnd}_{o}", cs.dot(f_h, t1), -RESTING_GRIP_DRAG, RESTING_GRIP_DRAG)
         if np.isfinite(st.wrist_torque_max):
             for hnd in sorted({h_ for h_, _, _ in st.grasps}):
                 side = hnd.split("_")[0]
@@ -638,6 +649,11 @@ class TrajectoryOptimizer:
                     for body, offset, radius in COLLISION_SPHERES:
                         R, r = body_pose(body, q)
                         out += collide(ob, local(r + R @ np.asarray(offset)), zero, radius)
+                if "thighs" in ob.parts:
+                    for side in ("left", "right"):
+                        R, r = body_pose(f"{side}_hip_yaw_link", q)
+                        for offset, radius in THIGH_SPHERES:
+                            out += collide(ob, local(r + R @ np.asarray(offset)), zero, radius)
                 if "palms" in ob.parts:  # palms touch an object only grasping it
                     gate = par("hands_free") if ob.attached_to else 1.0
                     radius = c.HAND_SPHERE_RADIUS
@@ -646,12 +662,16 @@ class TrajectoryOptimizer:
             return out, palms_out
 
         variants = [("", q, {o: (get(f"p_{o}"), get(f"r_{o}")[0]) for o in st.objects})]
-        if st.keep_out_midpoints:  # by the dynamics rows, half-way from node k-1 is q - v dt / 2 (still node k)
-            half = {
-                o: (get(f"p_{o}") - 0.5 * dt * get(f"v_{o}"), get(f"r_{o}")[0] - 0.5 * dt * get(f"r_{o}")[1])
+        # By the dynamics rows, the point a fraction a of the way from node k-1 is q - (1 - a) v dt (still node k).
+        n_mid = int(st.keep_out_midpoints)
+        for j in range(1, n_mid + 1):
+            back = (1.0 - j / (n_mid + 1)) * dt
+            between = {
+                o: (get(f"p_{o}") - back * get(f"v_{o}"), get(f"r_{o}")[0] - back * get(f"r_{o}")[1])
                 for o in st.objects
             }
-            variants.append(("_mid", q - 0.5 * dt * v, half))
+            suffix = "_mid" if 2 * j == n_mid + 1 else f"_mid{j}of{n_mid + 1}"  # half-way: "_mid"
+            variants.append((suffix, q - back * v, between))
         for suffix, q_, objs in variants:
             out, palms_out = keep_out(q_, objs)
             if out:
@@ -797,6 +817,7 @@ class TrajectoryOptimizer:
         phase_of, starts = sched.node_phases(), sched.phase_starts()
         supports = sched.supports(self._names(prob))
         frames = sched.frames()
+        grip_normal = {(h, o): n for h, o, n in _Structure._grip_normals(prob)}
         P = np.zeros((npar, N))
         lbw, ubw = np.full((nw, N), -1e3), np.full((nw, N), 1e3)
         qi, vi = WI["q"], WI["v"]
@@ -850,7 +871,7 @@ class TrajectoryOptimizer:
             if k > 0:
                 rows.append(groups["dynamics"])
                 rows += [groups[f"dynamics_{o.name}"] for o in prob.objects]
-                rows += [groups["keep_out_mid"]] if "keep_out_mid" in groups else []
+                rows += [groups[g] for g in groups if g.startswith("keep_out_mid")]
                 if not first:
                     rows.append(groups["dt_tie"])
             if prob.free_footsteps and k > 0:
@@ -910,7 +931,7 @@ class TrajectoryOptimizer:
             P[PI["hands_free"], k] = float(not hands_on)
             if "palms_out" in groups and not hands_on:
                 rows += [groups["palms_out"]] + (
-                    [groups["palms_out_mid"]] if k > 0 and "palms_out_mid" in groups else []
+                    [groups[g] for g in groups if g.startswith("palms_out_mid")] if k > 0 else []
                 )
             for o in prob.objects:
                 pi_, vi_, ri, fi = (WI[f"{k}_{o.name}"] for k in ("p", "v", "r", "f"))
@@ -929,13 +950,17 @@ class TrajectoryOptimizer:
                     if floors[o.name] is not None:  # never below its lowest support
                         lbw[pi_.start + 2, k] = max(lbw[pi_.start + 2, k], floors[o.name])
                 else:
-                    centre, yaw = self._rest_pose(o, sup)
+                    centre, rest_yaw = self._rest_pose(o, sup)
                     lbw[pi_, k] = ubw[pi_, k] = centre  # resting on its support
-                    lbw[ri, k] = ubw[ri, k] = [yaw, 0.0]
+                    lbw[ri, k] = ubw[ri, k] = [rest_yaw, 0.0]
                     lbw[vi_, k] = ubw[vi_, k] = 0.0
                     lbw[fi.start + 2, k] = 0.0
-                # A grip of a resting object builds up over the phase: the palms take up its weight in equal steps.
+                # A grip of a resting object builds up over the phase, the palms taking up its weight in equal
+                # steps (a pick-up); after a phase that carried it, the palms hand the weight to its support in
+                # equal steps (a set-down).
                 ramp = 1.0 if carried else (k - starts[i] + 1) / (ph.n_nodes + 1)
+                if not carried and i > 0 and supports[i - 1][o.name].mode == "carried":
+                    ramp = 1.0 - ramp
                 share = o.mass * 9.81 / max(len(holders), 1)
                 for s in holders:
                     hnd = s.frame
@@ -945,9 +970,19 @@ class TrajectoryOptimizer:
                     rows.append(groups[f"grasp_{hnd}_{o.name}"])
                     rows += [groups[g] for g in (f"grip_{hnd}_{o.name}", f"wrist_torque_{hnd}") if g in groups]
                     if not carried:
-                        wz, wx = WI[f"w_{hnd}"].start + 2, WI[f"w_{hnd}"].start
+                        wz = WI[f"w_{hnd}"].start + 2
                         lbw[wz, k], ubw[wz, k] = -1.2 * ramp * share, -0.8 * ramp * share
-                        lbw[wx, k], ubw[wx, k] = -5.0, 5.0
+                        if s.kind == "grip":  # the drag bound: a simple bound where the tangent is a world axis
+                            normal = grip_normal.get((hnd, o.name))
+                            n_o = np.asarray(s.pos) / np.linalg.norm(s.pos) if normal is None else np.asarray(normal)
+                            cy, sy = np.cos(rest_yaw), np.sin(rest_yaw)
+                            tangent = np.array([-(sy * n_o[0] + cy * n_o[1]), cy * n_o[0] - sy * n_o[1]])  # z x n
+                            axis = int(np.argmax(np.abs(tangent)))
+                            if abs(tangent[axis]) > 1.0 - 1e-9:
+                                wt = WI[f"w_{hnd}"].start + axis
+                                lbw[wt, k], ubw[wt, k] = -RESTING_GRIP_DRAG, RESTING_GRIP_DRAG
+                            else:
+                                rows.append(groups[f"slide_{hnd}_{o.name}"])
                 if holders:
                     rows.append(groups[f"moment_{o.name}"])
             if "waist_torque" in groups and {s.obj for s in hands_on} & {o.name for o in prob.objects}:

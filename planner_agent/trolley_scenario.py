@@ -90,6 +90,10 @@ PATCH_GRIP = {
 # Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without
 # it the carry twisted the waist to its limits and lifted the box through the head (found in the kinematic replay).
 CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture)
+# Placing: the carry's weights with 10 times the base and arm velocity terms. With the carry's, the robot stood up
+# from the squat in the release's first interval (0.3 s), and the right palm swept 7.7 cm deep through the box's top
+# edge between the nodes (the 100 Hz replay).
+PLACE_WEIGHTS = dataclasses.replace(CARRY_WEIGHTS, base_lin_vel=1.0, base_ang_vel=1e1, arm_vel=1e1)
 # A box resting on a surface sits this deep in it, about as deep as MuJoCo's soft contact holds the 5 kg S2 box at
 # rest (under a millimetre in a settling rollout); at exactly zero distance a kinematic replay has no contact, and
 # the env's box_on_trolley (the box touching the platform) is false.
@@ -247,7 +251,10 @@ def plan_trolley_scenario(
     left, right = sole_footsteps(model, q)
     deck = (float(place_xy[0]), float(place_xy[1]), trolley.platform_height + box.size[2] / 2 - REST_DEPTH)
     on_deck = ObjectSupport(box.name, "resting", pos=deck, yaw=box.yaw)
-    box_obstacle = Obstacle(box.name, box.centre, tuple(np.asarray(box.size) / 2), ("upper_body", "palms"), box.name)
+    # The thighs too: the squat that lowers the box brought a hip 6 cm into it (the 100 Hz replay).
+    box_obstacle = Obstacle(
+        box.name, box.centre, tuple(np.asarray(box.size) / 2), ("upper_body", "thighs", "palms"), box.name
+    )
     sched = Schedule(
         (
             double_support(8 * 0.25, 8, left, right, "lower", grips, (ObjectSupport(box.name, "carried", deck[2]),)),
@@ -261,12 +268,12 @@ def plan_trolley_scenario(
         objects=(box,),
         obstacles=(box_obstacle, platform),
         q_guess=np.tile(q, (sched.n_nodes, 1)),
-        keep_out_midpoints=True,
+        keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
         cop_margin=0.6,
         base_rate=5.0,
         name="place",
         **held,  # the carry's grip and wrist limits: it ends at them (node 0 of the place)
-        **{**common, "weights": CARRY_WEIGHTS},
+        **{**common, "weights": PLACE_WEIGHTS},
     )
     if not solve("place", place):
         return out

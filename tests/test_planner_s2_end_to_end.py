@@ -20,11 +20,6 @@ from locoman.planner_agent.trolley import rear_axle_lateral_speed  # noqa: E402
 from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario  # noqa: E402
 
 RESET = {"box_mass": 5.0, "robot_yaw": 0.6}
-# In the slow set (``pytest -m slow``) since session 15: with the dependencies a fresh install resolves on 2026-12-18
-# the place ends Infeasible_Problem_Detected, on the previous commit (e693878) as on this one, with DAQP 0.10.0 and
-# 0.11.0 and mink 1.2.0 and 1.3.0 alike (the chain is chaotic in its warm starts); the dependency that moved it is
-# not found yet (issue 10). It is also 7 of the default run's 16-22 minutes.
-pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +49,8 @@ def test_chained_plan_is_dynamically_consistent(solved):
 
 def test_penetration_per_timestep(solved):
     """Replayed at 100 Hz. Robot vs environment and self stay within 1 cm; robot vs objects within 6 cm, and within
-    1.5 cm before the place, whose squat brings a hip into the box it lowers (the keep-out set has no thigh spheres
-    yet; ``benchmarks/scenarios.py`` reports the depth, short of the issue's 1 cm)."""
+    1.5 cm before the place, where a palm letting go of the box sweeps through its top edge between the checked
+    points (``benchmarks/scenarios.py`` reports the depth, short of the issue's 1 cm)."""
     env, model, results, plan = solved
     env.reset(seed=0, options=RESET)
     rep = kinematic_replay(env, plan)

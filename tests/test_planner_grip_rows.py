@@ -1,0 +1,104 @@
+"""The rows and bounds the builder gives a gripped box that rests (a grasp, a set-down), and the keep-out checks
+between the nodes: read from the transcription of the pick-up primitive and of schedules made from its phases,
+without solving."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+pytest.importorskip("adam")
+pytest.importorskip("mink")
+
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.phases import Schedule  # noqa: E402
+from locoman.planner_agent.primitives import pickup_from_scenario  # noqa: E402
+from locoman.planner_agent.problem import (  # noqa: E402
+    RESTING_GRIP_DRAG,
+    TrajectoryOptimizer,
+    WholeBodyProblem,
+    _Structure,
+)
+
+
+@pytest.fixture(scope="module")
+def pickup():
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    model = G1Symbolic()
+    return pickup_from_scenario(env, model), TrajectoryOptimizer(model)
+
+
+def _transcribe(opt: TrajectoryOptimizer, prob: WholeBodyProblem):
+    info = opt.stage_functions(_Structure.of(prob))[2]
+    node_rows, P, lbw, ubw = opt._nodes(prob, info)
+    return info, node_rows, lbw, ubw
+
+
+def _vertical_share(prob, info, lbw, ubw, phase: str) -> np.ndarray:
+    """Per node of ``phase``: the middle of the left palm's vertical force bounds over its weight share [1]."""
+    z = info["W"]["w_left_hand"].start + 2
+    share = prob.objects[0].mass * 9.81 / 2
+    nodes = prob.phase_nodes(phase)
+    return -0.5 * (lbw[z, nodes] + ubw[z, nodes]) / share
+
+
+def test_a_grasp_takes_the_weight_up_and_a_set_down_hands_it_back(pickup):
+    prob, opt = pickup
+    info, _, lbw, ubw = _transcribe(opt, prob)
+    np.testing.assert_allclose(_vertical_share(prob, info, lbw, ubw, "grasp"), [0.25, 0.5, 0.75])
+    # The same phases in the placing order: carried (lift), then resting in the palms (grasp), then let go (reach).
+    ph = {p.name: p for p in prob.schedule.phases}
+    place = dataclasses.replace(prob, schedule=Schedule((ph["lift"], ph["grasp"], ph["reach"])), q_guess=None)
+    info, _, lbw, ubw = _transcribe(opt, place)
+    np.testing.assert_allclose(_vertical_share(place, info, lbw, ubw, "grasp"), [0.75, 0.5, 0.25])
+
+
+def test_the_drag_bound_follows_the_box_yaw(pickup):
+    """A resting, gripped box: each palm's force along the face's horizontal tangent within RESTING_GRIP_DRAG.
+    With the box square to the world (the pick-up: gripped on its +-y faces) that is a bound on the palm's world x
+    force; with the box turned, a row along the turned tangent, and the world x force is free."""
+    prob, opt = pickup
+    info, node_rows, lbw, ubw = _transcribe(opt, prob)
+    x, slide = info["W"]["w_left_hand"].start, info["rows"]["slide_left_hand_box"]
+    for k in prob.phase_nodes("grasp"):
+        assert (lbw[x, k], ubw[x, k]) == (-RESTING_GRIP_DRAG, RESTING_GRIP_DRAG)
+        assert not np.isin(slide, node_rows[k]).any()
+    turned = dataclasses.replace(prob, objects=(dataclasses.replace(prob.objects[0], yaw=0.7),))
+    info, node_rows, lbw, ubw = _transcribe(opt, turned)
+    for k in turned.phase_nodes("grasp"):
+        assert np.isin(slide, node_rows[k]).all()
+        assert lbw[x, k] < -RESTING_GRIP_DRAG and ubw[x, k] > RESTING_GRIP_DRAG  # only the palm force limit
+    assert np.all(info["lb"][slide] == -RESTING_GRIP_DRAG) and np.all(info["ub"][slide] == RESTING_GRIP_DRAG)
+    for k in turned.phase_nodes("lift"):  # carried: no drag row
+        assert not np.isin(slide, node_rows[k]).any()
+
+
+def test_keep_out_between_the_nodes_at_n_points(pickup):
+    prob, opt = pickup
+    groups = opt.stage_functions(_Structure.of(prob))[2]["rows"]
+    assert "keep_out_mid" in groups and not any(g.startswith("keep_out_mid") and g != "keep_out_mid" for g in groups)
+    quarters = dataclasses.replace(prob, keep_out_midpoints=3)
+    info, node_rows, _, _ = _transcribe(opt, quarters)
+    between = [g for g in info["rows"] if g.startswith("keep_out_mid")]
+    assert sorted(between) == ["keep_out_mid", "keep_out_mid1of4", "keep_out_mid3of4"]
+    assert all(len(info["rows"][g]) == len(groups["keep_out"]) for g in between)
+    assert all(np.isin(info["rows"][g], node_rows[1]).all() for g in between)
+    assert not any(np.isin(info["rows"][g], node_rows[0]).any() for g in between)  # node 0 has no interval
+    with pytest.raises(ValueError, match="keep_out_midpoints"):
+        dataclasses.replace(prob, keep_out_midpoints=-1)
+
+
+def test_thigh_spheres_add_keep_out_rows(pickup):
+    prob, opt = pickup
+    n = len(opt.stage_functions(_Structure.of(prob))[2]["rows"]["keep_out"])
+    box = prob.obstacles[0]
+    thighs = dataclasses.replace(
+        prob, obstacles=(dataclasses.replace(box, parts=(*box.parts, "thighs")), *prob.obstacles[1:])
+    )
+    rows = opt.stage_functions(_Structure.of(thighs))[2]["rows"]["keep_out"]
+    assert len(rows) == n + 6  # three spheres per thigh

@@ -235,6 +235,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     for case in args.cases:
         out[case] = runs[case]()
+        out.setdefault("case_headers", {})[case] = header  # a resumed file mixes runs: each case's own versions
         for r in out[case]:
             shown = (f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in r.items())
             print(f"  {case}: " + ", ".join(shown), flush=True)

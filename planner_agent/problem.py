@@ -37,7 +37,8 @@ phase). Rows of node ``k`` (nonlinear in node k, linear in node k-1):
   ``wrist_torque_max``;
 * collisions (scaled penetration of order-8 superellipsoids): per obstacle the robot parts it names
   (:data:`collision.PARTS`; a box's in its own frame), at the nodes and optionally half-way between them
-  (``q - v dt / 2``), in the obstacle's form: eq. (11) ``p >= 0``, eq. (12) a penalty in the cost, or eq. (13)
+  (``q - v dt / 2``) or at n points between them (``q - (1 - j / (n + 1)) v dt``), in the obstacle's form:
+  eq. (11) ``p >= 0``, eq. (12) a penalty in the cost, or eq. (13)
   ``alpha p~ + (1 - alpha) p >= 0`` with a node variable ``alpha`` in [0, 1] (layout ``a_<obstacle>``) and its
   cost ``w_hom alpha^2``; self-collision proxies (wrists vs hips, arms vs torso, shin vs shin), eq. (11), at every
   node.

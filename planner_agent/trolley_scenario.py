@@ -91,8 +91,8 @@ PATCH_GRIP = {
 # it the carry twisted the waist to its limits and lifted the box through the head (found in the kinematic replay).
 CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture)
 # Placing: the carry's weights with 10 times the base and arm velocity terms. With the carry's, the robot stood up
-# from the squat in the release's first interval (0.3 s), and the right palm swept 7.7 cm deep through the box's top
-# edge between the nodes (the 100 Hz replay).
+# from its bow in the release's first interval (0.3 s), and the right palm swept 7.7 cm deep through the box's top
+# edge between the nodes (the 100 Hz replay); 5.5 cm with these and the keep-out at the intervals' quarters.
 PLACE_WEIGHTS = dataclasses.replace(CARRY_WEIGHTS, base_lin_vel=1.0, base_ang_vel=1e1, arm_vel=1e1)
 # A box resting on a surface sits this deep in it, about as deep as MuJoCo's soft contact holds the 5 kg S2 box at
 # rest (under a millimetre in a settling rollout); at exactly zero distance a kinematic replay has no contact, and

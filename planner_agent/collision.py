@@ -87,6 +87,17 @@ def scaled_penetration(point, centre, half, radius, order: int = 4):
     return cs.power(cs.sum1(cs.power(x, order)), 2.0 / order) - 1.0
 
 
+def distance_penetration(point, centre, half, radius, eps: float = 1e-3):
+    """Scaled penetration ``D^2 / radius^2 - 1`` of a sphere by ``D``, the distance of its centre ``point`` from
+    the box (``centre``, ``half`` extents [m]): exact at the box's edges and corners, where eq. (11)'s order-8
+    superellipsoid through ``half + radius`` lets a sphere in (9 mm for a 3.5 cm sphere on the S2 box's vertical
+    edge, 35 mm on a table's). Each ``max(|x| - h, 0)`` is smoothed as ``(z + sqrt(z^2 + eps^2)) / 2``, which
+    overstates ``D`` by at most ``eps`` [m] per axis. Inside the box it has no useful gradient: pair it with the
+    superellipsoid row (casadi or numpy inputs)."""
+    z = cs.sqrt((point - centre) ** 2 + 1e-12) - np.asarray(half)
+    return cs.sumsqr(0.5 * (z + cs.sqrt(z**2 + eps**2))) / radius**2 - 1.0
+
+
 def ellipsoid_penetration(point, centre, half, radius):
     """Scaled penetration ``p~`` of a sphere into the ellipsoid through the corners of the box (``centre``,
     ``half`` extents [m]) inflated by ``radius`` [m]: semi-axes ``sqrt(3) (half + radius)``, so it contains the

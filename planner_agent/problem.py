@@ -69,6 +69,7 @@ from locoman.planner_agent.collision import (
     SHIN_SPHERES,
     THIGH_SPHERES,
     Obstacle,
+    distance_penetration,
     ellipsoid_penetration,
     homotopy_row,
     penetration_penalty,
@@ -209,7 +210,12 @@ class WholeBodyProblem:
     ``obstacles`` (eq. 11 for the parts each names) checked at the nodes and, with
     ``keep_out_midpoints`` (True or a count n), half-way between them or at n evenly spaced points between them
     (the tracker interpolates joint positions: a reach that rounds a table edge between two nodes would otherwise
-    cut through it).
+    cut through it). ``keep_out_edges``: each eq. (11) row paired with one by the sphere centre's distance from the
+    box (:func:`collision.distance_penetration`), exact at the edges that the order-8 superellipsoid cuts; False
+    (the primitives' figures were made so): the superellipsoid alone. ``release_slip`` [m] (None: off): over the
+    first interval after a palm lets go of a box, the palm moves away from the face it held (never into it) and at
+    most this far along it, relative to the box (the S2 place stood up from its bow in that interval and swept a
+    palm 5.5 cm deep through the box's top edge between the checked points).
 
     ``q_guess`` (N, 35): per-node configurations of the initial guess (None: ``q0`` throughout).
 
@@ -241,6 +247,8 @@ class WholeBodyProblem:
     wrist_torque_max: float = 2.5
     waist_torque_max: float = np.inf
     keep_out_midpoints: bool | int = False
+    keep_out_edges: bool = False
+    release_slip: float | None = None
     leg_self_collision: bool = True
     q_guess: np.ndarray | None = None
     keyframes: tuple[KeyframeTarget, ...] = ()
@@ -253,6 +261,8 @@ class WholeBodyProblem:
             raise ValueError(f"q0 has shape {np.shape(self.q0)}, expected ({NQ},)")
         if isinstance(self.keep_out_midpoints, float) or int(self.keep_out_midpoints) < 0:
             raise ValueError(f"keep_out_midpoints is a bool or a count >= 0, got {self.keep_out_midpoints!r}")
+        if self.release_slip is not None and not self.release_slip >= 0:
+            raise ValueError(f"release_slip is a distance >= 0 [m] or None, got {self.release_slip!r}")
         names = [o.name for o in self.objects] + [t.name for t in self.trolleys]
         for ph in self.schedule.phases:
             if not any(ph.contact(f) for f in SOLES):
@@ -322,6 +332,8 @@ class _Structure:
     wrist_torque_max: float
     waist_torque_max: float
     keep_out_midpoints: int
+    keep_out_edges: bool
+    release_slip: float | None
     leg_self_collision: bool
     free_footsteps: bool
     grip_normals: tuple[tuple[str, str, tuple[float, float, float]], ...]  # (hand, box, face normal): off-centre grips
@@ -345,6 +357,8 @@ class _Structure:
             prob.wrist_torque_max,
             prob.waist_torque_max,
             int(prob.keep_out_midpoints),
+            prob.keep_out_edges,
+            prob.release_slip,
             prob.leg_self_collision,
             prob.free_footsteps,
             cls._grip_normals(prob),
@@ -486,6 +500,8 @@ class TrajectoryOptimizer:
                 return []
             if ob.form == "homotopy":
                 return [homotopy_row(ellipsoid_penetration(point, centre, ob.half, radius), p_, get(f"a_{ob.name}"))]
+            if st.keep_out_edges:
+                return [p_, distance_penetration(point, centre, ob.half, radius)]
             return [p_]
 
         add("dynamics", cs.vertcat(h - get("h", wp) - dt * cs.vertcat(force, moment), q - get("q", wp) - dt * v))
@@ -558,11 +574,19 @@ class TrajectoryOptimizer:
                 off = _rot_z(get(f"r_{o}")[0]) @ par(f"offset_{hnd}_{o}")  # the grasp point, world axes
                 target = get(f"p_{o}") + off
             add(f"grasp_{hnd}_{o}", pos[hnd] - target + get(f"s_{hnd}"))
+            if o in trolleys:
+                continue
+            # The held face's outward normal (the object pushes the palm along it): the palm centre's direction from
+            # the box centre for a grasp on the face's centre line, else the face's own normal.
+            normal = {(h_, o_): n_ for h_, o_, n_ in st.grip_normals}.get((hnd, o))
+            n = off / cs.norm_2(off) if normal is None else _rot_z(get(f"r_{o}")[0]) @ np.asarray(normal)
+            if st.release_slip is not None:  # letting go: the palm's step relative to the box over the interval
+                p_o = get(f"p_{o}")
+                step = (pos[hnd] - p_o) - (mdl.frame_position(hnd)(q - dt * v) - (p_o - dt * get(f"v_{o}")))
+                away = cs.dot(step, n)
+                slip = st.release_slip**2 - cs.sumsqr(step - away * n)
+                add(f"release_{hnd}_{o}", cs.vertcat(away, slip), 0.0, np.inf)
             if kind == "grip":  # the palm force in the friction pyramid about the gripped face's normal
-                # The gripped face's outward normal (the object pushes the palm along it): the palm centre's direction
-                # from the box centre for a grip on the face's centre line, else the face's own normal.
-                normal = {(h_, o_): n_ for h_, o_, n_ in st.grip_normals}.get((hnd, o))
-                n = off / cs.norm_2(off) if normal is None else _rot_z(get(f"r_{o}")[0]) @ np.asarray(normal)
                 t1 = cs.cross(np.array([0.0, 0.0, 1.0]), n)  # horizontal tangent (the faces are vertical)
                 t2 = cs.cross(n, t1)
                 fn = cs.dot(f_h, n)
@@ -986,6 +1010,12 @@ class TrajectoryOptimizer:
                                 rows.append(groups[f"slide_{hnd}_{o.name}"])
                 if holders:
                     rows.append(groups[f"moment_{o.name}"])
+                if first and i > 0 and prob.release_slip is not None:  # palms that held o at the previous node
+                    held = {s.frame: s for s in sched.phases[i - 1].contacts if s.obj == o.name}
+                    for hnd, s in held.items():
+                        if hnd not in {h.frame for h in holders}:
+                            P[PI[f"offset_{hnd}_{o.name}"], k] = s.pos
+                            rows.append(groups[f"release_{hnd}_{o.name}"])
             if "waist_torque" in groups and {s.obj for s in hands_on} & {o.name for o in prob.objects}:
                 rows.append(groups["waist_torque"])  # a box in the hands (not a trolley's handle)
             for t in prob.trolleys:

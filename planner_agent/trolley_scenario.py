@@ -77,7 +77,8 @@ CARRY = {
 # What the subtask problems set themselves (not ``grip`` settings): their schedules, objects, costs and walk settings.
 _SCENARIO_SETTINGS = frozenset(
     {"schedule", "q0", "objects", "trolleys", "obstacles", "weights", "arm_range", "mu", "cop_margin", "name"}
-    | {"q_guess", "keep_out_midpoints", "base_rate", "base_height", "keyframes", "free_footsteps"}
+    | {"q_guess", "keep_out_midpoints", "keep_out_edges", "release_slip", "base_rate", "base_height", "keyframes"}
+    | {"free_footsteps"}
 )
 PATCH_GRIP = {
     "grip_patch": 0.01,
@@ -94,11 +95,17 @@ CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeigh
 # from its bow in the release's first interval (0.3 s), and the right palm swept 7.7 cm deep through the box's top
 # edge between the nodes (the 100 Hz replay); 5.5 cm with these and the keep-out at the intervals' quarters.
 PLACE_WEIGHTS = dataclasses.replace(CARRY_WEIGHTS, base_lin_vel=1.0, base_ang_vel=1e1, arm_vel=1e1)
+# Letting go of the box, the palms leave its faces and slide at most this far along them over the first interval
+# (WholeBodyProblem.release_slip): without it a palm swept 5.5 cm deep through its top edge there.
+RELEASE_SLIP = 0.03  # [m]
 # A box resting on a surface sits this deep in it, about as deep as MuJoCo's soft contact holds the 5 kg S2 box at
 # rest (under a millimetre in a settling rollout); at exactly zero distance a kinematic replay has no contact, and
 # the env's box_on_trolley (the box touching the platform) is false.
 REST_DEPTH = 0.001  # [m]
 CARRY_BACK_OFF = 0.3  # [m] straight back from the table before turning (walk_to's longest leg walked directly)
+# The push is planned this far beyond the env's ``push_distance``: IPOPT meets its ``push >= distance`` row only to
+# its constraint tolerance (0.99999999 m was replayed for 1 m), and the env's predicate is a strict ``>=``.
+PUSH_MARGIN = 0.01  # [m]
 
 
 class SubtaskResult(NamedTuple):
@@ -121,7 +128,7 @@ def _box_state(plan: Plan, box: ObjectSpec) -> ObjectSpec:
 def plan_trolley_scenario(
     env,
     optimizer: TrajectoryOptimizer | None = None,
-    distance: float = 1.0,
+    distance: float | None = None,
     standoff: float = 0.35,
     subtasks: tuple[str, ...] = SUBTASKS,
     progress: Callable[[str, Plan], None] | None = None,
@@ -134,7 +141,8 @@ def plan_trolley_scenario(
     grip: dict | None = None,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
-    each solved from where the previous one ended; ``distance`` [m] the trolley is pushed; ``progress(name,
+    each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
+    ``push_distance`` plus :data:`PUSH_MARGIN`); ``progress(name,
     plan)`` is called after each subtask, ``on_iteration`` after each IPOPT iteration. A subtask that does not
     converge ends the chain (its plan, with the solver's status, is the last one returned). ``walking``: settings
     of ``primitives.walk_to`` (e.g. ``step_duration``, ``max_step``, ``cop_margin``) for the empty-handed walks
@@ -158,6 +166,8 @@ def plan_trolley_scenario(
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     walking = dict(walking or {})
     grip = dict(grip or {})
+    if distance is None:
+        distance = float(env.scenario.extras["push_distance"]) + PUSH_MARGIN
     unknown_grip = sorted(set(grip) - {f.name for f in dataclasses.fields(WholeBodyProblem)})
     if unknown_grip:
         raise ValueError(f"grip: {unknown_grip} are not WholeBodyProblem settings (e.g. {sorted(PATCH_GRIP)})")
@@ -239,6 +249,7 @@ def plan_trolley_scenario(
             objects=(box,),
             obstacles=(*keep_out, *(t for t in tables if "feet" in t.parts), platform),
             name="carry",
+            keep_out_edges=True,
             **(CARRY | held),
             **carrying,
             **{**common, "weights": CARRY_WEIGHTS},
@@ -269,6 +280,8 @@ def plan_trolley_scenario(
         obstacles=(box_obstacle, platform),
         q_guess=np.tile(q, (sched.n_nodes, 1)),
         keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
+        keep_out_edges=True,
+        release_slip=RELEASE_SLIP,
         cop_margin=0.6,
         base_rate=5.0,
         name="place",
@@ -292,7 +305,14 @@ def plan_trolley_scenario(
         here = sole_midpoint(model, q)
         away = Pose2D(*(np.array([here.x, here.y]) - R_t @ [0.0, 0.15]), here.yaw)
         problem = walk_to(
-            model, q, Pose2D(*behind, t_yaw), via=(away, corner_pose), obstacles=obstacles, name="to_handle", **walking
+            model,
+            q,
+            Pose2D(*behind, t_yaw),
+            via=(away, corner_pose),
+            obstacles=obstacles,
+            name="to_handle",
+            keep_out_edges=True,
+            **walking,
         )
         if not solve("to_handle", problem):
             return out

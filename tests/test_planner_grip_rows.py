@@ -102,3 +102,23 @@ def test_thigh_spheres_add_keep_out_rows(pickup):
     )
     rows = opt.stage_functions(_Structure.of(thighs))[2]["rows"]["keep_out"]
     assert len(rows) == n + 6  # three spheres per thigh
+
+
+def test_release_rows_at_the_first_node_after_the_grip(pickup):
+    """With ``release_slip``, the palms that let go of the box get the release rows (away from the face, slip along
+    it within the bound) at the first node after the grip, and nowhere else; without it, no such rows."""
+    prob, opt = pickup
+    assert not any(g.startswith("release_") for g in opt.stage_functions(_Structure.of(prob))[2]["rows"])
+    ph = {p.name: p for p in prob.schedule.phases}
+    place = dataclasses.replace(
+        prob, schedule=Schedule((ph["lift"], ph["grasp"], ph["reach"])), q_guess=None, release_slip=0.03
+    )
+    info, node_rows, _, _ = _transcribe(opt, place)
+    first = place.phase_nodes("reach")[0]
+    for hand in ("left_hand", "right_hand"):
+        rows = info["rows"][f"release_{hand}_box"]
+        assert len(rows) == 2 and np.all(info["lb"][rows] == 0.0) and np.all(np.isinf(info["ub"][rows]))
+        at = [k for k in range(place.n_nodes) if np.isin(rows, node_rows[k]).any()]
+        assert at == [first]
+    with pytest.raises(ValueError, match="release_slip"):
+        dataclasses.replace(place, release_slip=-0.01)

@@ -64,10 +64,12 @@ def test_penetration_per_timestep(solved):
 
 def test_env_predicates_at_the_end(solved):
     """The last node replayed kinematically: the env says the box is on the trolley, the trolley is grasped and
-    pushed by >= 1 m."""
+    pushed by its ``push_distance`` (1 m), and the task succeeded."""
     env, model, results, plan = solved
     env.reset(seed=0, options=RESET)
     objects = {name: np.concatenate([x[-1, :3], rpy_to_quat(x[-1, 3:])]) for name, x in plan.objects.items()}
     env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[-1])[0], objects)
-    flags = env.evaluate()["flags"]
-    assert flags["box_on_trolley"] and flags["trolley_grasped"] and flags["trolley_pushed"] >= 1.0 - 1e-3, flags
+    ev = env.evaluate()
+    flags = ev["flags"]
+    assert flags["box_on_trolley"] and flags["trolley_grasped"] and flags["trolley_pushed"] >= 1.0, flags
+    assert ev["success"], flags

@@ -26,9 +26,9 @@ import numpy as np
 
 # The robot parts an obstacle can keep out (eq. 11): the swing feet's toe, heel and mid-sole spheres
 # (:data:`FOOT_SPHERES`, while swinging), the shins (:data:`SHIN_SPHERES`), the thighs (:data:`THIGH_SPHERES`), the
-# arms, torso and pelvis (:data:`COLLISION_SPHERES`) and the palms (out of an object they grasp only while not
-# grasping).
-PARTS = ("feet", "shins", "thighs", "upper_body", "palms")
+# arms, torso and pelvis (:data:`COLLISION_SPHERES`), the arms finer (:data:`ARM_SPHERES`) and the palms (out of an
+# object they grasp only while not grasping).
+PARTS = ("feet", "shins", "thighs", "upper_body", "arms", "palms")
 FORMS = ("hard", "penalty", "homotopy")  # eqs. (11), (12), (13)
 PENALTY_WEIGHT = 1e3  # w_pen of eq. (12) (the paper gives none): 1 cm into a 0.2 m box costs ~1e1, Table I's scale
 HOMOTOPY_WEIGHT = 2e2  # w_hom of eq. (13b), the paper's
@@ -37,8 +37,9 @@ HOMOTOPY_WEIGHT = 2e2  # w_hom of eq. (13b), the paper's
 @dataclass(frozen=True)
 class Obstacle:
     """A box-shaped body to keep the robot's ``parts`` (:data:`PARTS`) out of: ``centre`` (world) and ``half``
-    extents [m], axis-aligned; ``attached_to``: an object of the problem whose centre it follows (the manipulated
-    box itself), None for a fixed one; ``form``: how it keeps them out (:data:`FORMS`: eq. 11, 12 or 13);
+    extents [m] along its axes, turned by ``yaw`` [rad] about the vertical (a fixed one; 0: axis-aligned);
+    ``attached_to``: an object of the problem whose centre and yaw it follows (the manipulated box itself), None for
+    a fixed one; ``form``: how it keeps them out (:data:`FORMS`: eq. 11, 12 or 13);
     ``weight``: ``w_pen`` of a penalty, ``w_hom`` of a homotopy (None: :data:`PENALTY_WEIGHT`,
     :data:`HOMOTOPY_WEIGHT`)."""
 
@@ -49,6 +50,7 @@ class Obstacle:
     attached_to: str | None = None
     form: str = "hard"
     weight: float | None = None
+    yaw: float = 0.0
 
     def __post_init__(self):
         unknown = set(self.parts) - set(PARTS)
@@ -58,6 +60,14 @@ class Obstacle:
             raise ValueError(f"obstacle {self.name!r}: unknown form {self.form!r}; valid: {list(FORMS)}")
         if self.weight is not None and not (self.form != "hard" and self.weight > 0):
             raise ValueError(f"obstacle {self.name!r}: a weight > 0 is for the penalty and homotopy forms only")
+
+    def local(self, point):
+        """``point`` (world, casadi or numpy) and the centre to test it against, in the axes of this fixed
+        obstacle (world axes when it is axis-aligned)."""
+        if self.yaw == 0.0:
+            return point, np.asarray(self.centre)
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ (point - np.asarray(self.centre)), np.zeros(3)
 
     @property
     def cost_weight(self) -> float:
@@ -79,23 +89,29 @@ COLLISION_SPHERES = (
     ("pelvis", (0.0, 0.0, -0.05), 0.11),
 )
 
+# Arm spheres (``"arms"``, for a box held in the palms), finer than COLLISION_SPHERES' on the arms: the upper arm
+# below the shoulder (the shoulder-roll link's mesh: z -0.121 ... 0.021, y -0.051 ... 0.056), which those leave
+# out, and the wrist links, whose meshes are +-0.03 m square in section (0.042 m to a corner) from the roll link's
+# origin to the hand, where COLLISION_SPHERES has 3.5 cm spheres 8.4 cm apart. In the 100 Hz replay of the S2
+# carry a forearm rounding the held box's edge cut 14.5 mm into it between those.
+ARM_SPHERES = tuple(
+    (f"{s}_{body}", offset, radius)
+    for s in ("left", "right")
+    for body, offset, radius in (
+        ("shoulder_roll_link", (0.0, 0.0, -0.03), 0.055),
+        ("shoulder_roll_link", (0.0, 0.0, -0.09), 0.05),
+        ("wrist_roll_link", (0.0, 0.0, 0.0), 0.044),
+        ("wrist_pitch_link", (0.005, 0.0, 0.0), 0.044),
+        ("wrist_yaw_link", (0.0, 0.0, 0.0), 0.044),
+    )
+)
+
 
 def scaled_penetration(point, centre, half, radius, order: int = 4):
     """Scaled penetration ``p = d^2 - 1`` of a sphere (centre ``point``, ``radius`` [m]) into the box
     (``centre``, ``half`` extents [m]); casadi or numpy inputs."""
     x = (point - centre) / (np.asarray(half) + radius)
     return cs.power(cs.sum1(cs.power(x, order)), 2.0 / order) - 1.0
-
-
-def distance_penetration(point, centre, half, radius, eps: float = 1e-3):
-    """Scaled penetration ``D^2 / radius^2 - 1`` of a sphere by ``D``, the distance of its centre ``point`` from
-    the box (``centre``, ``half`` extents [m]): exact at the box's edges and corners, where eq. (11)'s order-8
-    superellipsoid through ``half + radius`` lets a sphere in (9 mm for a 3.5 cm sphere on the S2 box's vertical
-    edge, 35 mm on a table's). Each ``max(|x| - h, 0)`` is smoothed as ``(z + sqrt(z^2 + eps^2)) / 2``, which
-    overstates ``D`` by at most ``eps`` [m] per axis. Inside the box it has no useful gradient: pair it with the
-    superellipsoid row (casadi or numpy inputs)."""
-    z = cs.sqrt((point - centre) ** 2 + 1e-12) - np.asarray(half)
-    return cs.sumsqr(0.5 * (z + cs.sqrt(z**2 + eps**2))) / radius**2 - 1.0
 
 
 def ellipsoid_penetration(point, centre, half, radius):

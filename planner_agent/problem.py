@@ -64,12 +64,12 @@ import numpy as np
 
 from locoman.envs import constants as c
 from locoman.planner_agent.collision import (
+    ARM_SPHERES,
     COLLISION_SPHERES,
     FOOT_SPHERES,
     SHIN_SPHERES,
     THIGH_SPHERES,
     Obstacle,
-    distance_penetration,
     ellipsoid_penetration,
     homotopy_row,
     penetration_penalty,
@@ -210,12 +210,10 @@ class WholeBodyProblem:
     ``obstacles`` (eq. 11 for the parts each names) checked at the nodes and, with
     ``keep_out_midpoints`` (True or a count n), half-way between them or at n evenly spaced points between them
     (the tracker interpolates joint positions: a reach that rounds a table edge between two nodes would otherwise
-    cut through it). ``keep_out_edges``: each eq. (11) row paired with one by the sphere centre's distance from the
-    box (:func:`collision.distance_penetration`), exact at the edges that the order-8 superellipsoid cuts; False
-    (the primitives' figures were made so): the superellipsoid alone. ``release_slip`` [m] (None: off): over the
-    first interval after a palm lets go of a box, the palm moves away from the face it held (never into it) and at
-    most this far along it, relative to the box (the S2 place stood up from its bow in that interval and swept a
-    palm 5.5 cm deep through the box's top edge between the checked points).
+    cut through it). ``release_slip`` [m] (None: off): over the first interval after a palm lets go of a box, the
+    palm moves away from the face it held (never into it) and at most this far along it, relative to the box (the
+    S2 place stood up from its bow in that interval and swept a palm 5.5 cm deep through the box's top edge between
+    the checked points).
 
     ``q_guess`` (N, 35): per-node configurations of the initial guess (None: ``q0`` throughout).
 
@@ -247,7 +245,6 @@ class WholeBodyProblem:
     wrist_torque_max: float = 2.5
     waist_torque_max: float = np.inf
     keep_out_midpoints: bool | int = False
-    keep_out_edges: bool = False
     release_slip: float | None = None
     leg_self_collision: bool = True
     q_guess: np.ndarray | None = None
@@ -332,7 +329,6 @@ class _Structure:
     wrist_torque_max: float
     waist_torque_max: float
     keep_out_midpoints: int
-    keep_out_edges: bool
     release_slip: float | None
     leg_self_collision: bool
     free_footsteps: bool
@@ -357,7 +353,6 @@ class _Structure:
             prob.wrist_torque_max,
             prob.waist_torque_max,
             int(prob.keep_out_midpoints),
-            prob.keep_out_edges,
             prob.release_slip,
             prob.leg_self_collision,
             prob.free_footsteps,
@@ -500,8 +495,6 @@ class TrajectoryOptimizer:
                 return []
             if ob.form == "homotopy":
                 return [homotopy_row(ellipsoid_penetration(point, centre, ob.half, radius), p_, get(f"a_{ob.name}"))]
-            if st.keep_out_edges:
-                return [p_, distance_penetration(point, centre, ob.half, radius)]
             return [p_]
 
         add("dynamics", cs.vertcat(h - get("h", wp) - dt * cs.vertcat(force, moment), q - get("q", wp) - dt * v))
@@ -557,7 +550,7 @@ class TrajectoryOptimizer:
                 for ob in st.obstacles
                 if "feet" in ob.parts
                 for off, rad in FOOT_SPHERES
-                for row in collide(ob, origin + R @ np.asarray(off), np.asarray(ob.centre), rad, par(f"swing_{f}"))
+                for row in collide(ob, *ob.local(origin + R @ np.asarray(off)), rad, par(f"swing_{f}"))
             ]
             if feet:
                 add(f"obstacle_{f}", cs.vertcat(*feet), 0.0, np.inf)
@@ -663,8 +656,10 @@ class TrajectoryOptimizer:
                 if ob.attached_to:  # a box that moves and turns: the points in its frame
                     centre, yaw = objects[ob.attached_to]
                     Rt = _rot_z(yaw).T
-                else:
+                elif ob.yaw == 0.0:
                     centre, Rt = np.asarray(ob.centre), np.eye(3)
+                else:  # a fixed, turned box
+                    centre, Rt = np.asarray(ob.centre), _rot_z(ob.yaw).T
 
                 def local(point, centre=centre, Rt=Rt):
                     return Rt @ (point - centre)
@@ -672,6 +667,10 @@ class TrajectoryOptimizer:
                 zero = np.zeros(3)
                 if "upper_body" in ob.parts:
                     for body, offset, radius in COLLISION_SPHERES:
+                        R, r = body_pose(body, q)
+                        out += collide(ob, local(r + R @ np.asarray(offset)), zero, radius)
+                if "arms" in ob.parts:
+                    for body, offset, radius in ARM_SPHERES:
                         R, r = body_pose(body, q)
                         out += collide(ob, local(r + R @ np.asarray(offset)), zero, radius)
                 if "thighs" in ob.parts:
@@ -711,7 +710,7 @@ class TrajectoryOptimizer:
                 for ob in st.obstacles
                 if "shins" in ob.parts
                 for off, rad in SHIN_SPHERES
-                for row in collide(ob, pk + Rk @ np.asarray(off), np.asarray(ob.centre), rad)
+                for row in collide(ob, *ob.local(pk + Rk @ np.asarray(off)), rad)
             ]
         if shins:  # a knee bent over the box edge
             add("obstacle_shins", cs.vertcat(*shins), 0.0, np.inf)

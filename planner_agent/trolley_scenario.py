@@ -77,8 +77,7 @@ CARRY = {
 # What the subtask problems set themselves (not ``grip`` settings): their schedules, objects, costs and walk settings.
 _SCENARIO_SETTINGS = frozenset(
     {"schedule", "q0", "objects", "trolleys", "obstacles", "weights", "arm_range", "mu", "cop_margin", "name"}
-    | {"q_guess", "keep_out_midpoints", "keep_out_edges", "release_slip", "base_rate", "base_height", "keyframes"}
-    | {"free_footsteps"}
+    | {"q_guess", "keep_out_midpoints", "release_slip", "base_rate", "base_height", "keyframes", "free_footsteps"}
 )
 PATCH_GRIP = {
     "grip_patch": 0.01,
@@ -102,7 +101,9 @@ RELEASE_SLIP = 0.03  # [m]
 # rest (under a millimetre in a settling rollout); at exactly zero distance a kinematic replay has no contact, and
 # the env's box_on_trolley (the box touching the platform) is false.
 REST_DEPTH = 0.001  # [m]
-CARRY_BACK_OFF = 0.3  # [m] straight back from the table before turning (walk_to's longest leg walked directly)
+# [m] straight back from the table before turning, short of walk_to's turn_to_walk (0.3 m), which it had equalled:
+# rounding then decided whether the robot turned around to walk it (a 445-node carry instead of 173).
+CARRY_BACK_OFF = 0.28
 # The push is planned this far beyond the env's ``push_distance``: IPOPT meets its ``push >= distance`` row only to
 # its constraint tolerance (0.99999999 m was replayed for 1 m), and the env's predicate is a strict ``>=``.
 PUSH_MARGIN = 0.01  # [m]
@@ -221,7 +222,13 @@ def plan_trolley_scenario(
     if "pickup" not in subtasks:
         return out
     grasp = {"grasp_points": guides["box_picked"].contacts} if "box_picked" in guides else {}  # the keyframe's contacts
-    if not solve("pickup", pickup_from_scenario(env, model, q0=q, standoff=standoff, **grasp, **grip)):
+    pickup = pickup_from_scenario(env, model, q0=q, standoff=standoff, **grasp, **grip)
+    # The held box keeps the arms out by ARM_SPHERES too, from the pick-up on (the carry starts where it ends).
+    arms = tuple(
+        dataclasses.replace(o, parts=(*o.parts, "arms")) if o.attached_to == box_body.name else o
+        for o in pickup.obstacles
+    )
+    if not solve("pickup", dataclasses.replace(pickup, obstacles=arms)):
         return out
     box = _box_state(out[-1].plan, out[-1].problem.objects[0])
     grips = tuple(s for s in out[-1].problem.schedule.phases[-1].contacts if s.obj == box.name)
@@ -249,7 +256,6 @@ def plan_trolley_scenario(
             objects=(box,),
             obstacles=(*keep_out, *(t for t in tables if "feet" in t.parts), platform),
             name="carry",
-            keep_out_edges=True,
             **(CARRY | held),
             **carrying,
             **{**common, "weights": CARRY_WEIGHTS},
@@ -264,8 +270,15 @@ def plan_trolley_scenario(
     on_deck = ObjectSupport(box.name, "resting", pos=deck, yaw=box.yaw)
     # The thighs too: the squat that lowers the box brought a hip 6 cm into it (the 100 Hz replay).
     box_obstacle = Obstacle(
-        box.name, box.centre, tuple(np.asarray(box.size) / 2), ("upper_body", "thighs", "palms"), box.name
+        box.name,
+        box.centre,
+        tuple(np.asarray(box.size) / 2),
+        ("upper_body", "arms", "thighs", "palms"),
+        box.name,
     )
+    # The shins out of where the box comes to rest (the shin rows keep out of a fixed box only): a knee in the squat
+    # went 1 cm into it.
+    deck_box = Obstacle(f"{box.name}_on_deck", deck, tuple(np.asarray(box.size) / 2 + 0.02), ("shins",), yaw=box.yaw)
     sched = Schedule(
         (
             double_support(8 * 0.25, 8, left, right, "lower", grips, (ObjectSupport(box.name, "carried", deck[2]),)),
@@ -277,10 +290,9 @@ def plan_trolley_scenario(
         sched,
         q,
         objects=(box,),
-        obstacles=(box_obstacle, platform),
+        obstacles=(box_obstacle, deck_box, platform),
         q_guess=np.tile(q, (sched.n_nodes, 1)),
         keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
-        keep_out_edges=True,
         release_slip=RELEASE_SLIP,
         cop_margin=0.6,
         base_rate=5.0,
@@ -296,7 +308,19 @@ def plan_trolley_scenario(
         handle = -trolley.platform_size[0] / 2 - trolley.handle_offset - trolley.handle_radius - c.HAND_SPHERE_RADIUS
         behind = t_pos + R_t @ [handle - 0.30, 0.0]
         corner = t_pos + R_t @ [handle - 0.35, -trolley.platform_size[1] / 2 - 0.30]
-        obstacles = (platform, Obstacle(box.name, box.centre, tuple(np.asarray(box.size) / 2), ("feet", "shins")))
+        obstacles = (
+            platform,
+            # The legs out of the box grown by 2 cm (the first step back had a knee 2.9 cm and a hip 1.9 cm in it with
+            # the feet and shins alone), the arms and palms out of the box itself (they start at its faces, where the
+            # place let go).
+            Obstacle(
+                box.name, box.centre, tuple(np.asarray(box.size) / 2 + 0.02), ("feet", "shins", "thighs"), yaw=box.yaw
+            ),
+            Obstacle(
+                box.name, box.centre, tuple(np.asarray(box.size) / 2), ("upper_body", "arms", "palms"), yaw=box.yaw
+            ),
+            _handle_obstacle(trolley, t_pos, t_yaw),
+        )
         # The corner waypoint faces the next leg (along the trolley's side): one quarter turn there, not a half turn
         # and back (26 footsteps instead of 39 when it faced the trolley's heading).
         corner_pose = Pose2D(*corner, t_yaw + math.pi / 2)
@@ -311,7 +335,6 @@ def plan_trolley_scenario(
             via=(away, corner_pose),
             obstacles=obstacles,
             name="to_handle",
-            keep_out_edges=True,
             **walking,
         )
         if not solve("to_handle", problem):
@@ -364,6 +387,22 @@ class _Guide(NamedTuple):
     q: np.ndarray  # the keyframe's configuration in this scene
     feet_xy: tuple[float, float] | None
     contacts: dict[str, tuple[float, float, float]]  # end effector -> contact point in its object's body frame
+
+
+def _handle_obstacle(trolley: TrolleyObject, xy, yaw: float) -> Obstacle:
+    """The trolley's handle frame (the bar and its two posts, from the platform's rear edge to the bar, grown by
+    2 cm) as a box the arms and palms stay out of: rounding the rear corner to the handle, a swinging wrist went
+    2.3 cm into a post (the 100 Hz replay). Axis-aligned like the platform's: the reset turns the trolley by a few
+    hundredths of a radian at most."""
+    px, r = trolley.platform_size[0] / 2, trolley.handle_radius
+    x0, x1 = -px - trolley.handle_offset - r, -px + 0.01 + r  # chassis x: the bar to the posts' feet
+    z0, z1 = trolley.platform_height - 2 * trolley.platform_size[2] / 2, trolley.handle_height + r
+    centre = np.asarray(xy) + np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]) @ [
+        (x0 + x1) / 2,
+        0.0,
+    ]
+    half = np.array([(x1 - x0) / 2, trolley.handle_width / 2 + r, (z1 - z0) / 2]) + 0.02
+    return Obstacle(f"{trolley.name}_handle", (*centre, (z0 + z1) / 2), tuple(half), ("upper_body", "arms", "palms"))
 
 
 def _keyframe_guides(env, keyframes, distance: float) -> dict[str, _Guide]:

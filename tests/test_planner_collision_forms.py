@@ -124,3 +124,16 @@ def test_step_up_with_the_penalty_form_converges_onto_the_box(model, step_up):
     assert plan.solver.status == "Solve_Succeeded", plan.solver
     env.reset(seed=0, options={"randomize_poses": False})
     assert_penetration_within(kinematic_replay(env, plan), plan)
+
+
+def test_a_turned_obstacle_keeps_out_in_its_own_axes():
+    """A fixed box turned a quarter turn: a point 0.25 m along world y from its centre lies along its long axis
+    (inside it), where the axis-aligned box (0.1 m half width across y) would leave it outside."""
+    half, r = (0.3, 0.1, 0.1), 0.02
+    point = np.array([1.0, 2.25, 0.5])
+    turned = Obstacle("b", (1.0, 2.0, 0.5), half, yaw=np.pi / 2)
+    local, centre = turned.local(point)
+    np.testing.assert_allclose(local, [0.25, 0.0, 0.0], atol=1e-12)
+    assert float(scaled_penetration(local, centre, half, r, order=8)) < 0  # inside
+    aligned = Obstacle("b", (1.0, 2.0, 0.5), half)
+    assert float(scaled_penetration(*aligned.local(point), half, r, order=8)) > 0  # outside

@@ -14,6 +14,7 @@ pytest.importorskip("casadi")
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
+from locoman.planner_agent.collision import ARM_SPHERES  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.phases import Schedule  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario  # noqa: E402
@@ -122,3 +123,14 @@ def test_release_rows_at_the_first_node_after_the_grip(pickup):
         assert at == [first]
     with pytest.raises(ValueError, match="release_slip"):
         dataclasses.replace(place, release_slip=-0.01)
+
+
+def test_arm_spheres_add_keep_out_rows(pickup):
+    prob, opt = pickup
+    n = len(opt.stage_functions(_Structure.of(prob))[2]["rows"]["keep_out"])
+    box = prob.obstacles[0]
+    arms = dataclasses.replace(
+        prob, obstacles=(dataclasses.replace(box, parts=(*box.parts, "arms")), *prob.obstacles[1:])
+    )
+    rows = opt.stage_functions(_Structure.of(arms))[2]["rows"]["keep_out"]
+    assert len(rows) == n + len(ARM_SPHERES) == n + 10  # five spheres per arm

@@ -48,18 +48,14 @@ def test_chained_plan_is_dynamically_consistent(solved):
 
 
 def test_penetration_per_timestep(solved):
-    """Replayed at 100 Hz. Robot vs environment and self stay within 1 cm; robot vs objects within 6 cm, and within
-    1.5 cm before the place, where a palm letting go of the box sweeps through its top edge between the checked
-    points (``benchmarks/scenarios.py`` reports the depth, short of the issue's 1 cm)."""
+    """Replayed at 100 Hz, the issue's figures: every category within 1 cm at every sample, robot vs objects within
+    2 mm on average per shooting node (the sum over the samples over the node count)."""
     env, model, results, plan = solved
     env.reset(seed=0, options=RESET)
     rep = kinematic_replay(env, plan)
-    assert rep.per_sample["robot_environment"].max() <= 0.01
-    assert rep.per_sample["self"].max() <= 0.01
-    assert rep.per_sample["robot_object"].max() <= 0.06
-    place = [a for name, a, b in plan.phases if name.startswith("place/")]
-    outside = np.searchsorted(plan.t, rep.t_sample) < min(place)  # before the place: the carry and the approach
-    assert rep.per_sample["robot_object"][outside].max() <= 0.015
+    for category in ("robot_object", "robot_environment", "self"):
+        assert rep.per_sample[category].max() <= 0.01, category
+    assert rep.mean["robot_object"] <= 0.002
 
 
 def test_env_predicates_at_the_end(solved):

@@ -61,3 +61,27 @@ def test_env_predicate_box_picked(solved):
         G1Symbolic.to_mujoco(plan.q[-1])[0], {"box": np.concatenate([box[:3], rpy_to_quat(box[3:])])}
     )
     assert env.evaluate()["flags"]["box_picked"]
+
+
+def test_the_handle_obstacle_holds_the_handle_and_its_posts():
+    """The to-handle walk's keep-out box for the arms contains the handle bar and both posts (capsule ends and
+    radius) at the reset's trolley pose."""
+    import mujoco
+
+    from locoman.planner_agent.trolley_scenario import _handle_obstacle, _yaw
+    from locoman.tasks.spec import TrolleyObject
+
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=3, options={"box_mass": 5.0, "robot_yaw": YAW})
+    trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
+    m, d = env.model, env.data
+    ob = _handle_obstacle(trolley, d.xpos[m.body(trolley.name).id][:2], _yaw(env, trolley.name))
+    lo, hi = np.subtract(ob.centre, ob.half), np.add(ob.centre, ob.half)
+    mujoco.mj_forward(m, d)
+    for part in ("handle", "post_left", "post_right"):
+        g = m.geom(f"{trolley.name}_{part}").id
+        radius, half_length = m.geom_size[g][:2]
+        axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
+        for end in (d.geom_xpos[g] + half_length * axis, d.geom_xpos[g] - half_length * axis):
+            assert np.all(end - radius >= lo) and np.all(end + radius <= hi), (part, end, lo, hi)
+    assert "arms" in ob.parts and "palms" in ob.parts

@@ -94,6 +94,10 @@ CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeigh
 # from its bow in the release's first interval (0.3 s), and the right palm swept 7.7 cm deep through the box's top
 # edge between the nodes (the 100 Hz replay); 5.5 cm with these and the keep-out at the intervals' quarters.
 PLACE_WEIGHTS = dataclasses.replace(CARRY_WEIGHTS, base_lin_vel=1.0, base_ang_vel=1e1, arm_vel=1e1)
+# The place bounds the waist's static roll and pitch torques (WholeBodyProblem.waist_torque_max; the G1's limit is
+# 50 N m): bowing over the deck without it, the set-down's waist pitch needed 1.25 times its limit by inverse
+# dynamics; with it, 0.94.
+PLACE_WAIST_TORQUE = 45.0  # [N m]
 # Letting go of the box, the palms leave its faces and slide at most this far along them over the first interval
 # (WholeBodyProblem.release_slip): without it a palm swept 5.5 cm deep through its top edge there.
 RELEASE_SLIP = 0.03  # [m]
@@ -297,7 +301,7 @@ def plan_trolley_scenario(
         cop_margin=0.6,
         base_rate=5.0,
         name="place",
-        **held,  # the carry's grip and wrist limits: it ends at them (node 0 of the place)
+        **({"waist_torque_max": PLACE_WAIST_TORQUE} | held),  # the carry's grip and wrist limits: it ends at them
         **{**common, "weights": PLACE_WEIGHTS},
     )
     if not solve("place", place):

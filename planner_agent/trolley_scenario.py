@@ -400,7 +400,10 @@ def _handle_obstacle(trolley: TrolleyObject, xy, yaw: float) -> Obstacle:
     hundredths of a radian at most."""
     px, r = trolley.platform_size[0] / 2, trolley.handle_radius
     x0, x1 = -px - trolley.handle_offset - r, -px + 0.01 + r  # chassis x: the bar to the posts' feet
-    z0, z1 = trolley.platform_height - 2 * trolley.platform_size[2] / 2, trolley.handle_height + r
+    z0, z1 = (
+        trolley.platform_height - trolley.platform_size[2],
+        trolley.handle_height + r,
+    )  # the platform's underside up
     centre = np.asarray(xy) + np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]) @ [
         (x0 + x1) / 2,
         0.0,

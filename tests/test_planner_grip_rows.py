@@ -14,7 +14,7 @@ pytest.importorskip("casadi")
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
-from locoman.planner_agent.collision import ARM_SPHERES  # noqa: E402
+from locoman.planner_agent.collision import ARM_SPHERES, THIGH_SPHERES  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.phases import Schedule  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario  # noqa: E402
@@ -94,15 +94,16 @@ def test_keep_out_between_the_nodes_at_n_points(pickup):
         dataclasses.replace(prob, keep_out_midpoints=-1)
 
 
-def test_thigh_spheres_add_keep_out_rows(pickup):
+@pytest.mark.parametrize(("part", "spheres"), [("thighs", 2 * len(THIGH_SPHERES)), ("arms", len(ARM_SPHERES))])
+def test_a_part_adds_its_spheres_keep_out_rows(pickup, part, spheres):
     prob, opt = pickup
     n = len(opt.stage_functions(_Structure.of(prob))[2]["rows"]["keep_out"])
     box = prob.obstacles[0]
-    thighs = dataclasses.replace(
-        prob, obstacles=(dataclasses.replace(box, parts=(*box.parts, "thighs")), *prob.obstacles[1:])
+    more = dataclasses.replace(
+        prob, obstacles=(dataclasses.replace(box, parts=(*box.parts, part)), *prob.obstacles[1:])
     )
-    rows = opt.stage_functions(_Structure.of(thighs))[2]["rows"]["keep_out"]
-    assert len(rows) == n + 6  # three spheres per thigh
+    rows = opt.stage_functions(_Structure.of(more))[2]["rows"]["keep_out"]
+    assert len(rows) == n + spheres and spheres in (6, 10)  # three per thigh, five per arm
 
 
 def test_release_rows_at_the_first_node_after_the_grip(pickup):
@@ -123,14 +124,3 @@ def test_release_rows_at_the_first_node_after_the_grip(pickup):
         assert at == [first]
     with pytest.raises(ValueError, match="release_slip"):
         dataclasses.replace(place, release_slip=-0.01)
-
-
-def test_arm_spheres_add_keep_out_rows(pickup):
-    prob, opt = pickup
-    n = len(opt.stage_functions(_Structure.of(prob))[2]["rows"]["keep_out"])
-    box = prob.obstacles[0]
-    arms = dataclasses.replace(
-        prob, obstacles=(dataclasses.replace(box, parts=(*box.parts, "arms")), *prob.obstacles[1:])
-    )
-    rows = opt.stage_functions(_Structure.of(arms))[2]["rows"]["keep_out"]
-    assert len(rows) == n + len(ARM_SPHERES) == n + 10  # five spheres per arm

@@ -404,10 +404,7 @@ def _handle_obstacle(trolley: TrolleyObject, xy, yaw: float) -> Obstacle:
         trolley.platform_height - trolley.platform_size[2],
         trolley.handle_height + r,
     )  # the platform's underside up
-    centre = np.asarray(xy) + np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]) @ [
-        (x0 + x1) / 2,
-        0.0,
-    ]
+    centre = np.asarray(xy) + (x0 + x1) / 2 * np.array([math.cos(yaw), math.sin(yaw)])  # on the chassis x axis
     half = np.array([(x1 - x0) / 2, trolley.handle_width / 2 + r, (z1 - z0) / 2]) + 0.02
     return Obstacle(f"{trolley.name}_handle", (*centre, (z0 + z1) / 2), tuple(half), ("upper_body", "arms", "palms"))
 

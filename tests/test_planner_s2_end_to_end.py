@@ -17,7 +17,7 @@ from locoman.planner_agent.consistency import contact_report, dynamics_residual,
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.trolley import rear_axle_lateral_speed  # noqa: E402
-from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario  # noqa: E402
+from locoman.planner_agent.trolley_scenario import RELEASE_SLIP, SUBTASKS, chain, plan_trolley_scenario  # noqa: E402
 
 RESET = {"box_mass": 5.0, "robot_yaw": 0.6}
 
@@ -56,6 +56,25 @@ def test_penetration_per_timestep(solved):
     for category in ("robot_object", "robot_environment", "self"):
         assert rep.per_sample[category].max() <= 0.01, category
     assert rep.mean["robot_object"] <= 0.002
+
+
+def test_the_palms_let_go_away_from_the_faces(solved):
+    """The place's release rows, measured on its plan: over the first interval after the grip each palm moves away
+    from the face it held (never into it) and slides at most RELEASE_SLIP along it, relative to the box."""
+    env, model, results, plan = solved
+    place = next(r for r in results if r.name == "place")
+    k = place.problem.phase_nodes("release")[0]
+    set_down = next(ph for ph in place.problem.schedule.phases if ph.name == "set_down")  # the grip let go of
+    grips = {s.frame: np.asarray(s.pos) for s in set_down.contacts if s.obj == "box"}
+    box = place.plan.objects["box"]
+    yaw = box[k, 5]
+    R = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    assert sorted(grips) == ["left_hand", "right_hand"]
+    for hand, pos in grips.items():
+        palm = [np.asarray(model.frame_position(hand)(place.plan.q[j])).ravel() - box[j, :3] for j in (k - 1, k)]
+        step, n = palm[1] - palm[0], R @ (pos / np.linalg.norm(pos))
+        assert step @ n >= -1e-6, hand
+        assert np.linalg.norm(step - (step @ n) * n) <= RELEASE_SLIP + 1e-6, hand
 
 
 def test_env_predicates_at_the_end(solved):

@@ -10,9 +10,9 @@ written to the JSON one by one (atomically) and a rerun skips the cells already 
 
     python benchmarks/scenarios.py [--masses 2.5 5.0 7.5] [--yaws 0 0.6 -0.6 1.2 -1.2] [--out ...]
         [--keyframes none|default|FILE] [--keyframe-terms all|base,foot,warm_start] [--contacts refined|semantic_top1]
-        [--collisions hard|paper]
+        [--collisions hard|paper] [--holistic]
 
-Each row records its variant (keyframes, terms, collision forms); a cell is done once per variant.
+Each row records its variant (keyframes, terms, collision forms, holistic); a cell is done once per variant.
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ from locoman.planner_agent.trolley_scenario import (  # noqa: E402
     SUBTASKS,
     chain,
     plan_trolley_scenario,
+    solve_holistic,
 )
 
 
@@ -71,12 +72,16 @@ def run_cell(
     collisions: str = "hard",
     contacts: str = "refined",
     series: bool = False,
+    holistic: bool = False,
 ) -> dict:
     """One cell; ``keyframes``: "none" (the IK keyframes), "default" (the shipped set) or a keyframe file, with the
     ``terms`` (``KeyframeTerms.parse``) and its ``contacts`` (``perception.keyframes.CONTACT_SOURCES``);
     ``collisions``: ``trolley_scenario.COLLISION_SETS``. A cell whose planning raises records the error. ``series``:
     also the chained plan's node times and the deepest penetration per node interval, per category
-    (``penetration_per_node``)."""
+    (``penetration_per_node``). ``holistic``: then the whole scenario as one TO (paper eq. (14),
+    ``trolley_scenario.solve_holistic``) from the converged subtasks; the row's figures are its plan's (if it
+    converges), ``subtask_chain`` the subtask chain's, ``holistic`` the solve's (status, iterations, wall time,
+    objective against the subtasks' sum)."""
     env = gymnasium.make("G1Trolley-v0").unwrapped
     reset = {"box_mass": mass, "robot_yaw": yaw}
     env.reset(seed=seed, options=reset)
@@ -89,7 +94,7 @@ def run_cell(
         "robot_yaw": yaw,
         "seed": seed,
         "until": until,
-        **_variant(keyframes, terms, collisions, contacts),
+        **_variant(keyframes, terms, collisions, contacts, holistic),
     }
     t0 = time.perf_counter()
     try:
@@ -119,33 +124,55 @@ def run_cell(
     row["all_converged"] = len(done) == len(SUBTASKS)
     if not done:
         return row
+    if holistic and row["all_converged"]:
+        held = solve_holistic(done, opt)
+        st = held[0].plan.solver
+        row["holistic"] = {
+            "status": st.status,
+            "iterations": st.iterations,
+            "wall_s": st.wall_s,
+            "build_s": st.build_s,
+            "objective": st.objective,
+            "subtask_objective": float(sum(r.plan.solver.objective for r in done)),
+            "nodes": int(sum(r.plan.n_nodes for r in held)),
+        }
+        row["subtask_chain"] = _figures(env, opt.model, done, seed, reset)  # the warm start, for comparison
+        if st.success:  # else the row's figures stay the subtask chain's
+            done = held
+    row["figures_of"] = "holistic" if done[0].plan.parameters.get("holistic") else "subtask_chain"
+    row.update(_figures(env, opt.model, done, seed, reset))
+    if series:
+        plan = chain(done)
+        env.reset(seed=seed, options=reset)
+        pen = kinematic_replay(env, plan)
+        row["node_t_s"] = plan.t.tolist()
+        row["penetration_per_node_m"] = {k: v.tolist() for k, v in pen.per_node.items()}
+    return row
+
+
+def _figures(env, model, done: list, seed: int, reset: dict) -> dict:
+    """The consistency figures of the chained plan of ``done`` (converged subtask results), and the env's own
+    predicates at its last node (kinematic replay)."""
     plan = chain(done)
-    model = opt.model
     rep = contact_report(plan, model, 0.4)
     env.reset(seed=seed, options=reset)
     pen = kinematic_replay(env, plan)
-    row.update(
-        {
-            "chained_nodes": plan.n_nodes,
-            "chained_duration_s": float(plan.t[-1]),
-            "dynamics_residual": dynamics_residual(plan, model),
-            "sole_drift_m": rep.sole_drift,
-            "friction_use": rep.friction_use,
-            "cop_use": rep.cop_use,
-            "torque_use_max": float(np.nanmax(inverse_dynamics(plan).limit_ratio)),
-            **{f"penetration_max_{k}_m": float(v.max()) for k, v in pen.per_sample.items()},
-            **{f"penetration_avg_{k}_m": v for k, v in pen.mean.items()},
-        }
-    )
-    if series:
-        row["node_t_s"] = plan.t.tolist()
-        row["penetration_per_node_m"] = {k: v.tolist() for k, v in pen.per_node.items()}
+    row = {
+        "chained_nodes": plan.n_nodes,
+        "chained_duration_s": float(plan.t[-1]),
+        "dynamics_residual": dynamics_residual(plan, model),
+        "sole_drift_m": rep.sole_drift,
+        "friction_use": rep.friction_use,
+        "cop_use": rep.cop_use,
+        "torque_use_max": float(np.nanmax(inverse_dynamics(plan).limit_ratio)),
+        **{f"penetration_max_{k}_m": float(v.max()) for k, v in pen.per_sample.items()},
+        **{f"penetration_avg_{k}_m": v for k, v in pen.mean.items()},
+    }
     push = [r for r in done if r.problem.trolleys]
     if push:
         t = push[-1].problem.trolleys[0]
         X = np.array(push[-1].plan.parameters["trolley_state"][t.name])[:, :6]
         row["trolley_lateral_speed_max_m_s"] = float(np.abs(rear_axle_lateral_speed(t.model, X)).max())
-    # The env's own predicates at the end of the chained plan (kinematic replay).
     objects = {n: np.concatenate([x[-1, :3], rpy_to_quat(x[-1, 3:])]) for n, x in plan.objects.items()}
     env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[-1])[0], objects)
     ev = env.evaluate()
@@ -153,13 +180,14 @@ def run_cell(
     return row
 
 
-def _variant(keyframes: str, terms: str, collisions: str, contacts: str = "refined") -> dict:
+def _variant(keyframes: str, terms: str, collisions: str, contacts: str = "refined", holistic: bool = False) -> dict:
     guided = keyframes != "none"
     return {
         "keyframes": keyframes,
         "keyframe_terms": terms if guided else "none",
         "contacts": contacts if guided else "none",
         "collisions": collisions,
+        "holistic": holistic,
     }
 
 
@@ -175,8 +203,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--keyframe-terms", default="all", help="with --keyframes: base,foot,warm_start | all | none")
     ap.add_argument("--collisions", default="hard", choices=COLLISION_SETS, help="the collision forms")
     ap.add_argument("--contacts", default="refined", choices=CONTACT_SOURCES, help="with --keyframes: their contacts")
+    ap.add_argument("--holistic", action="store_true", help="then the holistic solve (eq. 14) from the subtasks")
     args = ap.parse_args(argv)
-    variant = _variant(args.keyframes, args.keyframe_terms, args.collisions, args.contacts)
+    variant = _variant(args.keyframes, args.keyframe_terms, args.collisions, args.contacts, args.holistic)
     previous = json.loads(args.out.read_text()) if args.out.exists() and not args.fresh else {"rows": []}
     rows = previous["rows"]
     header = {
@@ -207,6 +236,7 @@ def main(argv: list[str] | None = None) -> dict:
                 args.keyframe_terms,
                 args.collisions,
                 args.contacts,
+                holistic=args.holistic,
             )
         )
         out = {"header": header, "rows": rows}
@@ -224,6 +254,12 @@ def main(argv: list[str] | None = None) -> dict:
             f"{r['box_mass']:4.1f} kg {r['robot_yaw']:+.1f} rad | {_variant_label(r)} | "
             + ", ".join(f"{s['name']} {s['status']} ({s['iterations']} it, {s['wall_s']:.0f} s)" for s in r["subtasks"])
             + (f" | stopped at {last['name']}" if not r["all_converged"] else "")
+            + (
+                f" | holistic {h['status']} ({h['iterations']} it, {h['wall_s']:.0f} s), objective {h['objective']:.6g}"
+                f" (subtasks {h['subtask_objective']:.6g})"
+                if (h := r.get("holistic"))
+                else ""
+            )
         )
     return {"header": header, "rows": rows}
 

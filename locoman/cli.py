@@ -206,7 +206,7 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
 
     from locoman.planner_agent.problem import TrajectoryOptimizer
     from locoman.planner_agent.transcription import Engine
-    from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario
+    from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario, solve_holistic
 
     env_id, reset = "G1Trolley-v0", {"box_mass": args.box_mass, "robot_yaw": args.yaw}
     env = gymnasium.make(env_id, width=args.width, height=args.height).unwrapped
@@ -259,6 +259,15 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
     if not done:
         print("no subtask converged: nothing to save")
         return 1
+    if args.holistic and len(done) == len(subtasks) and len(done) > 1:
+        objective = sum(r.plan.solver.objective for r in done)
+        print(f"holistic solve (eq. 14) from the {len(done)} subtask plans (objective {objective:.6g})", flush=True)
+        held = solve_holistic(done, opt, max_iter=args.max_iter, on_iteration=on_iteration)
+        progress("holistic", held[0].plan)
+        if held[0].plan.solver.success:
+            done = held
+        else:
+            print("  the holistic solve did not converge: saving the subtask plans' chain")
     plan = chain(done)
     env.reset(seed=args.seed, options=reset)
     code = _report_and_save(args, env, env_id, reset, model, plan, 0.4)
@@ -590,6 +599,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["refined", "semantic_top1"],
         help="--task with --keyframes: the keyframes' contacts, from the geometry-refined registration or the top-1 "
         "semantic matches (geometry-unaware: the paper's naive baseline)",
+    )
+    p.add_argument(
+        "--holistic",
+        action="store_true",
+        help="--task: then solve the whole scenario as one TO (paper eq. 14) from the converged subtask plans, the "
+        "stops between subtasks released (several minutes more); its plan is saved if it converges",
     )
     p.add_argument("--max-iter", type=int, default=300, help="IPOPT iterations per problem (subtask) at most")
     p.add_argument(

@@ -172,6 +172,14 @@ SELF_SPHERE_PAIRS = tuple(
 # The shins only: the feet's own spheres would forbid the footsteps of a tight turn, which are fixed in the TO.
 _LEG_SPHERES = {side: tuple((f"{side}_knee_link", off, rad) for off, rad in SHIN_SPHERES) for side in ("left", "right")}
 LEG_SPHERE_PAIRS = tuple((a, b) for a in _LEG_SPHERES["left"] for b in _LEG_SPHERES["right"])
+# Wrists vs thighs (same side): the wrist spheres of SELF_SPHERE_PAIRS against THIGH_SPHERES, for a bow with the
+# hands low beside the legs (the S2 place solved holistically swept the right wrist 2.4 cm into the right thigh).
+WRIST_THIGH_PAIRS = tuple(
+    (a, (f"{s}_hip_yaw_link", off, rad))
+    for s in ("left", "right")
+    for a in dict.fromkeys(pair[0] for pair in SELF_SPHERE_PAIRS if pair[0][0].startswith(s))
+    for off, rad in THIGH_SPHERES
+)
 TORSO_BOX = ("torso_link", (0.005, 0.0, 0.148), (0.078, 0.11, 0.164))
 TORSO_KEEP_OUT = tuple(
     (f"{s}_{body}", offset, radius)
@@ -186,12 +194,13 @@ TORSO_KEEP_OUT = tuple(
 SELF_MARGIN = 0.015  # added to each sphere pair's contact distance: the spheres only approximate the meshes [m]
 
 
-def self_collision_terms(body_pose, legs: bool = True) -> list:
-    """Scaled separations (>= 0 when apart) of :data:`SELF_SPHERE_PAIRS` (and with ``legs``, of
-    :data:`LEG_SPHERE_PAIRS`) and of :data:`TORSO_KEEP_OUT` from the torso box (order-8 superellipsoid in the torso
-    frame); ``body_pose(name) -> (R, p)`` gives world poses."""
+def self_collision_terms(body_pose, legs: bool = True, wrist_thighs: bool = False) -> list:
+    """Scaled separations (>= 0 when apart) of :data:`SELF_SPHERE_PAIRS` (with ``legs``, of
+    :data:`LEG_SPHERE_PAIRS`; with ``wrist_thighs``, of :data:`WRIST_THIGH_PAIRS`) and of :data:`TORSO_KEEP_OUT` from
+    the torso box (order-8 superellipsoid in the torso frame); ``body_pose(name) -> (R, p)`` gives world poses."""
     out = []
-    for (ba, oa, ra), (bb, ob, rb) in SELF_SPHERE_PAIRS + (LEG_SPHERE_PAIRS if legs else ()):
+    pairs = SELF_SPHERE_PAIRS + (LEG_SPHERE_PAIRS if legs else ()) + (WRIST_THIGH_PAIRS if wrist_thighs else ())
+    for (ba, oa, ra), (bb, ob, rb) in pairs:
         Ra, pa = body_pose(ba)
         Rb, pb = body_pose(bb)
         d = (pa + Ra @ np.asarray(oa)) - (pb + Rb @ np.asarray(ob))

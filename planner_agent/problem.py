@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import casadi as cs
@@ -83,8 +83,10 @@ from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_CENTRE, SOLE_HALF_
 from locoman.planner_agent.phases import FOOT_OF, Schedule, swing_progress
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.planner_agent.transcription import (
+    ChainedNLP,
     Engine,
     Iteration,
+    Link,
     SolverCache,
     layout_slices,
     node_times,
@@ -207,6 +209,7 @@ class WholeBodyProblem:
     diagnostic run, the pick-up with the eq. (3) grip and no waist bound exceeded it in inverse dynamics).
 
     Collisions: ``leg_self_collision``: the two shins apart (:data:`collision.LEG_SPHERE_PAIRS`);
+    ``wrist_thigh_collision``: each wrist out of its thigh (:data:`collision.WRIST_THIGH_PAIRS`, off by default);
     ``obstacles`` (eq. 11 for the parts each names) checked at the nodes and, with
     ``keep_out_midpoints`` (True or a count n), half-way between them or at n evenly spaced points between them
     (the tracker interpolates joint positions: a reach that rounds a table edge between two nodes would otherwise
@@ -247,6 +250,7 @@ class WholeBodyProblem:
     keep_out_midpoints: bool | int = False
     release_slip: float | None = None
     leg_self_collision: bool = True
+    wrist_thigh_collision: bool = False
     q_guess: np.ndarray | None = None
     keyframes: tuple[KeyframeTarget, ...] = ()
     free_footsteps: bool = False
@@ -331,6 +335,7 @@ class _Structure:
     keep_out_midpoints: int
     release_slip: float | None
     leg_self_collision: bool
+    wrist_thigh_collision: bool
     free_footsteps: bool
     grip_normals: tuple[tuple[str, str, tuple[float, float, float]], ...]  # (hand, box, face normal): off-centre grips
     keyframe_costs: bool  # eqs. (9)-(10) in the cost (only then: a term even at zero weight changes the iterates)
@@ -355,6 +360,7 @@ class _Structure:
             int(prob.keep_out_midpoints),
             prob.release_slip,
             prob.leg_self_collision,
+            prob.wrist_thigh_collision,
             prob.free_footsteps,
             cls._grip_normals(prob),
             bool(prob.keyframes),
@@ -714,7 +720,12 @@ class TrajectoryOptimizer:
             ]
         if shins:  # a knee bent over the box edge
             add("obstacle_shins", cs.vertcat(*shins), 0.0, np.inf)
-        add("self_collision", cs.vertcat(*self_collision_terms(body_pose, legs=st.leg_self_collision)), 0.0, np.inf)
+        add(
+            "self_collision",
+            cs.vertcat(*self_collision_terms(body_pose, st.leg_self_collision, st.wrist_thigh_collision)),
+            0.0,
+            np.inf,
+        )
 
         L = self._cost(st, w, p, WI, PI, com, pos, rot, force)
         if penalties:
@@ -822,6 +833,93 @@ class TrajectoryOptimizer:
             st, stages, node_rows, W0, lbw, ubw, P, t0, prob.name, max_iter, verbose, threads, progress
         )
         return self._unpack(prob, info, W, stats)
+
+    def solve_holistic(
+        self,
+        problems: Sequence[WholeBodyProblem],
+        warm_starts: Sequence[Plan] | None = None,
+        max_iter: int = 300,
+        verbose: bool = False,
+        threads: int = 2,
+        progress: Callable[[Iteration], None] | None = None,
+        name: str = "holistic",
+        ipopt: dict | None = None,
+    ) -> list[Plan]:
+        """Paper eq. (14): the subtask ``problems`` (each starting where the one before ends) as one NLP. The
+        rests between them are released: subtask ``i``'s last node is tied to subtask ``i + 1``'s first (its
+        configuration and velocity, and the pose and velocity of every object both plan) instead of each standing
+        still there; the scenario still starts at rest in ``problems[0].q0`` and ends at rest. Each subtask keeps
+        its own node layout, rows, costs and settings (its stage functions). ``warm_starts``: the subtasks' plans
+        (the paper's subtask-like warm start, Sec. IV-C-2; None: each problem's own initial guess). Returns one plan
+        per subtask (the solve's stats in each, ``parameters["holistic"]`` True; IPOPT's last iterate whatever its
+        status)."""
+        problems = list(problems)
+        if len(problems) < 2:
+            raise ValueError(f"a holistic solve joins >= 2 subtask problems, got {len(problems)}")
+        if warm_starts is not None and len(warm_starts) != len(problems):
+            raise ValueError(f"{len(warm_starts)} warm starts for {len(problems)} problems")
+        t0 = time.perf_counter()
+        parts = []  # (structure, stages, rows, P, lbw, ubw, W0) per subtask
+        for i, prob in enumerate(problems):
+            st = _Structure.of(prob)
+            stages = self.stage_functions(st)
+            rows, P, lbw, ubw = self._nodes(prob, stages[2])
+            plan, info = (None if warm_starts is None else warm_starts[i]), stages[2]
+            W0 = self.initial_guess(prob, info, P) if plan is None else self._guess_from_plan(prob, info, plan, P)
+            parts.append((stages, rows, P, lbw, ubw, W0))
+        links = []
+        for i in range(len(problems) - 1):
+            (s_a, *_, lb_a, ub_a, _), (s_b, *_, lb_b, ub_b, _) = parts[i], parts[i + 1]
+            WA, WB = s_a[2]["W"], s_b[2]["W"]
+            shared = ["q", "v"] + [
+                f"{x}_{o.name}"
+                for o in problems[i].objects
+                if o.name in {b.name for b in problems[i + 1].objects}
+                for x in ("p", "v", "r")
+            ]
+            for block in shared:  # released: the start's and the end's bounds become the neighbouring nodes'
+                if block.startswith("v"):
+                    lb_a[WA[block], -1], ub_a[WA[block], -1] = lb_a[WA[block], -2], ub_a[WA[block], -2]
+                if block.startswith("r"):  # the yaw rate at the end
+                    r = WA[block].start + 1
+                    lb_a[r, -1], ub_a[r, -1] = lb_a[r, -2], ub_a[r, -2]
+                lb_b[WB[block], 0], ub_b[WB[block], 0] = lb_b[WB[block], 1], ub_b[WB[block], 1]
+            pairs = tuple(
+                (ia, ib)
+                for block in shared
+                for ia, ib in zip(
+                    range(WA[block].start, WA[block].stop), range(WB[block].start, WB[block].stop), strict=True
+                )
+            )
+            links.append(Link(i, problems[i].n_nodes - 1, i + 1, 0, pairs))
+        nlp = ChainedNLP(
+            [(stages[0], stages[1], rows) for stages, rows, *_ in parts],
+            links,
+            self.engine.options(max_iter, verbose) | {f"ipopt.{k}": v for k, v in (ipopt or {}).items()},
+            name,
+            threads,
+            self.engine,
+        )
+        lbg = np.concatenate([stages[2]["lb"][r] for stages, rows, *_ in parts for r in rows])
+        ubg = np.concatenate([stages[2]["ub"][r] for stages, rows, *_ in parts for r in rows])
+        t_solve = time.perf_counter()
+        results = nlp.solve(
+            [np.clip(W0, lbw, ubw) for *_, lbw, ubw, W0 in parts],
+            [lbw for *_, lbw, _, _ in parts],
+            [ubw for *_, ubw, _ in parts],
+            lbg,
+            ubg,
+            [P for _, _, P, *_ in parts],
+            progress,
+        )
+        t_end = time.perf_counter()
+        plans = [
+            self._unpack(prob, stages[2], res.W, res.solver_stats(t0, t_solve, t_end))
+            for prob, (stages, *_), res in zip(problems, parts, results, strict=True)
+        ]
+        for plan in plans:
+            plan.parameters["holistic"] = True  # one solve: its stats are each plan's
+        return plans
 
     @staticmethod
     def _rest_pose(o: ObjectSpec, sup) -> tuple[tuple[float, float, float], float]:

@@ -253,34 +253,17 @@ def node_expressions(stage_cost: cs.Function, stage_constraints: cs.Function, en
     return w, wp, p, l_expr, g_expr
 
 
-class SeparableNLP:
-    """IPOPT solver for ``min sum_k l(w_k, p_k)`` s.t. ``lbg <= g(w_k, w_{k-1}, p_k)[rows_k] <= ubg``, bounds.
+class _Segment:
+    """The mapped node functions of one stage (cost, constraints, rows per node) over its ``N`` nodes, and the
+    NLP's oracle expressions for a slice of its decision vector: the building block of :class:`SeparableNLP`
+    (one segment) and :class:`ChainedNLP` (several, linked)."""
 
-    stage_cost: ``(w (nw,), p (np,)) -> scalar``; stage_constraints: ``(w, w_prev, p) -> (ng,)``, linear in
-    ``w_prev`` (node 0 gets ``w_prev = 0``); rows: per node, the indices of the stage rows that apply there;
-    options: nlpsol options (e.g. :meth:`Engine.options`); engine: how the node functions are built and
-    evaluated (:class:`Engine`; its ``ipopt`` overrides are for callers that build ``options`` from it).
-    """
-
-    def __init__(
-        self,
-        stage_cost: cs.Function,
-        stage_constraints: cs.Function,
-        rows: Sequence[np.ndarray],
-        options: dict | None = None,
-        name: str = "separable_nlp",
-        threads: int = 1,
-        engine: Engine | None = None,
-    ):
-        self.nw = stage_cost.size1_in(0)
-        self.np = stage_cost.size1_in(1)
-        self.ng = stage_constraints.size1_out(0)
-        self.N = len(rows)
-        N, nw, ng = self.N, self.nw, self.ng
-        self.active = np.concatenate([k * ng + np.asarray(r, dtype=int) for k, r in enumerate(rows)])
-        self.engine = engine = engine or Engine()
+    def __init__(self, stage_cost, stage_constraints, rows, engine: Engine, threads: int):
+        self.nw, self.np = stage_cost.size1_in(0), stage_cost.size1_in(1)
+        self.ng, self.N = stage_constraints.size1_out(0), len(rows)
+        self.active = np.concatenate([k * self.ng + np.asarray(r, dtype=int) for k, r in enumerate(rows)])
         w, wp, p, l_expr, g_expr = node_expressions(stage_cost, stage_constraints, engine)
-        sigma, lam = cs.SX.sym("sigma"), cs.SX.sym("lam", ng)
+        sigma, lam = cs.SX.sym("sigma"), cs.SX.sym("lam", self.ng)
         opts = {"cse": True}  # shared kinematics subexpressions: faster g and Jacobian evaluations
 
         def hessian() -> cs.Function:
@@ -310,42 +293,194 @@ class SeparableNLP:
         else:
             nodes = [make() for make in makers.values()]
         mode = ("thread", threads) if threads > 1 else ("serial",)
-        F_l, F_g, F_h, F_l0, F_g0 = (F.map(N, *mode) for F in nodes)
+        self.F_l, self.F_g, self.F_h, self.F_l0, self.F_g0 = (F.map(self.N, *mode) for F in nodes)
 
-        x, P = cs.MX.sym("x", nw * N), cs.MX.sym("p", self.np * N)
+    def expressions(self, x, P, sig, lam_g) -> dict:
+        """Oracle expressions of this segment for its decision vector ``x`` (nw N) and parameters ``P`` (np N)
+        (MX): cost ``f`` and gradient, active rows ``g`` and Jacobian ``J``, the Hessian ``H`` of ``sig f + lam_g^T
+        g`` (upper triangle), and the values alone ``f0``, ``g0``."""
+        nw, ng, N = self.nw, self.ng, self.N
         W, Pm = cs.reshape(x, nw, N), cs.reshape(P, self.np, N)
         W_prev = cs.horzcat(cs.MX.zeros(nw, 1), W[:, :-1])
-        L, dL = F_l(W, Pm)
-        G, Jw, Jp = F_g(W, W_prev, Pm)
-        f, grad_f = cs.sum2(L), cs.vec(dL)
-        g = cs.vec(G)[self.active]
+        L, dL = self.F_l(W, Pm)
+        G, Jw, Jp = self.F_g(W, W_prev, Pm)
         J_self = cs.diagcat(*cs.horzsplit(Jw, nw))  # (ng N, nw N)
         Jp_blocks = cs.horzsplit(Jp, nw)
         J_prev = cs.vertcat(
             cs.MX(ng, nw * N),
             cs.horzcat(cs.diagcat(*Jp_blocks[1:]), cs.MX(ng * (N - 1), nw)),
         )
-        J = (J_self + J_prev)[self.active, :]
-        sig, lam_g = cs.MX.sym("lam_f"), cs.MX.sym("lam_g", len(self.active))
-        scatter = cs.DM(
-            cs.Sparsity.triplet(ng * N, len(self.active), self.active.tolist(), list(range(len(self.active)))), 1.0
-        )
+        n_act = len(self.active)
+        scatter = cs.DM(cs.Sparsity.triplet(ng * N, n_act, self.active.tolist(), list(range(n_act))), 1.0)
         lam_full = cs.reshape(cs.mtimes(scatter, lam_g), ng, N)
-        Hb = F_h(W, W_prev, Pm, cs.repmat(sig, 1, N), lam_full)
-        H = cs.diagcat(*cs.horzsplit(Hb, nw))
+        Hb = self.F_h(W, W_prev, Pm, cs.repmat(sig, 1, N), lam_full)
+        return {
+            "f": cs.sum2(L),
+            "grad_f": cs.vec(dL),
+            "g": cs.vec(G)[self.active],
+            "J": (J_self + J_prev)[self.active, :],
+            "H": cs.diagcat(*cs.horzsplit(Hb, nw)),
+            "f0": cs.sum2(self.F_l0(W, Pm)),
+            "g0": cs.vec(self.F_g0(W, W_prev, Pm))[self.active],
+        }
+
+
+class Link(NamedTuple):
+    """Rows ``x_b[k_b, i] - x_a[k_a, i'] = 0`` tying node ``k_a`` of segment ``a`` to node ``k_b`` of segment ``b``
+    over the paired variable indices ``pairs`` ((i' of a, i of b), ...) of their node vectors."""
+
+    a: int
+    k_a: int
+    b: int
+    k_b: int
+    pairs: tuple[tuple[int, int], ...]
+
+
+class ChainedNLP:
+    """IPOPT solver for segments of node-separable NLPs (each as :class:`SeparableNLP`'s, with its own stage
+    functions, node layout and rows) joined by linear :class:`Link` rows: e.g. the subtasks of a scenario solved as
+    one problem (paper eq. (14)), the last node of one tied to the first of the next. The Jacobian stays block
+    bidiagonal within a segment, the links add constant rows, the Hessian stays block diagonal.
+
+    segments: (stage_cost, stage_constraints, rows) each, as :class:`SeparableNLP` takes them; the links' rows come
+    after the segments' active rows in ``g``."""
+
+    def __init__(
+        self,
+        segments: Sequence[tuple[cs.Function, cs.Function, Sequence[np.ndarray]]],
+        links: Sequence[Link] = (),
+        options: dict | None = None,
+        name: str = "chained_nlp",
+        threads: int = 1,
+        engine: Engine | None = None,
+    ):
+        self.engine = engine = engine or Engine()
+        self.segments = [_Segment(F_l, F_g, rows, engine, threads) for F_l, F_g, rows in segments]
+        sizes = [s.nw * s.N for s in self.segments]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        nx, n_act = int(self.offsets[-1]), [len(s.active) for s in self.segments]
+        self.links = tuple(links)
+        link_rows, link_cols, link_vals = [], [], []
+        for ln in self.links:
+            if not (0 <= ln.a < len(self.segments) and 0 <= ln.b < len(self.segments)):
+                raise ValueError(f"link {ln}: segments are 0..{len(self.segments) - 1}")
+            sa, sb = self.segments[ln.a], self.segments[ln.b]
+            if not (0 <= ln.k_a < sa.N and 0 <= ln.k_b < sb.N):
+                raise ValueError(f"link {ln}: nodes out of range (segments have {sa.N} and {sb.N})")
+            if any(not (0 <= ia < sa.nw and 0 <= ib < sb.nw) for ia, ib in ln.pairs):
+                raise ValueError(f"link {ln}: variable indices out of the node vectors ({sa.nw} and {sb.nw})")
+            for ia, ib in ln.pairs:
+                r = len(link_rows) // 2
+                link_rows += [r, r]
+                link_cols += [
+                    int(self.offsets[ln.b] + ln.k_b * sb.nw + ib),
+                    int(self.offsets[ln.a] + ln.k_a * sa.nw + ia),
+                ]
+                link_vals += [1.0, -1.0]
+        self.n_link = len(link_rows) // 2
+        A = cs.DM.triplet(link_rows, link_cols, link_vals, self.n_link, nx) if self.n_link else None
+        x = cs.MX.sym("x", nx)
+        P = cs.MX.sym("p", sum(s.np * s.N for s in self.segments))
+        p_off = np.concatenate([[0], np.cumsum([s.np * s.N for s in self.segments])]).astype(int)
+        sig = cs.MX.sym("lam_f")
+        lam_g = cs.MX.sym("lam_g", sum(n_act) + self.n_link)
+        g_off = np.concatenate([[0], np.cumsum(n_act)]).astype(int)
+        parts = [
+            s.expressions(
+                x[int(self.offsets[i]) : int(self.offsets[i + 1])],
+                P[int(p_off[i]) : int(p_off[i + 1])],
+                sig,
+                lam_g[int(g_off[i]) : int(g_off[i + 1])],
+            )
+            for i, s in enumerate(self.segments)
+        ]
+        cat = lambda key: [e[key] for e in parts]  # noqa: E731
+        g, J, g0 = cs.vertcat(*cat("g")), cs.diagcat(*cat("J")), cs.vertcat(*cat("g0"))
+        if A is not None:
+            g, J, g0 = cs.vertcat(g, cs.mtimes(A, x)), cs.vertcat(J, cs.MX(A)), cs.vertcat(g0, cs.mtimes(A, x))
+        f = sum(cat("f")[1:], cat("f")[0])
+        f0 = sum(cat("f0")[1:], cat("f0")[0])
         oracles = {
-            "grad_f": cs.Function("grad_f", [x, P], [f, grad_f], ["x", "p"], ["f", "grad_f_x"]),
+            "grad_f": cs.Function("grad_f", [x, P], [f, cs.vertcat(*cat("grad_f"))], ["x", "p"], ["f", "grad_f_x"]),
             "jac_g": cs.Function("jac_g", [x, P], [g, J], ["x", "p"], ["g", "jac_g_x"]),
             "hess_lag": cs.Function(
-                "hess_lag", [x, P, sig, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+                "hess_lag",
+                [x, P, sig, lam_g],
+                [cs.diagcat(*cat("H"))],
+                ["x", "p", "lam_f", "lam_g"],
+                ["triu_hess_gamma_x_x"],
             ),
         }
         # calc_lam_p: the multipliers of the parameters P, unused (and through finite differences when compiled).
-        self.iterations = IterationCallback(name, nw * N, len(self.active))
+        self.iterations = IterationCallback(name, nx, g.size1())
         opts = {"print_time": False, "calc_lam_p": False, "iteration_callback": self.iterations, **(options or {})}
         opts.update(oracles)
-        f0, g0 = cs.sum2(F_l0(W, Pm)), cs.vec(F_g0(W, W_prev, Pm))[self.active]
         self.solver = cs.nlpsol(name, "ipopt", {"x": x, "f": f0, "g": g0, "p": P}, opts)
+
+    def solve(
+        self,
+        W0: Sequence[np.ndarray],
+        lbw: Sequence[np.ndarray],
+        ubw: Sequence[np.ndarray],
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        P: Sequence[np.ndarray],
+        progress: Callable[[Iteration], None] | None = None,
+    ) -> list[NLPResult]:
+        """Solve from the initial guesses ``W0`` (per segment, (nw, N)) with bounds ``lbw``/``ubw`` (the same
+        shapes), the segments' active-row bounds ``lbg``/``ubg`` (concatenated; the links' rows are added here) and
+        parameters ``P`` (per segment, (np, N)); ``progress`` is called after each IPOPT iteration. Returns one
+        result per segment (its last iterate, its rows' values and violation; the solve's ``f`` and ``stats``)."""
+        for i, s in enumerate(self.segments):
+            for name, a in (("W0", W0[i]), ("lbw", lbw[i]), ("ubw", ubw[i])):
+                if np.shape(a) != (s.nw, s.N):
+                    raise ValueError(f"segment {i}: {name} has shape {np.shape(a)}, expected {(s.nw, s.N)}")
+            if np.shape(P[i]) != (s.np, s.N):
+                raise ValueError(f"segment {i}: P has shape {np.shape(P[i])}, expected {(s.np, s.N)}")
+        vec = lambda arrays: np.concatenate([np.asarray(a, float).ravel(order="F") for a in arrays])  # noqa: E731
+        lbg = np.concatenate([lbg, np.zeros(self.n_link)])
+        ubg = np.concatenate([ubg, np.zeros(self.n_link)])
+        set_blas_threads(self.engine.blas_threads)
+        self.iterations.start(progress, lbg, ubg)
+        sol = self.solver(x0=vec(W0), lbx=vec(lbw), ubx=vec(ubw), lbg=lbg, ubg=ubg, p=vec(P))
+        x, g = np.array(sol["x"]).ravel(), np.array(sol["g"]).ravel()
+        stats, out, g_at = self.solver.stats(), [], 0
+        for i, s in enumerate(self.segments):
+            gi = g[g_at : g_at + len(s.active)]
+            lo, hi = lbg[g_at : g_at + len(s.active)], ubg[g_at : g_at + len(s.active)]
+            viol = float(np.max(np.maximum(lo - gi, 0) + np.maximum(gi - hi, 0))) if len(gi) else 0.0
+            W = x[self.offsets[i] : self.offsets[i + 1]].reshape((s.nw, s.N), order="F")
+            out.append(NLPResult(W, gi, float(sol["f"]), stats, viol))
+            g_at += len(s.active)
+        return out
+
+    def link_violation(self, g: np.ndarray) -> float:
+        """The largest residual of the link rows in the full row vector ``g`` of a solve."""
+        return float(np.max(np.abs(g[len(g) - self.n_link :]))) if self.n_link else 0.0
+
+
+class SeparableNLP(ChainedNLP):
+    """IPOPT solver for ``min sum_k l(w_k, p_k)`` s.t. ``lbg <= g(w_k, w_{k-1}, p_k)[rows_k] <= ubg``, bounds.
+
+    stage_cost: ``(w (nw,), p (np,)) -> scalar``; stage_constraints: ``(w, w_prev, p) -> (ng,)``, linear in
+    ``w_prev`` (node 0 gets ``w_prev = 0``); rows: per node, the indices of the stage rows that apply there;
+    options: nlpsol options (e.g. :meth:`Engine.options`); engine: how the node functions are built and
+    evaluated (:class:`Engine`; its ``ipopt`` overrides are for callers that build ``options`` from it).
+    """
+
+    def __init__(
+        self,
+        stage_cost: cs.Function,
+        stage_constraints: cs.Function,
+        rows: Sequence[np.ndarray],
+        options: dict | None = None,
+        name: str = "separable_nlp",
+        threads: int = 1,
+        engine: Engine | None = None,
+    ):
+        super().__init__([(stage_cost, stage_constraints, rows)], (), options, name, threads, engine)
+        seg = self.segments[0]
+        self.nw, self.np, self.ng, self.N, self.active = seg.nw, seg.np, seg.ng, seg.N, seg.active
 
     def solve(
         self,
@@ -366,14 +501,7 @@ class SeparableNLP:
                 raise ValueError(f"{name} has shape {np.shape(a)}, expected {shape}")
         if np.shape(P) != (self.np, self.N):
             raise ValueError(f"P has shape {np.shape(P)}, expected {(self.np, self.N)}")
-        vec = lambda a: np.asarray(a, float).ravel(order="F")  # noqa: E731
-        set_blas_threads(self.engine.blas_threads)
-        self.iterations.start(progress, lbg, ubg)
-        sol = self.solver(x0=vec(W0), lbx=vec(lbw), ubx=vec(ubw), lbg=lbg, ubg=ubg, p=vec(P))
-        g = np.array(sol["g"]).ravel()
-        viol = float(np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0))) if len(g) else 0.0
-        W = np.array(sol["x"]).reshape(shape, order="F")
-        return NLPResult(W, g, float(sol["f"]), self.solver.stats(), viol)
+        return super().solve([W0], [lbw], [ubw], lbg, ubg, [P], progress)[0]
 
 
 class SolverCache:

@@ -297,6 +297,7 @@ def plan_trolley_scenario(
         obstacles=(box_obstacle, deck_box, platform),
         q_guess=np.tile(q, (sched.n_nodes, 1)),
         keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
+        wrist_thigh_collision=True,  # bowing with the hands low beside the legs
         release_slip=RELEASE_SLIP,
         cop_margin=0.6,
         base_rate=5.0,
@@ -481,6 +482,31 @@ def _guided(problem: WholeBodyProblem, name: str, guides: dict[str, _Guide], ter
     return dataclasses.replace(problem, keyframes=tuple(targets), free_footsteps=free, q_guess=q_guess)
 
 
+def solve_holistic(
+    results: list[SubtaskResult],
+    optimizer: TrajectoryOptimizer | None = None,
+    max_iter: int = 300,
+    on_iteration: Callable[[Iteration], None] | None = None,
+) -> list[SubtaskResult]:
+    """The whole scenario as one TO (paper eq. (14)) from the subtask plans ``results`` (all converged: the paper's
+    subtask-like warm start, Sec. IV-C-2): :meth:`problem.TrajectoryOptimizer.solve_holistic` over their problems,
+    the stops between subtasks released. The results carry the holistic plans (each with the one solve's stats);
+    :func:`chain` joins them as it joins the subtasks'."""
+    if not results or not all(r.plan.solver.success for r in results):
+        statuses = [(r.name, r.plan.solver.status) for r in results]
+        raise ValueError(f"the holistic solve starts from converged subtasks, got {statuses}")
+    opt = optimizer or TrajectoryOptimizer()
+    riders = results[-1].plan.parameters.get("riders")
+    plans = opt.solve_holistic(
+        [r.problem for r in results], [r.plan for r in results], max_iter=max_iter, progress=on_iteration
+    )
+    for p in plans:
+        p.scenario = results[0].plan.scenario
+    if riders is not None:
+        plans[-1].parameters["riders"] = riders
+    return [SubtaskResult(r.name, r.problem, p) for r, p in zip(results, plans, strict=True)]
+
+
 def _ride(pose: np.ndarray, carrier: np.ndarray) -> np.ndarray:
     """(N, 6) poses (x, y, z [m], roll, pitch, yaw [rad]) of an object at ``pose`` on ``carrier``'s node 0 that
     moves with the carrier's planar motion ``carrier`` (N, 6): fixed in its frame."""
@@ -529,6 +555,8 @@ def chain(results: list[SubtaskResult]) -> Plan:
             phases.append((f"{r.name}/{name}", n0 + max(a - s, 0), n0 + b - s))
         t0, n0 = t[-1][-1], n0 + n
     cat = np.concatenate
+    holistic = all(r.plan.parameters.get("holistic", False) for r in results)
+    once = (lambda xs: next(iter(xs))) if holistic else sum  # the holistic solve's figures are each subtask's
     return Plan(
         t=cat(t),
         q=cat(q),
@@ -539,20 +567,21 @@ def chain(results: list[SubtaskResult]) -> Plan:
         objects={o: cat(x) for o, x in objs.items()},
         phases=phases,
         scenario=results[0].plan.scenario,
-        solver=SolverStats(  # the subtasks' solves together
+        solver=SolverStats(  # the subtasks' solves together, or the one holistic solve
             results[-1].plan.solver.status,
             all(r.plan.solver.success for r in results),
-            sum(r.plan.solver.iterations for r in results),
-            sum(r.plan.solver.wall_s for r in results),
-            sum(r.plan.solver.objective for r in results),
+            once(r.plan.solver.iterations for r in results),
+            once(r.plan.solver.wall_s for r in results),
+            once(r.plan.solver.objective for r in results),
             max(r.plan.solver.constraint_violation for r in results),
             sum(r.plan.solver.n_variables for r in results),
             sum(r.plan.solver.n_constraints for r in results),
-            sum(r.plan.solver.build_s for r in results),
-            sum(r.plan.solver.solve_s for r in results),
+            once(r.plan.solver.build_s for r in results),
+            once(r.plan.solver.solve_s for r in results),
         ),
         parameters={
             "subtasks": [[r.name, r.plan.solver.status, r.plan.solver.iterations] for r in results],
+            "holistic": holistic,
             "in_contact": {
                 f: [
                     bool(b)

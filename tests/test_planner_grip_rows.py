@@ -14,7 +14,7 @@ pytest.importorskip("casadi")
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
-from locoman.planner_agent.collision import ARM_SPHERES, THIGH_SPHERES  # noqa: E402
+from locoman.planner_agent.collision import ARM_SPHERES, THIGH_SPHERES, WRIST_THIGH_PAIRS  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.phases import Schedule  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario  # noqa: E402
@@ -104,6 +104,17 @@ def test_a_part_adds_its_spheres_keep_out_rows(pickup, part, spheres):
     )
     rows = opt.stage_functions(_Structure.of(more))[2]["rows"]["keep_out"]
     assert len(rows) == n + spheres and spheres in (6, 10)  # three per thigh, five per arm
+
+
+def test_wrist_thigh_pairs_add_self_collision_rows(pickup):
+    """``wrist_thigh_collision``: each wrist's three spheres against its thigh's three, both sides."""
+    prob, opt = pickup
+    n = len(opt.stage_functions(_Structure.of(prob))[2]["rows"]["self_collision"])
+    more = dataclasses.replace(prob, wrist_thigh_collision=True)
+    rows = opt.stage_functions(_Structure.of(more))[2]["rows"]["self_collision"]
+    assert len(rows) == n + len(WRIST_THIGH_PAIRS) == n + 18
+    assert {b[0] for _, b in WRIST_THIGH_PAIRS} == {"left_hip_yaw_link", "right_hip_yaw_link"}
+    assert all(a[0].split("_")[0] == b[0].split("_")[0] for a, b in WRIST_THIGH_PAIRS)  # same side
 
 
 def test_release_rows_at_the_first_node_after_the_grip(pickup):

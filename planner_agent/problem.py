@@ -5,7 +5,9 @@ feet, how each object is supported), the start configuration, the objects (:clas
 and the settings of the constraints. :class:`TrajectoryOptimizer` transcribes any such problem node by node into
 :class:`transcription.SeparableNLP` (the crocoddyl way: one shooting problem, the rows and costs of each node
 chosen by the phase it belongs to). Walking, stepping up, picking up and pushing the trolley (:mod:`primitives`),
-and the S2 subtasks (:mod:`trolley_scenario`), are schedules of this one builder.
+and the S2 subtasks (:mod:`trolley_scenario`), are schedules of this one builder. A whole scenario solved as one
+problem (eq. 14, :meth:`TrajectoryOptimizer.solve_holistic`) is its subtask problems as segments of one
+:class:`transcription.ChainedNLP`, each keeping its own node layout and rows, tied at the junctions.
 
 The node layout follows from the schedule: ``q`` (35), ``v`` (35), ``h`` (6), a wrench (6) per contact frame used
 in some phase, an eq. (2a) slack per sole, an eq. (4) slack (3) per hand that grasps, per box its centre ``p_o``

@@ -15,6 +15,10 @@ grows with the horizon (expanding the whole NLP and differentiating it took ~2.3
 15-node pick-up). Each node may use a subset of the stage rows (``rows``): contact rows only in contact, no
 dynamics rows at node 0. The linearity in ``w_{k-1}`` and the separability are checked when building.
 
+:class:`ChainedNLP` joins several such problems (segments, each with its own node layout and stage functions) by
+linear link rows between nodes of different segments: a scenario's subtasks solved as one problem (paper eq. (14)),
+the last node of one tied to the first of the next. :class:`SeparableNLP` is its one-segment case.
+
 With ``Engine(compiled=True)`` the five per-node functions are generated to C, compiled and loaded as casadi externals
 (:mod:`locoman.planner_agent.codegen`, cached on disk), then mapped over the nodes exactly as the SX functions:
 same expressions, native evaluation instead of casadi's SX virtual machine.

@@ -12,7 +12,8 @@ the previous one ended (its last configuration, the objects' last poses, at rest
 
 Each subtask is solved on its own, from IK keyframes (the paper's subtask warm start, Sec. IV-C-2); the plans
 chain into one plan of the whole scenario (the junction nodes are shared: each subtask starts at rest in the
-state the previous one ended in, so eq. (1) holds across the junctions).
+state the previous one ended in, so eq. (1) holds across the junctions). :func:`solve_holistic` then solves the
+whole scenario as one TO (eq. (14)) from those plans, the stops at the junctions released.
 
 Choices where the paper is silent (documented with the reason): the box is placed from the trolley's right side
 (its -y side: the handle is at the rear and the G1 cannot reach over it), turned with the robot by a quarter

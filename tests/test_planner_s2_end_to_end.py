@@ -88,3 +88,29 @@ def test_env_predicates_at_the_end(solved):
     flags = ev["flags"]
     assert flags["box_on_trolley"] and flags["trolley_grasped"] and flags["trolley_pushed"] >= 1.0, flags
     assert ev["success"], flags
+
+
+@pytest.mark.slow
+def test_holistic_solve_from_the_subtasks(solved):
+    """Paper eq. (14) from the subtask plans (~12 min on 2 cores): it converges below the subtasks' summed
+    objective, and its chained plan meets the same figures and the env's success at its end."""
+    from locoman.planner_agent.trolley_scenario import solve_holistic
+
+    env, model, results, _ = solved
+    held = solve_holistic(results, TrajectoryOptimizer(model))
+    assert held[0].plan.solver.status == "Solve_Succeeded"
+    assert held[0].plan.solver.objective < sum(r.plan.solver.objective for r in results)
+    plan = chain(held)
+    assert plan.parameters["holistic"] and plan.solver.iterations == held[0].plan.solver.iterations
+    assert dynamics_residual(plan, model) <= 1e-6
+    rep = contact_report(plan, model, 0.4)
+    assert rep.sole_drift <= 0.003 and rep.friction_use <= 1 + 1e-6 and rep.cop_use <= 1 + 1e-6
+    env.reset(seed=0, options=RESET)
+    pen = kinematic_replay(env, plan)
+    for category in ("robot_object", "robot_environment", "self"):
+        assert pen.per_sample[category].max() <= 0.01, category
+    assert pen.mean["robot_object"] <= 0.002
+    env.reset(seed=0, options=RESET)
+    objects = {name: np.concatenate([x[-1, :3], rpy_to_quat(x[-1, 3:])]) for name, x in plan.objects.items()}
+    env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[-1])[0], objects)
+    assert env.evaluate()["success"]

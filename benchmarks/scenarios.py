@@ -264,6 +264,43 @@ def main(argv: list[str] | None = None) -> dict:
     return {"header": header, "rows": rows}
 
 
+def markdown_rows(rows: list[dict]) -> list[str]:
+    """The README's S2 table rows of ``rows`` (one per cell and variant): subtasks, chained plan, figures."""
+    out = []
+    for r in rows:
+        if "error" in r or not r.get("converged"):
+            continue
+        subtasks = "; ".join(
+            f"{s['name']} {'ok' if s['status'] == 'Solve_Succeeded' else s['status']} ({s['iterations']}, "
+            f"{s['wall_s']:.0f} s)"
+            for s in r["subtasks"]
+        )
+        h = r.get("holistic")
+        solve = f"{subtasks} (cell {r['wall_s']:.0f} s)" + (
+            f"; **holistic** {h['status']} ({h['iterations']}, {h['wall_s']:.0f} s), objective "
+            f"{h['objective']:.5g} vs {h['subtask_objective']:.5g}"
+            if h
+            else ""
+        )
+        pen = ", ".join(
+            f"{k.replace('_', '-')} {1000 * r[f'penetration_max_{k}_m']:.1f} "
+            f"({1000 * r[f'penetration_avg_{k}_m']:.1f}) mm"
+            for k in ("robot_object", "robot_environment", "self")
+        )
+        lateral = 100 * r.get("trolley_lateral_speed_max_m_s", float("nan"))
+        label = " (holistic)" if r.get("figures_of") == "holistic" else ""
+        flags = r["flags_at_end"]
+        ends = ", ".join(k for k in ("box_on_trolley", "trolley_grasped") if flags.get(k))
+        out.append(
+            f"| {r['box_mass']:.1f} kg, {r['robot_yaw']:+.1f} rad{label} "
+            f"| {solve} | {r['chained_nodes']}, {r['chained_duration_s']:.1f} s | {r['dynamics_residual']:.1e} "
+            f"| {1000 * r['sole_drift_m']:.1f} mm | {r['friction_use']:.2f} / {r['cop_use']:.2f} "
+            f"| {r['torque_use_max']:.2f} | {pen} | {lateral:.2f} cm/s "
+            f"| {ends}, trolley_pushed {flags.get('trolley_pushed', 0.0):.2f} m; success {r['success_at_end']} |"
+        )
+    return out
+
+
 def _variant_label(row: dict) -> str:
     v = {k: row.get(k, d) for k, d in _variant("none", "all", "hard").items()}
     return ", ".join(f"{k} {x}" for k, x in v.items())

@@ -259,7 +259,8 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
     if not done:
         print("no subtask converged: nothing to save")
         return 1
-    if args.holistic and len(done) == len(subtasks) and len(done) > 1:
+    holistic = args.holistic and len(done) == len(subtasks) > 1
+    if holistic:
         objective = sum(r.plan.solver.objective for r in done)
         print(f"holistic solve (eq. 14) from the {len(done)} subtask plans (objective {objective:.6g})", flush=True)
         held = solve_holistic(done, opt, max_iter=args.max_iter, on_iteration=on_iteration)
@@ -267,11 +268,12 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
         if held[0].plan.solver.success:
             done = held
         else:
-            print("  the holistic solve did not converge: saving the subtask plans' chain")
+            print("  the holistic solve did not converge: saving the subtask plans' chain (exit code 1)")
     plan = chain(done)
     env.reset(seed=args.seed, options=reset)
     code = _report_and_save(args, env, env_id, reset, model, plan, 0.4)
-    return code if len(done) == len(subtasks) else 1
+    holistic_failed = holistic and not plan.parameters.get("holistic", False)
+    return code if len(done) == len(subtasks) and not holistic_failed else 1
 
 
 def _report_and_save(args, env, env_id: str, reset: dict, model, plan, mu: float) -> int:

@@ -854,14 +854,16 @@ class TrajectoryOptimizer:
         its own node layout, rows, costs and settings (its stage functions). ``warm_starts``: the subtasks' plans
         (the paper's subtask-like warm start, Sec. IV-C-2; None: each problem's own initial guess). Returns one plan
         per subtask (the solve's stats in each, ``parameters["holistic"]`` True; IPOPT's last iterate whatever its
-        status)."""
+        status). ``ipopt``: IPOPT options over the engine's (names without ``ipopt.``); IPOPT only."""
+        if self.engine.solver != "ipopt":
+            raise ValueError(f"the holistic solve runs on IPOPT; this optimizer's engine uses {self.engine.solver!r}")
         problems = list(problems)
         if len(problems) < 2:
             raise ValueError(f"a holistic solve joins >= 2 subtask problems, got {len(problems)}")
         if warm_starts is not None and len(warm_starts) != len(problems):
             raise ValueError(f"{len(warm_starts)} warm starts for {len(problems)} problems")
         t0 = time.perf_counter()
-        parts = []  # (structure, stages, rows, P, lbw, ubw, W0) per subtask
+        parts = []  # (stages, rows, P, lbw, ubw, W0) per subtask
         for i, prob in enumerate(problems):
             st = _Structure.of(prob)
             stages = self.stage_functions(st)

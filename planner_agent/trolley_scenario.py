@@ -298,7 +298,6 @@ def plan_trolley_scenario(
         obstacles=(box_obstacle, deck_box, platform),
         q_guess=np.tile(q, (sched.n_nodes, 1)),
         keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
-        wrist_thigh_collision=True,  # bowing with the hands low beside the legs
         release_slip=RELEASE_SLIP,
         cop_margin=0.6,
         base_rate=5.0,
@@ -488,24 +487,30 @@ def solve_holistic(
     optimizer: TrajectoryOptimizer | None = None,
     max_iter: int = 300,
     on_iteration: Callable[[Iteration], None] | None = None,
+    wrist_thighs: bool = True,
 ) -> list[SubtaskResult]:
     """The whole scenario as one TO (paper eq. (14)) from the subtask plans ``results`` (all converged: the paper's
     subtask-like warm start, Sec. IV-C-2): :meth:`problem.TrajectoryOptimizer.solve_holistic` over their problems,
-    the stops between subtasks released. The results carry the holistic plans (each with the one solve's stats);
-    :func:`chain` joins them as it joins the subtasks'."""
+    the stops between subtasks released. ``wrist_thighs``: the subtasks that hold the box keep the wrists out of the
+    thighs (``WholeBodyProblem.wrist_thigh_collision``): released, the place's bow swept the right wrist 2.4 cm into
+    the right thigh (the 100 Hz replay), which the subtask chain does not need (with those rows in the subtask
+    place, three of the five 5 kg cells asked 1.01-1.02 times a hip pitch limit). The results carry the holistic
+    plans (each with the one solve's stats); :func:`chain` joins them as it joins the subtasks'."""
     if not results or not all(r.plan.solver.success for r in results):
         statuses = [(r.name, r.plan.solver.status) for r in results]
         raise ValueError(f"the holistic solve starts from converged subtasks, got {statuses}")
     opt = optimizer or TrajectoryOptimizer()
     riders = results[-1].plan.parameters.get("riders")
-    plans = opt.solve_holistic(
-        [r.problem for r in results], [r.plan for r in results], max_iter=max_iter, progress=on_iteration
-    )
+    problems = [
+        dataclasses.replace(r.problem, wrist_thigh_collision=True) if wrist_thighs and r.problem.objects else r.problem
+        for r in results
+    ]
+    plans = opt.solve_holistic(problems, [r.plan for r in results], max_iter=max_iter, progress=on_iteration)
     for p in plans:
         p.scenario = results[0].plan.scenario
     if riders is not None:
         plans[-1].parameters["riders"] = riders
-    return [SubtaskResult(r.name, r.problem, p) for r, p in zip(results, plans, strict=True)]
+    return [SubtaskResult(r.name, prob, p) for r, prob, p in zip(results, problems, plans, strict=True)]
 
 
 def _ride(pose: np.ndarray, carrier: np.ndarray) -> np.ndarray:
@@ -525,7 +530,8 @@ def chain(results: list[SubtaskResult]) -> Plan:
     at rest) dropped; wrenches of frames a subtask does not use are zero; an object a subtask does not plan keeps
     its pose (where the previous subtask left it, else where the first subtask that moves it finds it), unless the
     subtask's plan lists it in ``parameters["riders"]`` (object -> a planned object it rests on, e.g. the box on
-    the pushed trolley): then it moves with that one."""
+    the pushed trolley): then it moves with that one. Plans of one holistic solve (``parameters["holistic"]``) count
+    its iterations, time and objective once."""
     frames = sorted({f for r in results for f in r.plan.forces})
     objects = sorted({o for r in results for o in r.plan.objects})
     t, q, v, h, forces, moments, objs, phases = [], [], [], [], {}, {}, {}, []

@@ -108,6 +108,20 @@ def test_plan_task_trolley_until_approach(tmp_path, capsys):
     assert abs(plan.q[0, 5] - (-0.6)) < 1e-9  # from the reset pose
 
 
+@pytest.mark.slow
+def test_plan_task_trolley_holistic(tmp_path, capsys):
+    """``--holistic``: the approach and the pick-up, then both as one problem (eq. 14, ~3 min): converged, the saved
+    plan is the holistic one (its one solve counted once), exit code 0."""
+    pytest.importorskip("casadi")
+    out_file = tmp_path / "s2.npz"
+    argv = ["plan", "--task", "trolley", "--until", "pickup", "--holistic", "--out", str(out_file)]
+    rc = main(argv)
+    out = capsys.readouterr().out
+    assert rc == 0 and "holistic: Solve_Succeeded" in out, out
+    plan = Plan.load(out_file)
+    assert plan.parameters["holistic"] and [s[0] for s in plan.parameters["subtasks"]] == ["approach", "pickup"]
+
+
 def _keyframe_argv(tmp_path) -> list[str]:
     return [
         "plan",

@@ -140,19 +140,14 @@ def run_cell(
         if st.success:  # else the row's figures stay the subtask chain's
             done = held
     row["figures_of"] = "holistic" if done[0].plan.parameters.get("holistic") else "subtask_chain"
-    row.update(_figures(env, opt.model, done, seed, reset))
-    if series:
-        plan = chain(done)
-        env.reset(seed=seed, options=reset)
-        pen = kinematic_replay(env, plan)
-        row["node_t_s"] = plan.t.tolist()
-        row["penetration_per_node_m"] = {k: v.tolist() for k, v in pen.per_node.items()}
+    row.update(_figures(env, opt.model, done, seed, reset, series))
     return row
 
 
-def _figures(env, model, done: list, seed: int, reset: dict) -> dict:
+def _figures(env, model, done: list, seed: int, reset: dict, series: bool = False) -> dict:
     """The consistency figures of the chained plan of ``done`` (converged subtask results), and the env's own
-    predicates at its last node (kinematic replay)."""
+    predicates at its last node (kinematic replay); ``series``: also the node times and the deepest penetration per
+    node interval."""
     plan = chain(done)
     rep = contact_report(plan, model, 0.4)
     env.reset(seed=seed, options=reset)
@@ -168,6 +163,9 @@ def _figures(env, model, done: list, seed: int, reset: dict) -> dict:
         **{f"penetration_max_{k}_m": float(v.max()) for k, v in pen.per_sample.items()},
         **{f"penetration_avg_{k}_m": v for k, v in pen.mean.items()},
     }
+    if series:
+        row["node_t_s"] = plan.t.tolist()
+        row["penetration_per_node_m"] = {k: v.tolist() for k, v in pen.per_node.items()}
     push = [r for r in done if r.problem.trolleys]
     if push:
         t = push[-1].problem.trolleys[0]

@@ -458,10 +458,6 @@ class ChainedNLP:
             g_at += len(s.active)
         return out
 
-    def link_violation(self, g: np.ndarray) -> float:
-        """The largest residual of the link rows in the full row vector ``g`` of a solve."""
-        return float(np.max(np.abs(g[len(g) - self.n_link :]))) if self.n_link else 0.0
-
 
 class SeparableNLP(ChainedNLP):
     """IPOPT solver for ``min sum_k l(w_k, p_k)`` s.t. ``lbg <= g(w_k, w_{k-1}, p_k)[rows_k] <= ubg``, bounds.

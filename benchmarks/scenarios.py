@@ -6,7 +6,8 @@ nodes; for the chained plan of the converged subtasks: eq. (1) residual, stance 
 torque use (inverse dynamics against the G1 limits; for a cell the torque limits do not allow, the measured ratio
 says by how much), penetration per timestep (100 Hz; max and mean per shooting node, per category), the trolley's
 rear-axle lateral speed, and the env's own predicates at the chained plan's last node (kinematic replay). Cells are
-written to the JSON one by one (atomically) and a rerun skips the cells already there (``--fresh`` to redo them).
+written to the JSON one by one (atomically, under a file lock: runs side by side each add theirs) and a rerun skips
+the cells already there (``--fresh`` redoes them).
 
     python benchmarks/scenarios.py [--masses 2.5 5.0 7.5] [--yaws 0 0.6 -0.6 1.2 -1.2] [--out ...]
         [--keyframes none|default|FILE] [--keyframe-terms all|base,foot,warm_start] [--contacts refined|semantic_top1]
@@ -195,7 +196,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--yaws", type=float, nargs="+", default=[0.0, 0.6, -0.6, 1.2, -1.2], help="robot yaws [rad]")
     ap.add_argument("--seed", type=int, default=0, help="reset seed (pose randomization)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "scenarios.json")
-    ap.add_argument("--fresh", action="store_true", help="redo cells already in --out")
+    ap.add_argument("--fresh", action="store_true", help="redo the cells already in --out (their rows are replaced)")
     ap.add_argument("--until", default=SUBTASKS[-1], choices=SUBTASKS, help="the last subtask planned per cell")
     ap.add_argument("--keyframes", default="none", help="none (IK keyframes), default (the shipped set) or a file")
     ap.add_argument("--keyframe-terms", default="all", help="with --keyframes: base,foot,warm_start | all | none")
@@ -204,8 +205,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--holistic", action="store_true", help="then the holistic solve (eq. 14) from the subtasks")
     args = ap.parse_args(argv)
     variant = _variant(args.keyframes, args.keyframe_terms, args.collisions, args.contacts, args.holistic)
-    previous = json.loads(args.out.read_text()) if args.out.exists() and not args.fresh else {"rows": []}
-    rows = previous["rows"]
+    rows = _rows(args.out)
     header = {
         "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
         "python": platform.python_version(),
@@ -218,28 +218,25 @@ def main(argv: list[str] | None = None) -> dict:
     opt = TrajectoryOptimizer(G1Symbolic())  # one optimizer: solvers are reused across cells of one structure
     cells = [(m, y) for m in args.masses for y in args.yaws]
     for mass, yaw in tqdm(cells, desc="S2 cells", file=sys.stdout):
-        if any(
+        cell = lambda r, mass=mass, yaw=yaw: (  # noqa: E731
             r["box_mass"] == mass and r["robot_yaw"] == yaw and r["seed"] == args.seed and _same(r, variant)
-            for r in rows
-        ):
-            continue  # resume: done in an earlier run
-        rows.append(
-            run_cell(
-                opt,
-                mass,
-                yaw,
-                args.seed,
-                args.until,
-                args.keyframes,
-                args.keyframe_terms,
-                args.collisions,
-                args.contacts,
-                holistic=args.holistic,
-            )
         )
-        out = {"header": header, "rows": rows}
-        atomic_write(args.out, lambda p, out=out: Path(p).write_text(json.dumps(out, indent=2)))
-        r = rows[-1]
+        if not args.fresh and any(cell(r) for r in _rows(args.out)):
+            continue  # resume: done in an earlier (or a concurrent) run
+        row = run_cell(
+            opt,
+            mass,
+            yaw,
+            args.seed,
+            args.until,
+            args.keyframes,
+            args.keyframe_terms,
+            args.collisions,
+            args.contacts,
+            holistic=args.holistic,
+        )
+        rows = _record(args.out, header, row, cell)
+        r = row
         tqdm.write(
             f"{mass} kg, yaw {yaw}: converged {r['converged']} ({r.get('wall_s', 0.0):.0f} s) {r.get('error', '')}"
         )
@@ -262,24 +259,50 @@ def main(argv: list[str] | None = None) -> dict:
     return {"header": header, "rows": rows}
 
 
+def _rows(path: Path) -> list[dict]:
+    return json.loads(path.read_text())["rows"] if path.exists() else []
+
+
+def _record(path: Path, header: dict, row: dict, same_cell) -> list[dict]:
+    """Add ``row`` to the JSON at ``path`` in place of the rows ``same_cell`` matches, under a file lock and
+    atomically: runs side by side (e.g. one per box mass, on a machine with cores to spare) each add their cells to
+    the file as they finish. Returns the file's rows."""
+    import filelock
+
+    with filelock.FileLock(str(path.with_suffix(".lock"))):
+        rows = [r for r in _rows(path) if not same_cell(r)] + [row]
+        out = {"header": header, "rows": rows}
+        atomic_write(path, lambda p: Path(p).write_text(json.dumps(out, indent=2)))
+    return rows
+
+
 def markdown_rows(rows: list[dict]) -> list[str]:
-    """The README's S2 table rows of ``rows`` (one per cell and variant): subtasks, chained plan, figures."""
+    """The README's S2 table rows of ``rows`` (one per cell and variant): subtasks, chained plan, figures; a cell
+    solved holistically gets two, its subtask chain's figures and then the holistic plan's."""
     out = []
-    for r in rows:
+    for r in sorted(rows, key=lambda r: (r["box_mass"], abs(r["robot_yaw"]), -r["robot_yaw"])):
         if "error" in r or not r.get("converged"):
             continue
+        if r.get("figures_of") == "holistic" and "subtask_chain" in r:  # the chain first, as it was solved
+            out += markdown_rows([{**r, **r["subtask_chain"], "holistic": None, "figures_of": "subtask_chain"}])
         subtasks = "; ".join(
             f"{s['name']} {'ok' if s['status'] == 'Solve_Succeeded' else s['status']} ({s['iterations']}, "
             f"{s['wall_s']:.0f} s)"
             for s in r["subtasks"]
         )
         h = r.get("holistic")
-        solve = f"{subtasks} (cell {r['wall_s']:.0f} s)" + (
-            f"; **holistic** {h['status']} ({h['iterations']}, {h['wall_s']:.0f} s), objective "
-            f"{h['objective']:.5g} vs {h['subtask_objective']:.5g}"
-            if h
-            else ""
-        )
+        solve = f"{subtasks} (cell {r['wall_s']:.0f} s)"
+        if not r["all_converged"]:  # the figures are the converged subtasks' chain
+            last = r["subtasks"][-1]
+            solve += (
+                f"; stopped at {last['name']}, whose last iterate asks {last['torque_use_max']:.2f} times a torque "
+                f"limit; the figures are of {', '.join(r['converged'])}"
+            )
+        if h:  # the subtasks are on the chain's row above
+            solve = (
+                f"from the subtask plans above: **holistic** {h['status']} ({h['iterations']}, {h['wall_s']:.0f} s), "
+                f"objective {h['objective']:.5g} vs {h['subtask_objective']:.5g}"
+            )
         pen = ", ".join(
             f"{k.replace('_', '-')} {1000 * r[f'penetration_max_{k}_m']:.1f} "
             f"({1000 * r[f'penetration_avg_{k}_m']:.1f}) mm"
@@ -288,13 +311,13 @@ def markdown_rows(rows: list[dict]) -> list[str]:
         lateral = 100 * r.get("trolley_lateral_speed_max_m_s", float("nan"))
         label = " (holistic)" if r.get("figures_of") == "holistic" else ""
         flags = r["flags_at_end"]
-        ends = ", ".join(k for k in ("box_on_trolley", "trolley_grasped") if flags.get(k))
+        ends = "".join(f"{k}, " for k in ("box_on_trolley", "trolley_grasped") if flags.get(k))
         out.append(
             f"| {r['box_mass']:.1f} kg, {r['robot_yaw']:+.1f} rad{label} "
             f"| {solve} | {r['chained_nodes']}, {r['chained_duration_s']:.1f} s | {r['dynamics_residual']:.1e} "
             f"| {1000 * r['sole_drift_m']:.1f} mm | {r['friction_use']:.2f} / {r['cop_use']:.2f} "
             f"| {r['torque_use_max']:.2f} | {pen} | {lateral:.2f} cm/s "
-            f"| {ends}, trolley_pushed {flags.get('trolley_pushed', 0.0):.2f} m; success {r['success_at_end']} |"
+            f"| {ends}trolley_pushed {flags.get('trolley_pushed', 0.0):.2f} m; success {r['success_at_end']} |"
         )
     return out
 

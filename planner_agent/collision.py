@@ -3,7 +3,11 @@
 Obstacles are boxes (axis-aligned, world frame); robot parts are spheres on bodies. The *scaled penetration*
 ``p = d^2 - 1`` of a sphere centre into an obstacle uses a superellipsoid of exponent ``order`` fitted to the box
 inflated by the sphere radius: smooth, and close to the box for a large ``order`` (at order 8 the box's edges are
-inside it; at order 4 its corners are cut by ~16 %). ``p < 0`` means penetration.
+inside it; at order 4 its corners are cut by ~16 %). ``p < 0`` means penetration. Where the sphere rounds an edge
+or a corner, the superellipsoid is not the sphere's true keep-out (the box grown by the radius, its edges rounded
+with it): :func:`superellipsoid_error` measures by how much. With the rows' order 8, a 4.5 cm robot sphere on the
+boundary of the held S2 box (0.30 x 0.36 x 0.24 m) can be 10.1 mm inside the box at a corner (tests); order 16
+would leave 0.5 mm there and keep it up to 10.7 mm further out than needed elsewhere.
 
 Each obstacle keeps the robot out in one of the paper's three forms (:attr:`Obstacle.form`):
 
@@ -105,6 +109,19 @@ ARM_SPHERES = tuple(
         ("wrist_yaw_link", (0.0, 0.0, 0.0), 0.044),
     )
 )
+
+
+def superellipsoid_error(half, radius: float, order: int, samples: int = 100_000, seed: int = 0):
+    """(deepest, widest) [m]: over sphere centres on the boundary ``p = 0`` of :func:`scaled_penetration` (sampled
+    along ``samples`` random directions), the deepest the sphere of ``radius`` reaches into the box of ``half``
+    extents [m], and the largest gap it keeps from the box beyond contact."""
+    d = np.random.default_rng(seed).normal(size=(samples, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    half = np.asarray(half, float)
+    x = d * np.sum((np.abs(d) / (half + radius)) ** order, axis=1, keepdims=True) ** (-1.0 / order)
+    inside = np.all(np.abs(x) <= half, axis=1)
+    gap = np.where(inside, -np.min(half - np.abs(x), axis=1), np.linalg.norm(np.maximum(np.abs(x) - half, 0), axis=1))
+    return float(max(radius - gap.min(), 0.0)), float(max(gap.max() - radius, 0.0))
 
 
 def scaled_penetration(point, centre, half, radius, order: int = 4):

@@ -37,6 +37,20 @@ class SolverStats:
     solve_s: float = 0.0  # IPOPT itself [s]
 
 
+@dataclass(frozen=True)
+class Iterate:
+    """The solver's own record of a plan, for warm starts; in memory only (:meth:`Plan.save` does not write it).
+    ``layout``: the node vector's blocks (name, first, last + 1); ``rows``: per active constraint row, (node, row
+    group, index in the group); ``W`` (nw, N) the decision vectors (with what the plan's arrays do not hold, e.g.
+    the contact slacks); ``lam_x`` (nw, N) and ``lam_g`` (per active row) IPOPT's multipliers."""
+
+    layout: tuple[tuple[str, int, int], ...]
+    rows: tuple[tuple[int, str, int], ...]
+    W: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+
+
 @dataclass
 class Plan:
     t: np.ndarray
@@ -50,6 +64,7 @@ class Plan:
     scenario: str = ""
     parameters: dict = field(default_factory=dict)
     solver: SolverStats = field(default_factory=SolverStats)
+    iterate: Iterate | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         n = len(self.t)

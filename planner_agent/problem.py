@@ -83,7 +83,7 @@ from locoman.planner_agent.costs import TableIWeights
 from locoman.planner_agent.keyframes import KeyframeTarget
 from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.phases import FOOT_OF, Schedule, swing_progress
-from locoman.planner_agent.plan import Plan, SolverStats
+from locoman.planner_agent.plan import Iterate, Plan, SolverStats
 from locoman.planner_agent.transcription import (
     ChainedNLP,
     Engine,
@@ -215,7 +215,8 @@ class WholeBodyProblem:
     ``obstacles`` (eq. 11 for the parts each names) checked at the nodes and, with
     ``keep_out_midpoints`` (True or a count n), half-way between them or at n evenly spaced points between them
     (the tracker interpolates joint positions: a reach that rounds a table edge between two nodes would otherwise
-    cut through it). ``release_slip`` [m] (None: off): over the first interval after a palm lets go of a box, the
+    cut through it); ``midpoint_phases`` (None: all) the phases whose intervals get those points.
+    ``release_slip`` [m] (None: off): over the first interval after a palm lets go of a box, the
     palm moves away from the face it held (never into it) and at most this far along it, relative to the box (the
     S2 place stood up from its bow in that interval and swept a palm 5.5 cm deep through the box's top edge between
     the checked points).
@@ -250,6 +251,7 @@ class WholeBodyProblem:
     wrist_torque_max: float = 2.5
     waist_torque_max: float = np.inf
     keep_out_midpoints: bool | int = False
+    midpoint_phases: tuple[str, ...] | None = None
     release_slip: float | None = None
     leg_self_collision: bool = True
     wrist_thigh_collision: bool = False
@@ -264,6 +266,11 @@ class WholeBodyProblem:
             raise ValueError(f"q0 has shape {np.shape(self.q0)}, expected ({NQ},)")
         if isinstance(self.keep_out_midpoints, float) or int(self.keep_out_midpoints) < 0:
             raise ValueError(f"keep_out_midpoints is a bool or a count >= 0, got {self.keep_out_midpoints!r}")
+        unknown = sorted(set(self.midpoint_phases or ()) - {ph.name for ph in self.schedule.phases})
+        if unknown:
+            raise ValueError(
+                f"midpoint_phases: {unknown} are not phases of the schedule {[ph.name for ph in self.schedule.phases]}"
+            )
         if self.release_slip is not None and not self.release_slip >= 0:
             raise ValueError(f"release_slip is a distance >= 0 [m] or None, got {self.release_slip!r}")
         names = [o.name for o in self.objects] + [t.name for t in self.trolleys]
@@ -444,6 +451,15 @@ def _rot_z(yaw):
     """The rotation (3, 3) by ``yaw`` [rad] about the vertical (casadi)."""
     c_, s_ = cs.cos(yaw), cs.sin(yaw)
     return cs.vertcat(cs.horzcat(c_, -s_, 0), cs.horzcat(s_, c_, 0), cs.horzcat(0, 0, 1))
+
+
+#: IPOPT settings of the holistic solve over the engine's: its start is the subtasks' optimum, so IPOPT moves it
+#: into the bounds' interior by 1e-8 instead of 1e-2 (``bound_push``, ``bound_frac``; 1e-2 of a time step or a
+#: joint range breaks the dynamics rows there) and starts the barrier at 1e-5 instead of 0.1. Measured on the S2 cell
+#: of 5 kg, +0.6 rad (the session-18 subtasks, a diagnostic run): 94 iterations instead of 124, to an optimum 0.3 %
+#: higher.
+HOLISTIC_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-5}
+_WARM_PUSHES = ("bound_push", "bound_frac", "mult_bound_push", "slack_bound_push", "slack_bound_frac")
 
 
 class TrajectoryOptimizer:
@@ -831,10 +847,12 @@ class TrajectoryOptimizer:
             if warm_start is not None
             else self.initial_guess(prob, info, P)
         )
-        W, stats = self._solvers.solve(
+        res, stats = self._solvers.solve(
             st, stages, node_rows, W0, lbw, ubw, P, t0, prob.name, max_iter, verbose, threads, progress
         )
-        return self._unpack(prob, info, W, stats)
+        plan = self._unpack(prob, info, res.W, stats)
+        plan.iterate = self._iterate(info, node_rows, res)
+        return plan
 
     def solve_holistic(
         self,
@@ -846,6 +864,7 @@ class TrajectoryOptimizer:
         progress: Callable[[Iteration], None] | None = None,
         name: str = "holistic",
         ipopt: dict | None = None,
+        multipliers: bool = False,
     ) -> list[Plan]:
         """Paper eq. (14): the subtask ``problems`` (each starting where the one before ends) as one NLP. The
         rests between them are released: subtask ``i``'s last node is tied to subtask ``i + 1``'s first (its
@@ -854,7 +873,10 @@ class TrajectoryOptimizer:
         its own node layout, rows, costs and settings (its stage functions). ``warm_starts``: the subtasks' plans
         (the paper's subtask-like warm start, Sec. IV-C-2; None: each problem's own initial guess). Returns one plan
         per subtask (the solve's stats in each, ``parameters["holistic"]`` True; IPOPT's last iterate whatever its
-        status). ``ipopt``: IPOPT options over the engine's (names without ``ipopt.``); IPOPT only."""
+        status). ``ipopt``: IPOPT options over the engine's and :data:`HOLISTIC_IPOPT` (names without ``ipopt.``);
+        IPOPT only. ``multipliers``: also start from the subtasks' multipliers (IPOPT's ``warm_start_init_point``;
+        the rows and released bounds the subtasks did not have start at 0). Measured on the S2 cell of 5 kg, +0.6
+        rad: 96 iterations with them, 68 without (both to objective 8258), so off by default."""
         if self.engine.solver != "ipopt":
             raise ValueError(f"the holistic solve runs on IPOPT; this optimizer's engine uses {self.engine.solver!r}")
         problems = list(problems)
@@ -871,6 +893,7 @@ class TrajectoryOptimizer:
             plan, info = (None if warm_starts is None else warm_starts[i]), stages[2]
             W0 = self.initial_guess(prob, info, P) if plan is None else self._guess_from_plan(prob, info, plan, P)
             parts.append((stages, rows, P, lbw, ubw, W0))
+        released = [(lbw.copy(), ubw.copy()) for *_, lbw, ubw, _ in parts]  # the subtasks' own bounds
         links = []
         for i in range(len(problems) - 1):
             (s_a, *_, lb_a, ub_a, _), (s_b, *_, lb_b, ub_b, _) = parts[i], parts[i + 1]
@@ -896,16 +919,31 @@ class TrajectoryOptimizer:
                 )
             )
             links.append(Link(i, problems[i].n_nodes - 1, i + 1, 0, pairs))
+        lbg = np.concatenate([stages[2]["lb"][r] for stages, rows, *_ in parts for r in rows])
+        ubg = np.concatenate([stages[2]["ub"][r] for stages, rows, *_ in parts for r in rows])
+        duals, options = {}, dict(HOLISTIC_IPOPT)
+        if multipliers:
+            if warm_starts is None or any(p.iterate is None for p in warm_starts):
+                raise ValueError("multipliers=True needs warm starts solved in this process (their plan.iterate)")
+            options |= {"warm_start_init_point": "yes"} | {f"warm_start_{k}": 1e-8 for k in _WARM_PUSHES}
+            lam_x, lam_g = [], []
+            for (stages, rows, _, lbw, ubw, _), (lb0, ub0), plan in zip(parts, released, warm_starts, strict=True):
+                it = plan.iterate
+                if it.layout != self._layout(stages[2]):
+                    raise ValueError(f"warm start {plan.scenario!r}: its iterate's layout is not its problem's")
+                kept = (lbw == lb0) & (ubw == ub0)  # a released bound's multiplier starts at 0
+                lam_x.append(np.where(kept, it.lam_x, 0.0))
+                at = {key: j for j, key in enumerate(it.rows)}  # a row the subtask did not have starts at 0
+                lam_g.append([it.lam_g[at[key]] if key in at else 0.0 for key in self._row_keys(stages[2], rows)])
+            duals = {"lam_x0": lam_x, "lam_g0": np.concatenate(lam_g)}
         nlp = ChainedNLP(
             [(stages[0], stages[1], rows) for stages, rows, *_ in parts],
             links,
-            self.engine.options(max_iter, verbose) | {f"ipopt.{k}": v for k, v in (ipopt or {}).items()},
+            self.engine.options(max_iter, verbose) | {f"ipopt.{k}": v for k, v in (options | (ipopt or {})).items()},
             name,
             threads,
             self.engine,
         )
-        lbg = np.concatenate([stages[2]["lb"][r] for stages, rows, *_ in parts for r in rows])
-        ubg = np.concatenate([stages[2]["ub"][r] for stages, rows, *_ in parts for r in rows])
         t_solve = time.perf_counter()
         results = nlp.solve(
             [np.clip(W0, lbw, ubw) for *_, lbw, ubw, W0 in parts],
@@ -915,14 +953,15 @@ class TrajectoryOptimizer:
             ubg,
             [P for _, _, P, *_ in parts],
             progress,
+            **duals,
         )
         t_end = time.perf_counter()
-        plans = [
-            self._unpack(prob, stages[2], res.W, res.solver_stats(t0, t_solve, t_end))
-            for prob, (stages, *_), res in zip(problems, parts, results, strict=True)
-        ]
-        for plan in plans:
+        plans = []
+        for prob, (stages, rows, *_), res in zip(problems, parts, results, strict=True):
+            plan = self._unpack(prob, stages[2], res.W, res.solver_stats(t0, t_solve, t_end))
+            plan.iterate = self._iterate(stages[2], rows, res)
             plan.parameters["holistic"] = True  # one solve: its stats are each plan's
+            plans.append(plan)
         return plans
 
     @staticmethod
@@ -994,10 +1033,12 @@ class TrajectoryOptimizer:
             P[PI["dt_nominal"], k] = dt_nom
             P[PI["arm_ref"], k] = prob.q0[ARMS] if ph.arm_posture is None else ph.arm_posture
             rows = [groups[g] for g in ("momentum", "self_collision", "obstacle_shins", "keep_out") if g in groups]
+            midpoints_here = prob.midpoint_phases is None or ph.name in prob.midpoint_phases  # the interval into k
             if k > 0:
                 rows.append(groups["dynamics"])
                 rows += [groups[f"dynamics_{o.name}"] for o in prob.objects]
-                rows += [groups[g] for g in groups if g.startswith("keep_out_mid")]
+                if midpoints_here:
+                    rows += [groups[g] for g in groups if g.startswith("keep_out_mid")]
                 if not first:
                     rows.append(groups["dt_tie"])
             if prob.free_footsteps and k > 0:
@@ -1057,7 +1098,7 @@ class TrajectoryOptimizer:
             P[PI["hands_free"], k] = float(not hands_on)
             if "palms_out" in groups and not hands_on:
                 rows += [groups["palms_out"]] + (
-                    [groups[g] for g in groups if g.startswith("palms_out_mid")] if k > 0 else []
+                    [groups[g] for g in groups if g.startswith("palms_out_mid")] if k > 0 and midpoints_here else []
                 )
             for o in prob.objects:
                 pi_, vi_, ri, fi = (WI[f"{k}_{o.name}"] for k in ("p", "v", "r", "f"))
@@ -1259,7 +1300,26 @@ class TrajectoryOptimizer:
             for f in SOLES:
                 xy = plan.parameters.get("footstep_xy", {}).get(f)
                 W0[WI[f"fs_{f}"]] = P[PI[f"target_{f}"]][:2] if xy is None else np.asarray(xy).T
+        if plan.iterate is not None and plan.iterate.layout == self._layout(info):  # what the arrays do not hold
+            for f in prob.schedule.frames():
+                W0[WI[f"s_{f}"]] = plan.iterate.W[WI[f"s_{f}"]]
         return W0
+
+    @staticmethod
+    def _layout(info: dict) -> tuple[tuple[str, int, int], ...]:
+        return tuple((name, sl.start, sl.stop) for name, sl in info["W"].items())
+
+    @staticmethod
+    def _row_keys(info: dict, node_rows: Sequence[np.ndarray]) -> tuple[tuple[int, str, int], ...]:
+        """(node, row group, index in the group) of each active row, in the solver's order."""
+        group_of = {int(j): (g, i) for g, idx in info["rows"].items() for i, j in enumerate(np.atleast_1d(idx))}
+        return tuple((k, *group_of[int(j)]) for k, rows in enumerate(node_rows) for j in rows)
+
+    def _iterate(self, info: dict, node_rows: Sequence[np.ndarray], res) -> Iterate | None:
+        """The plan's :class:`plan.Iterate` from the solver's result ``res`` (None without multipliers)."""
+        if res.lam_x is None or res.lam_g is None:
+            return None
+        return Iterate(self._layout(info), self._row_keys(info, node_rows), res.W, res.lam_x, res.lam_g)
 
     def _unpack(self, prob: WholeBodyProblem, info: dict, W: np.ndarray, stats: SolverStats) -> Plan:
         WI, sched = info["W"], prob.schedule

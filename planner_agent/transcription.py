@@ -89,13 +89,17 @@ def ipopt_options(max_iter: int = 300, verbose: bool = False) -> dict:
 
 
 class NLPResult(NamedTuple):
-    """``W`` (nw, N): the last iterate per node; ``g`` the active constraint values; IPOPT ``stats``."""
+    """``W`` (nw, N): the last iterate per node; ``g`` the active constraint values; IPOPT ``stats``; the
+    multipliers of the bounds ``lam_x`` (nw, N) and of the active rows ``lam_g`` (None where the solver does not
+    report them)."""
 
     W: np.ndarray
     g: np.ndarray
     f: float
     stats: dict
     violation: float
+    lam_x: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
 
     def solver_stats(self, t_start: float, t_solve: float, t_end: float) -> SolverStats:
         """The plan's record of this solve: set-up from ``t_start`` to ``t_solve``, IPOPT to ``t_end``
@@ -430,11 +434,15 @@ class ChainedNLP:
         ubg: np.ndarray,
         P: Sequence[np.ndarray],
         progress: Callable[[Iteration], None] | None = None,
+        lam_x0: Sequence[np.ndarray] | None = None,
+        lam_g0: np.ndarray | None = None,
     ) -> list[NLPResult]:
         """Solve from the initial guesses ``W0`` (per segment, (nw, N)) with bounds ``lbw``/``ubw`` (the same
         shapes), the segments' active-row bounds ``lbg``/``ubg`` (concatenated; the links' rows are added here) and
-        parameters ``P`` (per segment, (np, N)); ``progress`` is called after each IPOPT iteration. Returns one
-        result per segment (its last iterate, its rows' values and violation; the solve's ``f`` and ``stats``)."""
+        parameters ``P`` (per segment, (np, N)); ``progress`` is called after each IPOPT iteration. ``lam_x0``
+        (per segment, (nw, N)) and ``lam_g0`` (the segments' active rows, concatenated; the links start at 0):
+        initial multipliers, which IPOPT uses with ``warm_start_init_point``. Returns one result per segment (its
+        last iterate, its rows' values and violation, its multipliers; the solve's ``f`` and ``stats``)."""
         for i, s in enumerate(self.segments):
             for name, a in (("W0", W0[i]), ("lbw", lbw[i]), ("ubw", ubw[i])):
                 if np.shape(a) != (s.nw, s.N):
@@ -446,15 +454,23 @@ class ChainedNLP:
         ubg = np.concatenate([ubg, np.zeros(self.n_link)])
         set_blas_threads(self.engine.blas_threads)
         self.iterations.start(progress, lbg, ubg)
-        sol = self.solver(x0=vec(W0), lbx=vec(lbw), ubx=vec(ubw), lbg=lbg, ubg=ubg, p=vec(P))
+        duals = {}
+        if lam_x0 is not None:
+            duals["lam_x0"] = vec(lam_x0)
+        if lam_g0 is not None:
+            if len(lam_g0) != len(lbg) - self.n_link:
+                raise ValueError(f"lam_g0 has {len(lam_g0)} rows; the segments have {len(lbg) - self.n_link}")
+            duals["lam_g0"] = np.concatenate([lam_g0, np.zeros(self.n_link)])
+        sol = self.solver(x0=vec(W0), lbx=vec(lbw), ubx=vec(ubw), lbg=lbg, ubg=ubg, p=vec(P), **duals)
         x, g = np.array(sol["x"]).ravel(), np.array(sol["g"]).ravel()
+        lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
         stats, out, g_at = self.solver.stats(), [], 0
         for i, s in enumerate(self.segments):
-            gi = g[g_at : g_at + len(s.active)]
-            lo, hi = lbg[g_at : g_at + len(s.active)], ubg[g_at : g_at + len(s.active)]
+            rows = slice(g_at, g_at + len(s.active))
+            gi, lo, hi = g[rows], lbg[rows], ubg[rows]
             viol = float(np.max(np.maximum(lo - gi, 0) + np.maximum(gi - hi, 0))) if len(gi) else 0.0
-            W = x[self.offsets[i] : self.offsets[i + 1]].reshape((s.nw, s.N), order="F")
-            out.append(NLPResult(W, gi, float(sol["f"]), stats, viol))
+            W, lam_W = (a[self.offsets[i] : self.offsets[i + 1]].reshape((s.nw, s.N), order="F") for a in (x, lam_x))
+            out.append(NLPResult(W, gi, float(sol["f"]), stats, viol, lam_W, lam_g[rows]))
             g_at += len(s.active)
         return out
 
@@ -531,10 +547,10 @@ class SolverCache:
         verbose: bool = False,
         threads: int = 2,
         progress: Callable[[Iteration], None] | None = None,
-    ) -> tuple[np.ndarray, SolverStats]:
+    ) -> tuple[NLPResult, SolverStats]:
         """Solve with the solver of ``structure`` (hashable: what the stage functions depend on) and these
         ``node_rows``, building it on first use. ``stages``: (stage cost, stage constraints, {"lb", "ub"} of
-        the stage rows); ``W0`` is clipped into the bounds. Returns IPOPT's last iterate (nw, N) and the stats,
+        the stage rows); ``W0`` is clipped into the bounds. Returns IPOPT's result (its last iterate) and the stats,
         with the set-up time counted from ``t_start`` (``time.perf_counter``); ``progress``: called per iteration
         (IPOPT; Fatrop does not report iterations)."""
         F_l, F_g, info = stages
@@ -547,4 +563,4 @@ class SolverCache:
         ubg = np.concatenate([info["ub"][r] for r in node_rows])
         t_solve = time.perf_counter()
         res = self._built[key].solve(np.clip(W0, lbw, ubw), lbw, ubw, lbg, ubg, P, progress)
-        return res.W, res.solver_stats(t_start, t_solve, time.perf_counter())
+        return res, res.solver_stats(t_start, t_solve, time.perf_counter())

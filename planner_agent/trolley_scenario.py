@@ -78,7 +78,16 @@ CARRY = {
 # What the subtask problems set themselves (not ``grip`` settings): their schedules, objects, costs and walk settings.
 _SCENARIO_SETTINGS = frozenset(
     {"schedule", "q0", "objects", "trolleys", "obstacles", "weights", "arm_range", "mu", "cop_margin", "name"}
-    | {"q_guess", "keep_out_midpoints", "release_slip", "base_rate", "base_height", "keyframes", "free_footsteps"}
+    | {
+        "q_guess",
+        "keep_out_midpoints",
+        "midpoint_phases",
+        "release_slip",
+        "base_rate",
+        "base_height",
+        "keyframes",
+        "free_footsteps",
+    }
 )
 PATCH_GRIP = {
     "grip_patch": 0.01,
@@ -339,6 +348,10 @@ def plan_trolley_scenario(
             Pose2D(*behind, t_yaw),
             via=(away, corner_pose),
             obstacles=obstacles,
+            # The arms leave the box's faces in the first interval, checked at its quarters (at the nodes only, a
+            # palm swept 2.8 cm through the box there in the 100 Hz replay of the 2.5 kg, -0.6 rad cell).
+            keep_out_midpoints=3,
+            midpoint_phases=("start",),
             name="to_handle",
             **walking,
         )

@@ -20,6 +20,7 @@ from locoman.planner_agent.collision import (  # noqa: E402
     homotopy_row,
     penetration_penalty,
     scaled_penetration,
+    superellipsoid_error,
 )
 from locoman.planner_agent.consistency import kinematic_replay  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
@@ -44,6 +45,19 @@ def test_smooth_body_contains_the_box_and_the_homotopy_ends_on_it():
     assert float(homotopy_row(p_s, p_box, 1.0)) == pytest.approx(p_s)
     assert float(penetration_penalty(0.3, 10.0)) == 0.0
     assert float(penetration_penalty(-0.3, 10.0)) == pytest.approx(0.9)
+
+
+def test_superellipsoid_error_at_the_held_box():
+    """The eq. (11) rows' order-8 superellipsoid against the true keep-out of a 4.5 cm robot sphere (an elbow's) from
+    the held S2 box: on its boundary the sphere reaches 10 mm into the box at a corner (the S2 holistic plan's elbow
+    went 8.8 mm into the box there with its row at zero); order 16 would leave 0.5 mm; a face is exact at any order."""
+    half = (0.15, 0.18, 0.12)
+    deep8, wide8 = superellipsoid_error(half, 0.045, 8)
+    deep16, wide16 = superellipsoid_error(half, 0.045, 16)
+    assert 0.009 <= deep8 <= 0.011 and wide8 <= 0.001
+    assert deep16 <= 0.001 and 0.009 <= wide16 <= 0.012
+    on_face = np.array([half[0] + 0.045, 0.0, 0.0])
+    assert abs(float(scaled_penetration(on_face, np.zeros(3), half, 0.045, order=8))) <= 1e-12
 
 
 def test_obstacle_rejects_unknown_forms_and_misplaced_weights():

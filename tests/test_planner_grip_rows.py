@@ -94,6 +94,20 @@ def test_keep_out_between_the_nodes_at_n_points(pickup):
         dataclasses.replace(prob, keep_out_midpoints=-1)
 
 
+def test_keep_out_midpoints_in_the_named_phases_only(pickup):
+    """``midpoint_phases``: the points between the nodes are checked in the intervals into the nodes of those
+    phases (the S2 walk to the handle: where the arms leave the box), not elsewhere; an unknown phase is named."""
+    prob, opt = pickup
+    lift = dataclasses.replace(prob, keep_out_midpoints=3, midpoint_phases=("lift",))
+    info, node_rows, _, _ = _transcribe(opt, lift)
+    between = np.concatenate([info["rows"][g] for g in info["rows"] if g.startswith("keep_out_mid")])
+    checked = [k for k in range(lift.n_nodes) if np.isin(between, node_rows[k]).any()]
+    assert checked == list(lift.phase_nodes("lift"))
+    assert all(np.isin(info["rows"]["keep_out"], node_rows[k]).all() for k in range(lift.n_nodes))  # nodes: all
+    with pytest.raises(ValueError, match=r"midpoint_phases: \['walk'\] are not phases .*'reach'"):
+        dataclasses.replace(prob, midpoint_phases=("walk",))
+
+
 @pytest.mark.parametrize(("part", "spheres"), [("thighs", 2 * len(THIGH_SPHERES)), ("arms", len(ARM_SPHERES))])
 def test_a_part_adds_its_spheres_keep_out_rows(pickup, part, spheres):
     prob, opt = pickup

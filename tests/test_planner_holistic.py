@@ -62,6 +62,24 @@ def test_the_holistic_plan_is_consistent(walks):
     assert rep.sole_drift <= 0.003 and rep.friction_use <= 1 + 1e-6 and rep.cop_use <= 1 + 1e-6
 
 
+def test_the_plans_keep_their_iterate_and_the_multipliers_warm_start(walks):
+    """Each plan keeps the solver's iterate (its node vectors and multipliers, one per active row), from which a
+    warm start is exact (the contact slacks too); started from the subtasks' multipliers as well, the holistic solve
+    reaches the same optimum."""
+    model, problems, subtasks, held = walks
+    for plan in subtasks + held:
+        it = plan.iterate
+        assert it.W.shape == it.lam_x.shape and len(it.lam_g) == len(it.rows) == plan.solver.n_constraints
+        a, b = next((a, b) for name, a, b in it.layout if name == "q")
+        np.testing.assert_array_equal(it.W[a:b].T, plan.q)
+    opt = TrajectoryOptimizer(model)
+    hot = opt.solve_holistic(problems, subtasks, multipliers=True)
+    assert hot[0].solver.status == "Solve_Succeeded"
+    assert hot[0].solver.objective == pytest.approx(held[0].solver.objective, rel=1e-5)
+    with pytest.raises(ValueError, match="multipliers=True needs warm starts"):
+        opt.solve_holistic(problems, None, multipliers=True)
+
+
 def test_bad_input_is_named():
     opt = TrajectoryOptimizer(G1Symbolic())
     model = opt.model

@@ -101,7 +101,7 @@ def holistic(solved):
 
 @pytest.mark.slow
 def test_holistic_solve_from_the_subtasks(solved, holistic):
-    """Paper eq. (14) from the subtask plans (~13 min on 2 cores): it converges below the subtasks' summed
+    """Paper eq. (14) from the subtask plans (~6 min on 2 cores): it converges below the subtasks' summed
     objective, and its chained plan is consistent, within 1 cm per sample but for the robot-object category (next
     test), and the env's success at its end."""
     env, model, results, _ = solved
@@ -124,7 +124,11 @@ def test_holistic_solve_from_the_subtasks(solved, holistic):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 10: the holistic plan's robot-object penetration is 11.7 mm at a sample")
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 10: the holistic plan's right elbow reaches 11.2 mm into the held box's corner in the carry, where "
+    "eq. (11)'s order-8 superellipsoid lets a 4.5 cm sphere 10 mm in (collision.superellipsoid_error)",
+)
 def test_holistic_robot_object_penetration_within_1cm(solved, holistic):
     env, model, results, _ = solved
     env.reset(seed=0, options=RESET)

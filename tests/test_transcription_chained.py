@@ -73,6 +73,50 @@ def test_linked_segments_solve_the_one_segment_problem():
     assert max(a.violation, b.violation, c.violation) < 1e-7
 
 
+def _chained():
+    """The pendulum split into three segments (one layout), its bounds, row bounds and parameters."""
+    F_l, F_g = pendulum((0, 1, 2), 3)
+    n = (S1 + 1, S2 - S1 + 1, N - S2)
+    free = np.array([], int)
+    segments = [
+        (F_l, F_g, [np.array([2, 3]) if i == 0 else free] + [np.array([0, 1])] * (m - 1)) for i, m in enumerate(n)
+    ]
+    links = [Link(0, S1, 1, 0, ((0, 0), (1, 1), (2, 2))), Link(1, n[1] - 1, 2, 0, ((0, 0), (1, 1), (2, 2)))]
+    n_rows = sum(len(r) for _, _, rows in segments for r in rows)
+    data = (
+        [bounds(3, m, 2)[0] for m in n],
+        [bounds(3, m, 2)[1] for m in n],
+        np.zeros(n_rows),
+        np.zeros(n_rows),
+        [params(m, weight0=1.0 if i == 0 else 0.0) for i, m in enumerate(n)],
+    )
+    return segments, links, n, data
+
+
+def test_multipliers_warm_start_the_solve():
+    """Started from a solution and its multipliers (the links' at 0) with IPOPT's ``warm_start_init_point``, the
+    chained NLP stays at its optimum in fewer iterations than started from the solution alone (the barrier moves it
+    off)."""
+    segments, links, n, (lbw, ubw, lbg, ubg, P) = _chained()
+    first = ChainedNLP(segments, links, ipopt_options(100)).solve([np.zeros((3, m)) for m in n], lbw, ubw, lbg, ubg, P)
+    assert first[0].stats["success"] and all(r.lam_x.shape == r.W.shape for r in first)
+    assert sum(len(r.lam_g) for r in first) == len(lbg)
+    W = [r.W for r in first]
+    hot = ipopt_options(100) | {
+        "ipopt.warm_start_init_point": "yes",
+        "ipopt.mu_init": 1e-6,
+        **{f"ipopt.warm_start_{k}": 1e-9 for k in ("bound_push", "bound_frac", "mult_bound_push")},
+    }
+    cold = ChainedNLP(segments, links, ipopt_options(100)).solve(W, lbw, ubw, lbg, ubg, P)
+    warm = ChainedNLP(segments, links, hot).solve(
+        W, lbw, ubw, lbg, ubg, P, lam_x0=[r.lam_x for r in first], lam_g0=np.concatenate([r.lam_g for r in first])
+    )
+    assert warm[0].stats["success"] and warm[0].f == pytest.approx(first[0].f, rel=1e-8)
+    assert warm[0].stats["iter_count"] < cold[0].stats["iter_count"]
+    with pytest.raises(ValueError, match="lam_g0 has 3 rows"):
+        ChainedNLP(segments, links, ipopt_options(5)).solve(W, lbw, ubw, lbg, ubg, P, lam_g0=np.zeros(3))
+
+
 def test_link_indices_are_checked():
     F_l, F_g = pendulum((0, 1, 2), 3)
     rows = [np.array([2, 3])] + [np.array([0, 1])] * 2

@@ -1,0 +1,46 @@
+"""``benchmarks/scenarios.py``'s JSON: runs side by side each add their cells (a locked merge on every write), a
+cell redone replaces its row, and nothing else in the file is lost."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+import scenarios  # noqa: E402
+
+
+def _cell(mass: float, yaw: float):
+    return lambda r: r["box_mass"] == mass and r["robot_yaw"] == yaw
+
+
+def _write_cells(path: str, mass: float, n: int) -> None:
+    for i in range(n):
+        scenarios._record(Path(path), {"run": mass}, {"box_mass": mass, "robot_yaw": float(i)}, _cell(mass, float(i)))
+
+
+def test_concurrent_runs_keep_each_others_cells(tmp_path):
+    path = tmp_path / "scenarios.json"
+    runs = [mp.get_context("spawn").Process(target=_write_cells, args=(str(path), m, 20)) for m in (2.5, 5.0, 7.5)]
+    for p in runs:
+        p.start()
+    for p in runs:
+        p.join(60)
+        assert p.exitcode == 0
+    rows = json.loads(path.read_text())["rows"]
+    assert sorted((r["box_mass"], r["robot_yaw"]) for r in rows) == [
+        (m, float(i)) for m in (2.5, 5.0, 7.5) for i in range(20)
+    ]
+
+
+def test_a_redone_cell_replaces_its_row_only(tmp_path):
+    path = tmp_path / "scenarios.json"
+    _write_cells(str(path), 5.0, 3)
+    scenarios._record(path, {}, {"box_mass": 5.0, "robot_yaw": 1.0, "redone": True}, _cell(5.0, 1.0))
+    rows = json.loads(path.read_text())["rows"]
+    assert len(rows) == 3 and [r for r in rows if r.get("redone")] == [
+        {"box_mass": 5.0, "robot_yaw": 1.0, "redone": True}
+    ]

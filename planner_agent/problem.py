@@ -875,7 +875,9 @@ class TrajectoryOptimizer:
         per subtask (the solve's stats in each, ``parameters["holistic"]`` True; IPOPT's last iterate whatever its
         status). ``ipopt``: IPOPT options over the engine's and :data:`HOLISTIC_IPOPT` (names without ``ipopt.``);
         IPOPT only. ``multipliers``: also start from the subtasks' multipliers (IPOPT's ``warm_start_init_point``;
-        the rows and released bounds the subtasks did not have start at 0). Measured on the S2 cell of 5 kg, +0.6
+        rows matched by node, group and index in the group, so a group that grew, e.g. the self-collision rows with
+        the wrist-thigh pairs, maps its later rows approximately; the rows and released bounds the subtasks did not
+        have start at 0). Measured on the S2 cell of 5 kg, +0.6
         rad: 96 iterations with them, 68 without (both to objective 8258), so off by default."""
         if self.engine.solver != "ipopt":
             raise ValueError(f"the holistic solve runs on IPOPT; this optimizer's engine uses {self.engine.solver!r}")

@@ -455,9 +455,8 @@ def _rot_z(yaw):
 
 #: IPOPT settings of the holistic solve over the engine's: its start is the subtasks' optimum, so IPOPT moves it
 #: into the bounds' interior by 1e-8 instead of 1e-2 (``bound_push``, ``bound_frac``; 1e-2 of a time step or a
-#: joint range breaks the dynamics rows there) and starts the barrier at 1e-5 instead of 0.1. Measured on the S2 cell
-#: of 5 kg, +0.6 rad (the session-18 subtasks, a diagnostic run): 94 iterations instead of 124, to an optimum 0.3 %
-#: higher.
+#: joint range breaks the dynamics rows there) and starts the barrier at 1e-5 instead of 0.1 (fewer iterations on
+#: the S2 cell of 5 kg, +0.6 rad in diagnostic runs; no benchmark of it yet).
 HOLISTIC_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-5}
 _WARM_PUSHES = ("bound_push", "bound_frac", "mult_bound_push", "slack_bound_push", "slack_bound_frac")
 
@@ -877,8 +876,8 @@ class TrajectoryOptimizer:
         IPOPT only. ``multipliers``: also start from the subtasks' multipliers (IPOPT's ``warm_start_init_point``;
         rows matched by node, group and index in the group, so a group that grew, e.g. the self-collision rows with
         the wrist-thigh pairs, maps its later rows approximately; the rows and released bounds the subtasks did not
-        have start at 0). Measured on the S2 cell of 5 kg, +0.6
-        rad: 96 iterations with them, 68 without (both to objective 8258), so off by default."""
+        have start at 0). Off by default: more iterations than without them on the S2 cell of 5 kg, +0.6 rad, to the
+        same optimum, in diagnostic runs (no benchmark of it yet)."""
         if self.engine.solver != "ipopt":
             raise ValueError(f"the holistic solve runs on IPOPT; this optimizer's engine uses {self.engine.solver!r}")
         problems = list(problems)

@@ -50,7 +50,8 @@ def test_smooth_body_contains_the_box_and_the_homotopy_ends_on_it():
 def test_superellipsoid_error_at_the_held_box():
     """The eq. (11) rows' order-8 superellipsoid against the true keep-out of a 4.5 cm robot sphere (an elbow's) from
     the held S2 box: on its boundary the sphere reaches 10 mm into the box at a corner (the S2 holistic plan's elbow
-    went 8.8 mm into the box there with its row at zero); order 16 would leave 0.5 mm; a face is exact at any order."""
+    went into the box there with its row at zero, in a diagnostic replay); order 16 would leave 0.5 mm; a face is
+    exact at any order."""
     half = (0.15, 0.18, 0.12)
     deep8, wide8 = superellipsoid_error(half, 0.045, 8)
     deep16, wide16 = superellipsoid_error(half, 0.045, 16)

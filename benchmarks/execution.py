@@ -19,13 +19,16 @@ the agent's cache):
   the failure, the subtasks reached (the env's latched flags) and ``info["success"]``; while both palms touch the
   box, its largest tilt, how far it slid between the palms, and the wrists' pitch and yaw torques (largest, and
   the share of those steps with one at its limit).
+* ``carry_held``: the carry's plan tracked with the held box in the tracker's QP (``TrackingGains.box_in_qp``,
+  off in the agent's ``WALKING_GAINS``): its dynamics, the palm forces as variables, the arm torques bounded.
 * ``carry_grip``: the carry planned with ``trolley_scenario.PATCH_GRIP`` (eq. (3) for the palms' patches, the
   hold's grip, wrist and waist torque bounds).
 
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
 
-    python benchmarks/execution.py [--cases walk ablation push carry carry_grip s2] [--seeds 3] [--out FILE.json]
+    python benchmarks/execution.py [--cases walk ablation push carry carry_held carry_grip s2] [--seeds 3]
+        [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -56,7 +59,7 @@ from locoman.tasks.predicates import wrap_angle  # noqa: E402
 
 SETTLE_S = 1.0  # [s] held after the plan's end before the final pose is measured
 WALK_TOLERANCE = (0.10, 0.10)  # [m], [rad]: the issue's target for the walk's end
-CASES = ("walk", "ablation", "push", "carry", "carry_grip", "s2")
+CASES = ("walk", "ablation", "push", "carry", "carry_held", "carry_grip", "s2")
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -130,10 +133,10 @@ def run_push(forces: list[float], cache: Path) -> list[dict]:
     return rows
 
 
-def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = None) -> dict:
+def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = None, gains=None) -> dict:
     env = make_env("G1Trolley-v0", mode)
     config = AgentConfig(until=until, grip=tuple((grip or {}).items()))
-    agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache)
+    agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache, gains=gains)
     obs, _ = env.reset(seed=0, options={"box_mass": 5.0, "robot_yaw": 0.6})
     plan = agent.reset(env)
     monitor = _GripMonitor(env.unwrapped)
@@ -142,6 +145,7 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
         "mode": mode,
         "until": until,
         "grip": grip or {},
+        "box_in_qp": bool(gains is not None and gains.box_in_qp),
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
         "plan_s": float(plan.t[-1]),
@@ -230,6 +234,9 @@ def main(argv: list[str] | None = None) -> dict:
         "ablation": lambda: run_ablation(args.cache),
         "push": lambda: run_push(args.forces, args.cache),
         "carry": lambda: run_scenario("carry", args.cache),
+        "carry_held": lambda: [
+            _scenario_episode("tracked", "carry", args.cache, gains=dataclasses.replace(WALKING_GAINS, box_in_qp=True))
+        ],
         "carry_grip": lambda: run_scenario("carry", args.cache, PATCH_GRIP),
         "s2": lambda: run_scenario("push", args.cache),
     }

@@ -31,6 +31,17 @@ grasp on (paper eq. (5b) about the normal; the plans leave that spin free, and t
 arms), corrected by the box's measured tilt about that line (``grip_spin_gain``); the impedance's arm reference
 turns with it (damped least squares on the palm Jacobian).
 
+The held box (``TrackingGains.box_in_qp``, on by default, off in :data:`WALKING_GAINS`): once the box rests on
+nothing but the robot (no contact with the table, the floor or the trolley), the QP also holds it. Its six
+accelerations join ``qdd``, and each palm's contact force and torsion about the grasp line join ``w``. The box's
+free-joint dynamics (MuJoCo's inertia and bias) and the palm contact points' zero relative acceleration are
+equalities. The palm forces keep a friction pyramid about the grasp line, a floor on the normal force and a
+torsion limit, and the arm torques stay within their motors' limits (rows dropped for a step where they make the QP
+infeasible). The box's pose tracks the plan's, and the CoM task is the CoM of robot and box (``c_all``, the plan's
+Table I quantity): the palm forces are internal to it. The plan's palm wrenches no longer enter; the QP shares the
+box's load between the palms as its dynamics need (the plans hold it with opposed palm moments that a palm sphere
+cannot apply), and the arm impedance is off (the contact is modelled).
+
 Status (measured, ``benchmarks/to_primitives.py``, ``benchmarks/execution.py`` and the tests): the step-up (onto
 the S1 box, both feet on top, back down; 11 s) and the S2 pick-up (reach, grasp, lift 0.2 m, hold; the box carried
 at least 15 cm up in physics) are executed without a fall with the default gains; the walk planned for execution
@@ -101,6 +112,20 @@ class TrackingGains:
     # the normal), instead of the plan's palm spin, plus this fraction of the box's measured tilt error about that
     # line (a tilt the palms' torsional friction let slip is driven back). None: the plan's palm attitudes.
     grip_spin_gain: float | None = 1.0
+    # The held box in the QP (see "The held box" in the module docstring): once the box rests on nothing but the
+    # robot, its 6 accelerations and the palm contact forces join the QP's variables, with the box's dynamics and
+    # the palms' rigid contact as equalities, a friction pyramid of ``grip_mu`` (inscribed in the palm rubber's
+    # 1.2) with at least ``grip_f_min`` [N] normal force and torsion within ``grip_torsion`` [m] times it, and the
+    # arm torques within ``arm_torque_margin`` of their limits. False: the plan's palm wrenches as fixed forces.
+    box_in_qp: bool = True
+    box_kp: float = 100.0
+    box_kd: float = 20.0
+    w_box: float = 100.0
+    grip_mu: float = 0.8
+    grip_f_min: float = 10.0  # [N]
+    grip_torsion: float = 0.01  # [m]
+    w_grip: float = 1e-3
+    arm_torque_margin: float = 0.9
     # Walking (WALKING_GAINS): horizontal CoM feedback by the DCM law p_des = p_ref + (1 + k/omega)(xi - xi_ref),
     # a = omega^2 (c - p_des), i.e. kp = omega (omega + k), kd = omega + k with omega = sqrt(g / CoM height above the
     # stance soles): about 26 s^-2 and 6.8 s^-1 at k = 3 (com_kp, com_kd, 200 and 28, saturate the CoP of a
@@ -112,7 +137,12 @@ class TrackingGains:
 # Dynamic walks: the DCM gains and the spline swings. The quasi-static plans (the step-up, the pick-up) keep the
 # stiff CoM gains and the node-interpolated swings: with either walking setting the step-up falls (measured with
 # tests/test_planner_locomotion.py's step-up).
-WALKING_GAINS = TrackingGains(com_dcm_k=3.0, swing_spline=True)
+#
+# The walks keep the plan's palm wrenches as fixed forces (``box_in_qp`` off): with the held box in the QP the tracked
+# S2 carry falls 6.1 s into the carry (at 27.4 s; its wrists are at their limit in 0.7 % of the gripped steps), with
+# the plan's wrenches it walks on and drops the box (at 38.1 s; wrists at their limit in 28 %);
+# ``benchmarks/execution.py --cases carry carry_held``.
+WALKING_GAINS = TrackingGains(com_dcm_k=3.0, swing_spline=True, box_in_qp=False)
 
 
 class TrackingRollout(NamedTuple):
@@ -252,6 +282,12 @@ class PlanTracker:
         box = env.scenario.manipulated_box
         self._box = (m.body(box).id, plan.objects[box]) if box in plan.objects else None
         self._palm_on_box: dict[str, np.ndarray] | None = None  # R_box^T R_palm at the grasp, per hand
+        if self._box is not None:
+            jnt = m.body_jntadr[self._box[0]]
+            if jnt < 0 or m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
+                raise ValueError(f"the manipulated box {box!r} must be a free body to be held in the tracking QP")
+            self._box_dofs = np.arange(m.jnt_dofadr[jnt], m.jnt_dofadr[jnt] + 6)
+        self._robot_root = m.body_rootid[1]
 
     def _swing_splines(self, f: str) -> list[tuple[float, float, object]]:
         """(t_start, t_end, spline) of each swing of sole ``f``: a clamped cubic spline (zero velocity at lift-off
@@ -354,6 +390,90 @@ class PlanTracker:
             for h in HANDS
         }
 
+    def _holds_box(self) -> bool:
+        """Whether the box rests on nothing but the robot (no contact with the world, the table, the trolley)."""
+        if self._box is None or not self.g.box_in_qp:
+            return False
+        m, d, bid = self.env.model, self.env.data, self._box[0]
+        for con in d.contact[: d.ncon]:
+            b1, b2 = m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2]
+            if bid in (b1, b2) and m.body_rootid[b2 if b1 == bid else b1] != self._robot_root:
+                return False
+        return True
+
+    def _held_box_rows(self, t, palms, normals, cols, nx, H, r, eq_A, eq_b, ineq_G, ineq_h, gen) -> None:
+        """The held box's rows of the QP (appended in place): its task, its dynamics and the palms' contacts.
+
+        Per hand ``h`` the variables ``cols[h]`` are the box's force on the palm ``f_h`` (world, at the palm
+        sphere's surface point facing the box [N]) and its torsion ``m_h`` about the grasp line ``n_h`` (the unit
+        vector from palm ``h`` towards the other palm) [N m]; the box's six accelerations are the columns after the
+        robot's. Rows:
+
+            M_b qdd_b + b_b = - sum_h (J_b,h^T f_h + J_b,r^T n_h m_h)      (the box's dynamics, its free joint)
+            J_h qdd + Jdot_h qd - J_b,h qdd_b - Jdot_b,h qd_b = -K_c v_rel  (the palm point stays on the box)
+            N_h = -n_h . f_h >= grip_f_min, |t_i . f_h| <= grip_mu N_h, |m_h| <= grip_torsion N_h
+
+        and the box's pose task: its planned acceleration plus ``box_kp``/``box_kd`` feedback on its planned pose.
+        ``gen`` gets each hand block's generalized force on the robot (for the base rows and the torques)."""
+        g, m, d = self.g, self.env.model, self.env.data
+        bid, planned = self._box
+        dofs, nr = self._box_dofs, NV_ROBOT
+        box = slice(nr, nr + 6)
+        qd_b = d.qvel[dofs]
+        jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        # The box's task at its body origin.
+        mujoco.mj_jac(m, d, jp, jr, d.xpos[bid], bid)
+        Jb = np.vstack([jp[:, dofs], jr[:, dofs]])
+        p_ref, v_ref = self.ref.lerp(planned[:, :3], t), self.ref.rate(planned[:, :3], t)
+        R_ref = rpy_matrix(self.ref.lerp(planned[:, 3:6], t))
+        w_ref = np.array([0.0, 0.0, self.ref.rate(planned[:, 5], t)])
+        vel = Jb @ qd_b
+        a_box = np.concatenate(
+            [
+                g.box_kp * (p_ref - d.xpos[bid]) + g.box_kd * (v_ref - vel[:3]),
+                g.box_kp * _rotation_error(R_ref, d.xmat[bid].reshape(3, 3)) + g.box_kd * (w_ref - vel[3:]),
+            ]
+        )
+        H[box, box] += g.w_box * Jb.T @ Jb + g.w_reg * np.eye(6)
+        r[box] -= g.w_box * Jb.T @ a_box
+        # Its dynamics (MuJoCo's inertia and bias of its free joint; self._M is this step's full inertia).
+        dyn = np.zeros((6, nx))
+        dyn[:, box] = self._M[np.ix_(dofs, dofs)]
+        b_box = d.qfrc_bias[dofs] - d.qfrc_passive[dofs]
+        qd = d.qvel[:nr]
+        for h, sl in cols.items():
+            n = normals[h]
+            point = palms[h] + c.HAND_SPHERE_RADIUS * n  # where the box presses on the palm sphere
+            Jp, Jr = self._jac(self.body[h], point)
+            Jdp, _ = self._jac(self.body[h], point, dot=True)
+            mujoco.mj_jac(m, d, jp, jr, point, bid)
+            Jbp, Jbr = jp[:, dofs].copy(), jr[:, dofs].copy()
+            mujoco.mj_jacDot(m, d, jp, jr, point, bid)
+            Jdbp = jp[:, dofs].copy()
+            dyn[:, sl.start : sl.start + 3], dyn[:, sl.start + 3] = Jbp.T, Jbr.T @ n
+            row = np.zeros((3, nx))
+            row[:, :nr], row[:, box] = Jp, -Jbp
+            eq_A.append(row)
+            eq_b.append(-(Jdp @ qd - Jdbp @ qd_b) - g.contact_kd * (Jp @ qd - Jbp @ qd_b))
+            gen[sl.start] = (sl, np.hstack([Jp.T, (Jr.T @ n)[:, None]]))
+            # Friction pyramid about n, the normal force's floor and the torsion.
+            t1 = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
+            t1 /= np.linalg.norm(t1)
+            t2 = np.cross(n, t1)
+            Gi = np.zeros((7, nx))
+            Gi[0, sl.start : sl.start + 3] = n  # n . f <= -f_min
+            for i, tv in enumerate((t1, -t1, t2, -t2)):
+                Gi[1 + i, sl.start : sl.start + 3] = tv + g.grip_mu * n
+            Gi[5, sl.start : sl.start + 3] = Gi[6, sl.start : sl.start + 3] = g.grip_torsion * n
+            Gi[5, sl.start + 3], Gi[6, sl.start + 3] = 1.0, -1.0
+            hi = np.zeros(7)
+            hi[0] = -g.grip_f_min
+            ineq_G.append(Gi)
+            ineq_h.append(hi)
+            H[sl, sl] += g.w_grip * np.eye(4)
+        eq_A.append(dyn)
+        eq_b.append(-b_box)
+
     @staticmethod
     def _arm_turn(hand: str, Jp: np.ndarray, Jr: np.ndarray, turn: np.ndarray) -> np.ndarray:
         """Joint offsets (29,) of ``hand``'s arm that turn its palm by the rotation vector ``turn`` [rad] and
@@ -382,13 +502,31 @@ class PlanTracker:
             rows_a.append(a)
             weights.append(np.full(len(a), w))
 
-        # CoM: planned acceleration from the plan's net force, plus feedback.
+        grasping = self._carrying and all(np.abs(self.plan.forces[h][kn]).max() > 1e-3 for h in HANDS)
+        held = grasping and self._holds_box()
+        # CoM: planned acceleration from the plan's net force, plus feedback. Holding the box, the CoM of robot and
+        # box (c_all, as the plan's Table I terms): the palm forces are internal to it, only the soles move it.
         Jc = np.zeros((3, self.nv))
         mujoco.mj_jacSubtreeCom(m, d, Jc, 1)
         Jc = Jc[:, :NV_ROBOT]
-        com, com_v = d.subtree_com[1], Jc @ qd
-        f_net = sum(self.plan.forces[f][kn] for f in self.plan.forces) + ref.mass * np.array([0, 0, -9.81])
+        com, com_v = d.subtree_com[1].copy(), Jc @ qd
         com_ref, com_v_ref = ref.lerp(ref.com, t), ref.rate(ref.com, t)
+        mass, external = ref.mass, list(self.plan.forces)
+        if held:
+            bid, planned = self._box
+            m_box, dofs = m.body_mass[bid], self._box_dofs
+            Jb = np.zeros((3, self.nv))
+            mujoco.mj_jac(m, d, Jb, None, d.xipos[bid], bid)
+            Jb = Jb[:, dofs]
+            R_box_ref = rpy_matrix(self.ref.lerp(planned[:, 3:6], t))
+            box_com_ref = self.ref.lerp(planned[:, :3], t) + R_box_ref @ m.body_ipos[bid]
+            mass = ref.mass + m_box
+            com = (ref.mass * com + m_box * d.xipos[bid]) / mass
+            com_v = (ref.mass * com_v + m_box * Jb @ d.qvel[dofs]) / mass
+            com_ref = (ref.mass * com_ref + m_box * box_com_ref) / mass
+            com_v_ref = (ref.mass * com_v_ref + m_box * self.ref.rate(planned[:, :3], t)) / mass
+            external = [f for f in external if f not in HANDS]
+        f_net = sum(self.plan.forces[f][kn] for f in external) + mass * np.array([0, 0, -9.81])
         # Re-anchor the CoM to where the stance soles really are (a footstep landed off by a centimetre would
         # otherwise put the planned CoM that far off the support).
         com_ref[:2] += np.mean([self._frame_position(f)[:2] - ref.frames[f][kn][:2] for f in stance], axis=0)
@@ -396,8 +534,12 @@ class PlanTracker:
         if g.com_dcm_k is not None:  # horizontal: the DCM law's gains, omega of the LIPM over the stance soles
             w = np.sqrt(9.81 / max(com[2] - np.mean([self._frame_position(f)[2] for f in stance]), 0.3))
             kp[:2], kd[:2] = w * (w + g.com_dcm_k), w + g.com_dcm_k
-        a_com = f_net / ref.mass + kp * (com_ref - com) + kd * (com_v_ref - com_v)
-        task(Jc, a_com, g.w_com)
+        a_com = f_net / mass + kp * (com_ref - com) + kd * (com_v_ref - com_v)
+        wide = []  # tasks over the robot's and the held box's accelerations
+        if held:
+            wide.append((np.hstack([ref.mass * Jc, m_box * Jb]) / mass, a_com, g.w_com))
+        else:
+            task(Jc, a_com, g.w_com)
         # Pelvis orientation.
         _, Jr = self._jac(1, d.xpos[1])
         R_ref = ref.rot["pelvis"][k if ref.node(t)[1] < 0.5 else k + 1]
@@ -424,10 +566,9 @@ class PlanTracker:
         hands = [h for h in HANDS if h in self.plan.forces]
         targets = ref.frames_at(t, hands) if hands else {}
         hand_force = {}
-        grasping = self._carrying and all(np.abs(self.plan.forces[h][kn]).max() > 1e-3 for h in HANDS)
         palms = {h: self._frame_position(h) for h in HANDS}
         spin = self._grip_spin(t, grasping, palms)
-        arm_offsets = {}
+        arm_offsets, grip_normals = {}, {}
         for h in hands:
             Jp, Jr = self._jac(h)
             target, v_ref, R_ref, omega_ref = targets[h]
@@ -437,8 +578,10 @@ class PlanTracker:
                 inward = palms[other] - palms[h]
                 inward /= max(np.linalg.norm(inward), 1e-9)
                 target = target + g.grasp_depth * inward
-            a = g.hand_kp * (target - palms[h]) + g.hand_kd * (v_ref - Jp @ qd)
-            task(Jp, a, g.w_hand)
+                grip_normals[h] = inward
+            if not held:  # a held box moves the palms (its task and the contact rows below)
+                a = g.hand_kp * (target - palms[h]) + g.hand_kd * (v_ref - Jp @ qd)
+                task(Jp, a, g.w_hand)
             # The palm's orientation too: a palm sphere pressed on a face rolls up it if the wrist is left free.
             R = d.xmat[self.body[h]].reshape(3, 3)
             e_rot = _rotation_error(R_ref, R)
@@ -463,9 +606,14 @@ class PlanTracker:
         w_post[12:15] = g.w_posture_waist
         weights.append(w_post)
 
-        # QP over x = [qdd (35), w (6 per stance sole)].
-        ns = len(stance)
-        nx = NV_ROBOT + 6 * ns
+        # QP over x = [qdd (35), box qdd (6, held), w (6 per stance sole), palm force (3) and torsion (1) per hand
+        # (held)]; tau = Tau x + tau0.
+        ns, nb = len(stance), 6 if held else 0
+        nq = NV_ROBOT + nb
+        sole_cols = [slice(nq + 6 * i, nq + 6 * i + 6) for i in range(ns)]
+        nh = len(HANDS) if held else 0
+        hand_cols = {h: slice(nq + 6 * ns + 4 * i, nq + 6 * ns + 4 * i + 4) for i, h in enumerate(HANDS[:nh])}
+        nx = nq + 6 * ns + 4 * nh
         A = np.vstack(rows_A)
         a = np.concatenate(rows_a)
         W = np.concatenate(weights)
@@ -473,19 +621,21 @@ class PlanTracker:
         r = np.zeros(nx)
         H[:NV_ROBOT, :NV_ROBOT] = A.T @ (W[:, None] * A) + g.w_reg * np.eye(NV_ROBOT)
         r[:NV_ROBOT] = -A.T @ (W * a)
-        Jcs = []
+        for J, a_task, w in wide:
+            H[:nq, :nq] += w * J.T @ J
+            r[:nq] -= w * J.T @ a_task
         eq_A, eq_b = [], []
         ineq_G, ineq_h = [], []
-        for i, f in enumerate(stance):
+        gen = {}  # column block -> (nv_robot x block) generalized force of that block's wrench on the robot
+        for f, sl in zip(stance, sole_cols, strict=True):
             Jp, Jr = self._jac(f)
             Jdp, Jdr = self._jac(f, dot=True)
             Jf = np.vstack([Jp, Jr])
-            Jcs.append(Jf)
+            gen[sl.start] = (sl, Jf.T)
             row = np.zeros((6, nx))
             row[:, :NV_ROBOT] = Jf
             eq_A.append(row)
             eq_b.append(-np.vstack([Jdp, Jdr]) @ qd - g.contact_kd * (Jf @ qd))
-            sl = slice(NV_ROBOT + 6 * i, NV_ROBOT + 6 * i + 6)
             w_plan = np.concatenate([self.plan.forces[f][kn], self.plan.moments[f][kn]])
             H[sl, sl] += g.w_wrench * np.eye(6)
             r[sl] -= g.w_wrench * w_plan
@@ -502,30 +652,46 @@ class PlanTracker:
             ineq_G.append(Gi)
             ineq_h.append(hi)
         ext = np.zeros(NV_ROBOT)
-        for J, wrench in hand_force.values():  # (6 x nv Jacobian at the contact point, world wrench)
-            ext += J.T @ wrench
+        if held:
+            self._held_box_rows(t, palms, grip_normals, hand_cols, nx, H, r, eq_A, eq_b, ineq_G, ineq_h, gen)
+        else:
+            for J, wrench in hand_force.values():  # (6 x nv Jacobian at the contact point, world wrench)
+                ext += J.T @ wrench
         base = np.zeros((6, nx))
         base[:, :NV_ROBOT] = M[:6]
-        for i, Jf in enumerate(Jcs):
-            base[:, NV_ROBOT + 6 * i : NV_ROBOT + 6 * i + 6] = -Jf[:, :6].T
+        Tau = np.zeros((c.NUM_JOINTS, nx))
+        Tau[:, :NV_ROBOT] = M[6:]
+        for sl, J in gen.values():
+            base[:, sl] = -J[:6]
+            Tau[:, sl] = -J[6:]
+        tau0 = b[6:] - ext[6:]
         eq_A.append(base)
         eq_b.append(-b[:6] + ext[:6])
-        x = qpsolvers.solve_qp(
-            H,
-            r,
-            np.vstack(ineq_G) if ineq_G else None,
-            np.concatenate(ineq_h) if ineq_h else None,
-            np.vstack(eq_A),
-            np.concatenate(eq_b),
-            solver="daqp",
-        )
+        limits = []
+        if held:  # the arms' motors within their limits (the box's load is shared so that they can hold it)
+            arms = slice(15, c.NUM_JOINTS)
+            lim = g.arm_torque_margin * self.torque_limit[arms]
+            limits = [np.vstack([Tau[arms], -Tau[arms]]), np.concatenate([lim - tau0[arms], lim + tau0[arms]])]
+        x = None
+        for rows in ([limits] if limits else []) + [[]]:  # without the torque rows if they make it infeasible
+            G = ineq_G + [rows[0]] if rows else ineq_G
+            h_ = ineq_h + [rows[1]] if rows else ineq_h
+            x = qpsolvers.solve_qp(
+                H,
+                r,
+                np.vstack(G) if G else None,
+                np.concatenate(h_) if h_ else None,
+                np.vstack(eq_A),
+                np.concatenate(eq_b),
+                solver="daqp",
+            )
+            if x is not None:
+                break
         if x is None:
             self.failures += 1
             return self._tau
         qdd = x[:NV_ROBOT]
-        tau = M[6:] @ qdd + b[6:] - ext[6:]
-        for i, Jf in enumerate(Jcs):
-            tau -= Jf[:, 6:].T @ x[NV_ROBOT + 6 * i : NV_ROBOT + 6 * i + 6]
+        tau = Tau @ x + tau0
         # Arms: Coulomb friction compensation (the joints' dry friction, MJCF frictionloss 0.3 N m, is a constraint
         # force the dynamics rows above do not see; a wrist asked for less stays put) and, while the hands hold an
         # object, a joint impedance about the plan (the env's PD gains times ``arm_impedance``): acceleration
@@ -535,7 +701,7 @@ class PlanTracker:
         arms = slice(15, c.NUM_JOINTS)
         v_next = qd[6:][arms] + qdd[6:][arms] * self.env.config.ctrl_dt
         tau[arms] += self._frictionloss[arms] * np.tanh(v_next / g.friction_velocity)
-        if grasping:
+        if grasping and not held:
             q_imp = q_ref[7:].copy()
             for offset in arm_offsets.values():  # the impedance about the joints that turn the palm as targeted
                 q_imp += offset

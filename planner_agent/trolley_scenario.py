@@ -501,6 +501,8 @@ def solve_holistic(
     max_iter: int = 300,
     on_iteration: Callable[[Iteration], None] | None = None,
     wrist_thighs: bool = True,
+    ipopt: dict | None = None,
+    multipliers: bool = False,
 ) -> list[SubtaskResult]:
     """The whole scenario as one TO (paper eq. (14)) from the subtask plans ``results`` (all converged: the paper's
     subtask-like warm start, Sec. IV-C-2): :meth:`problem.TrajectoryOptimizer.solve_holistic` over their problems,
@@ -508,7 +510,9 @@ def solve_holistic(
     thighs (``WholeBodyProblem.wrist_thigh_collision``): released, the place's bow swept the right wrist 2.4 cm into
     the right thigh (the 100 Hz replay), which the subtask chain does not need (with those rows in the subtask
     place, three of the five 5 kg cells asked 1.01-1.02 times a hip pitch limit). The results carry the holistic
-    plans (each with the one solve's stats); :func:`chain` joins them as it joins the subtasks'."""
+    plans (each with the one solve's stats); :func:`chain` joins them as it joins the subtasks'. ``ipopt`` and
+    ``multipliers``: the holistic start's settings (``TrajectoryOptimizer.solve_holistic``;
+    ``benchmarks/holistic_start.py`` compares them)."""
     if not results or not all(r.plan.solver.success for r in results):
         statuses = [(r.name, r.plan.solver.status) for r in results]
         raise ValueError(f"the holistic solve starts from converged subtasks, got {statuses}")
@@ -518,7 +522,14 @@ def solve_holistic(
         dataclasses.replace(r.problem, wrist_thigh_collision=True) if wrist_thighs and r.problem.objects else r.problem
         for r in results
     ]
-    plans = opt.solve_holistic(problems, [r.plan for r in results], max_iter=max_iter, progress=on_iteration)
+    plans = opt.solve_holistic(
+        problems,
+        [r.plan for r in results],
+        max_iter=max_iter,
+        progress=on_iteration,
+        ipopt=ipopt,
+        multipliers=multipliers,
+    )
     for p in plans:
         p.scenario = results[0].plan.scenario
     if riders is not None:

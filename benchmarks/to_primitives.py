@@ -9,7 +9,9 @@ iteration, eq. (1) residual, stance-sole drift, friction and CoP use, swing clea
 kinematic-replay penetration (max, sum and average over shooting nodes) per category, and the physics
 execution: open loop (``execution.execute``) and with the tracking QP (``tracking.track``), the time of the
 fall (None: no fall), the largest pelvis and CoM errors before it and, for the pick-ups, how far the box really
-rose (its highest point, and where it is 1 s after the hold). Writes JSON.
+rose (its highest point, and where it is 1 s after the hold), tracked with the held box in the QP (the
+tracker's default) and with the plan's palm wrenches as fixed forces (``TrackingGains(box_in_qp=False)``). Writes
+JSON.
 
     python benchmarks/to_primitives.py [--repeats 3] [--out benchmarks/results/to_primitives.json]
 """
@@ -44,7 +46,7 @@ from locoman.planner_agent.execution import execute  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, step_up_from_scenario, walk_problem  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
-from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
+from locoman.planner_agent.tracking import TrackingGains, track, tracking_env  # noqa: E402
 
 VARIANTS = {
     "walk": {},
@@ -81,6 +83,13 @@ def _execution(env_id: str, plan, reset: dict) -> dict:
         z = r.object_positions[name][:, 2]
         out["tracked_box_lift_m"] = float(z.max() - z[0])
         out["tracked_box_lift_end_m"] = float(z[-1] - z[0])  # still carried 1 s after the hold
+        # The same with the plan's palm wrenches as fixed forces instead of the held box in the QP.
+        env.reset(seed=0, options=reset)
+        r = track(env, plan, TrackingGains(box_in_qp=False))
+        z = r.object_positions[name][:, 2]
+        out["tracked_plan_wrenches_fall_s"] = r.fall_time
+        out["tracked_plan_wrenches_box_lift_m"] = float(z.max() - z[0])
+        out["tracked_plan_wrenches_box_lift_end_m"] = float(z[-1] - z[0])
     return out
 
 
@@ -193,6 +202,9 @@ def main(argv: list[str] | None = None) -> dict:
         "tracked_com_error_max_m",
         "tracked_box_lift_m",
         "tracked_box_lift_end_m",
+        "tracked_plan_wrenches_fall_s",
+        "tracked_plan_wrenches_box_lift_m",
+        "tracked_plan_wrenches_box_lift_end_m",
     ]
     for r in rows:
         shown = [c for c in cols if c in r]

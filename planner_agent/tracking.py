@@ -44,7 +44,7 @@ cannot apply), and the arm impedance is off (the contact is modelled).
 
 Status (measured, ``benchmarks/to_primitives.py``, ``benchmarks/execution.py`` and the tests): the step-up (onto
 the S1 box, both feet on top, back down; 11 s) and the S2 pick-up (reach, grasp, lift 0.2 m, hold; the box carried
-at least 15 cm up in physics) are executed without a fall with the default gains; the walk planned for execution
+at least 16.5 cm up in physics) are executed without a fall with the default gains; the walk planned for execution
 (``agent.AgentConfig``: 0.5 s steps, CoP within 30 % of the sole) with :data:`WALKING_GAINS` too. Walks planned
 with 0.6 s steps or the CoP on the whole sole still fall, and so does a sideways push of 20 N for 0.1 s.
 """

@@ -1,8 +1,9 @@
 """The holistic solve's start (paper eq. (14) from the subtask plans, Sec. IV-C-2): three IPOPT settings, same run.
 
-One S2 cell (``--mass``, ``--yaw``; the env's reset with pose noise off) is planned as its subtask chain up to
-``--until`` (``trolley_scenario.plan_trolley_scenario``, the planner's own keyframes). From the same converged
-subtask plans, ``trolley_scenario.solve_holistic`` then solves the chain as one TO with each start setting:
+One S2 cell (``--mass``, ``--yaw``; the env's reset of ``--seed``, pose noise on, as in ``scenarios.py``) is
+planned as its subtask chain up to ``--until`` (``trolley_scenario.plan_trolley_scenario``, the planner's own
+keyframes). From the same converged subtask plans, ``trolley_scenario.solve_holistic`` then solves the chain as one
+TO with each start setting:
 
 * ``ipopt_defaults``: IPOPT's own initial point handling (``bound_push`` and ``bound_frac`` 1e-2, ``mu_init``
   0.1), as the subtasks are solved: the warm start is pushed 1e-2 into its bounds' interior;
@@ -22,18 +23,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
+import sys
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import casadi  # noqa: E402
 import gymnasium  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from scenarios import planner_header  # noqa: E402
 
-import locoman  # noqa: E402
 import locoman.envs  # noqa: E402, F401  (registers the envs)
 from locoman.io import atomic_write  # noqa: E402
 from locoman.planner_agent.problem import HOLISTIC_IPOPT, TrajectoryOptimizer  # noqa: E402
@@ -52,6 +52,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mass", type=float, default=5.0, help="box mass [kg]")
     ap.add_argument("--yaw", type=float, default=0.6, help="robot yaw at the reset [rad]")
+    ap.add_argument("--seed", type=int, default=0, help="the env's reset seed")
     ap.add_argument("--until", default="pickup", choices=SUBTASKS, help="the last subtask of the chain")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--max-iter", type=int, default=300)
@@ -60,25 +61,26 @@ def main(argv: list[str] | None = None) -> dict:
     if args.until == SUBTASKS[0]:
         ap.error(f"--until needs at least two subtasks, e.g. {SUBTASKS[1]!r}")
     header = {
-        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
-        "python": platform.python_version(),
-        "casadi": casadi.__version__,
-        "mujoco": mujoco.__version__,
-        "locoman": locoman.__version__,
-        "linear_solver": "mumps",
-        "cell": {"box_mass": args.mass, "robot_yaw": args.yaw, "until": args.until},
+        **planner_header(),
+        "cell": {"box_mass": args.mass, "robot_yaw": args.yaw, "seed": args.seed, "until": args.until},
         "repeats": args.repeats,
         "holistic_ipopt": HOLISTIC_IPOPT,
     }
     print("# holistic_start  " + "  ".join(f"{k}={v}" for k, v in header.items()), flush=True)
     env = gymnasium.make("G1Trolley-v0").unwrapped
-    env.reset(seed=0, options={"box_mass": args.mass, "robot_yaw": args.yaw, "randomize_poses": False})
+    env.reset(seed=args.seed, options={"box_mass": args.mass, "robot_yaw": args.yaw})
     opt = TrajectoryOptimizer()
     t0 = time.perf_counter()
     results = plan_trolley_scenario(env, opt, subtasks=SUBTASKS[: SUBTASKS.index(args.until) + 1])
     chain_s = time.perf_counter() - t0
     subtasks = [
-        {"name": r.name, "status": r.plan.solver.status, "iterations": r.plan.solver.iterations} for r in results
+        {
+            "name": r.name,
+            "status": r.plan.solver.status,
+            "iterations": r.plan.solver.iterations,
+            "nodes": r.plan.n_nodes,
+        }
+        for r in results
     ]
     print(f"subtasks ({chain_s:.0f} s): {subtasks}", flush=True)
     out = {"header": header, "subtasks": subtasks, "chain_s": chain_s, "settings": {}}

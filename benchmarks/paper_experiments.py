@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -35,13 +34,10 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import casadi  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from scenarios import run_cell  # noqa: E402
+from scenarios import planner_header, run_cell  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-import locoman  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
 from locoman.perception.keyframes import default_keyframes  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
@@ -203,15 +199,7 @@ def main(argv: list[str] | None = None) -> dict:
     previous = json.loads(args.out.read_text()) if args.out.exists() else {}
     rows = previous.get("rows", [])
     done = {_key(r) for r in rows}
-    header = {
-        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
-        "python": platform.python_version(),
-        "casadi": casadi.__version__,
-        "mujoco": mujoco.__version__,
-        "locoman": locoman.__version__,
-        "linear_solver": "mumps",
-        "scenarios": {"S2": "planned", "S1": "not planned yet (issue 11): no S1 rows"},
-    }
+    header = {**planner_header(), "scenarios": {"S2": "planned", "S1": "not planned yet (issue 11): no S1 rows"}}
     errors = previous.get("contact_errors_cm")
     if "contact_transfer" in experiments and errors is None:
         errors = contact_errors()

@@ -145,6 +145,18 @@ def run_cell(
     return row
 
 
+def planner_header() -> dict:
+    """The machine and the versions a planner benchmark ran on (its JSON's header)."""
+    return {
+        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
+        "python": platform.python_version(),
+        "casadi": casadi.__version__,
+        "mujoco": mujoco.__version__,
+        "locoman": locoman.__version__,
+        "linear_solver": "mumps",
+    }
+
+
 def _figures(env, model, done: list, seed: int, reset: dict, series: bool = False) -> dict:
     """The consistency figures of the chained plan of ``done`` (converged subtask results), and the env's own
     predicates at its last node (kinematic replay); ``series``: also the node times and the deepest penetration per
@@ -206,15 +218,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     variant = _variant(args.keyframes, args.keyframe_terms, args.collisions, args.contacts, args.holistic)
     rows = _rows(args.out)
-    header = {
-        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
-        "python": platform.python_version(),
-        "casadi": casadi.__version__,
-        "mujoco": mujoco.__version__,
-        "locoman": locoman.__version__,
-        "linear_solver": "mumps",
-        "subtasks": list(SUBTASKS),
-    }
+    header = {**planner_header(), "subtasks": list(SUBTASKS)}
     opt = TrajectoryOptimizer(G1Symbolic())  # one optimizer: solvers are reused across cells of one structure
     cells = [(m, y) for m in args.masses for y in args.yaws]
     for mass, yaw in tqdm(cells, desc="S2 cells", file=sys.stdout):

@@ -591,6 +591,8 @@ class PlanTracker:
                 e_rot += n * (e_n - n @ e_rot)
                 omega_ref = omega_ref + n * (w_n - n @ omega_ref)
             task(Jr, g.hand_kp * e_rot + g.hand_kd * (omega_ref - Jr @ qd), g.w_hand_rotation)
+            if held:  # the QP's own palm forces (_held_box_rows) instead of the plan's
+                continue
             wrench = np.concatenate([self.plan.forces[h][kn] - g.squeeze * inward * grasping, self.plan.moments[h][kn]])
             if grasping:  # the box pushes on the palm sphere's surface, not its centre: a light hand feels the lever
                 Jp, _ = self._jac(self.body[h], palms[h] + c.HAND_SPHERE_RADIUS * inward)

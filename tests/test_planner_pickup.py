@@ -156,10 +156,10 @@ def test_patch_grip_applies_eq3_at_the_palms_and_keeps_the_torques_within_the_mo
 def test_pickup_is_tracked_in_physics_without_a_fall(solved):
     """Closed loop (whole-body QP, 500 Hz torques): no fall, the CoM within 3 cm of the plan, both palms on the
     box's side faces through the grasp phase, and the box carried: at the end (hold + 1 s) it is still in the
-    hands, at least 16.5 cm above the table (the plan lifts it 20 cm; measured 17.5 cm with the held box in the QP,
-    ``TrackingGains.box_in_qp``, and 15.4 cm with the plan's palm wrenches as fixed forces), and level within 5 deg
-    (measured 1.9 deg; the plan's palms turn about the grasp line as the arms lift, and a tracker that follows their
-    spin tips the box by 23 deg: ``TrackingGains.grip_spin_gain``)."""
+    hands, at least 16.5 cm above the table (the plan lifts it 20 cm; ``benchmarks/to_primitives.py`` measures 17.5
+    cm with the held box in the QP, ``TrackingGains.box_in_qp``, and 15.4 cm with the plan's palm wrenches as fixed
+    forces), and level within 5 deg (the plan's palms turn about the grasp line as the arms lift; a tracker that
+    follows their spin tips the box: ``TrackingGains.grip_spin_gain``)."""
     env, problem, model, plan, optimizer = solved
     tenv = tracking_env("G1Trolley-v0")
     tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})

@@ -81,8 +81,9 @@ def run_cell(
     also the chained plan's node times and the deepest penetration per node interval, per category
     (``penetration_per_node``). ``holistic``: then the whole scenario as one TO (paper eq. (14),
     ``trolley_scenario.solve_holistic``) from the converged subtasks; the row's figures are its plan's (if it
-    converges), ``subtask_chain`` the subtask chain's, ``holistic`` the solve's (status, iterations, wall time,
-    objective against the subtasks' sum)."""
+    converges), ``subtask_chain`` the subtask chain's, ``holistic_solve`` the solve's (status, iterations, wall
+    time, objective against the subtasks' sum; absent where the chain stopped before the push: nothing to start
+    from). The row's ``holistic`` stays its variant's flag."""
     env = gymnasium.make("G1Trolley-v0").unwrapped
     reset = {"box_mass": mass, "robot_yaw": yaw}
     env.reset(seed=seed, options=reset)
@@ -128,7 +129,7 @@ def run_cell(
     if holistic and row["all_converged"]:
         held = solve_holistic(done, opt)
         st = held[0].plan.solver
-        row["holistic"] = {
+        row["holistic_solve"] = {
             "status": st.status,
             "iterations": st.iterations,
             "wall_s": st.wall_s,
@@ -245,26 +246,30 @@ def main(argv: list[str] | None = None) -> dict:
             f"{mass} kg, yaw {yaw}: converged {r['converged']} ({r.get('wall_s', 0.0):.0f} s) {r.get('error', '')}"
         )
     for r in rows:
-        if "error" in r:
-            print(f"{r['box_mass']:4.1f} kg {r['robot_yaw']:+.1f} rad | {_variant_label(r)} | error: {r['error']}")
-            continue
-        last = r["subtasks"][-1]
-        print(
-            f"{r['box_mass']:4.1f} kg {r['robot_yaw']:+.1f} rad | {_variant_label(r)} | "
-            + ", ".join(f"{s['name']} {s['status']} ({s['iterations']} it, {s['wall_s']:.0f} s)" for s in r["subtasks"])
-            + (f" | stopped at {last['name']}" if not r["all_converged"] else "")
-            + (
-                f" | holistic {h['status']} ({h['iterations']} it, {h['wall_s']:.0f} s), objective {h['objective']:.6g}"
-                f" (subtasks {h['subtask_objective']:.6g})"
-                if (h := r.get("holistic"))
-                else ""
-            )
-        )
+        print(summary_line(r))
     return {"header": header, "rows": rows}
 
 
 def _rows(path: Path) -> list[dict]:
     return json.loads(path.read_text())["rows"] if path.exists() else []
+
+
+def summary_line(r: dict) -> str:
+    """One line per row for the terminal: the cell, its variant, each subtask's status, where the chain stopped, and
+    the holistic solve where one ran."""
+    head = f"{r['box_mass']:4.1f} kg {r['robot_yaw']:+.1f} rad | {_variant_label(r)} | "
+    if "error" in r:
+        return head + f"error: {r['error']}"
+    subtasks = (f"{s['name']} {s['status']} ({s['iterations']} it, {s['wall_s']:.0f} s)" for s in r["subtasks"])
+    line = head + ", ".join(subtasks)
+    if not r["all_converged"]:
+        line += f" | stopped at {r['subtasks'][-1]['name']}"
+    if h := r.get("holistic_solve"):
+        line += (
+            f" | holistic {h['status']} ({h['iterations']} it, {h['wall_s']:.0f} s), objective {h['objective']:.6g}"
+            f" (subtasks {h['subtask_objective']:.6g})"
+        )
+    return line
 
 
 def _record(path: Path, header: dict, row: dict, same_cell) -> list[dict]:
@@ -288,13 +293,13 @@ def markdown_rows(rows: list[dict]) -> list[str]:
         if "error" in r or not r.get("converged"):
             continue
         if r.get("figures_of") == "holistic" and "subtask_chain" in r:  # the chain first, as it was solved
-            out += markdown_rows([{**r, **r["subtask_chain"], "holistic": None, "figures_of": "subtask_chain"}])
+            out += markdown_rows([{**r, **r["subtask_chain"], "holistic_solve": None, "figures_of": "subtask_chain"}])
         subtasks = "; ".join(
             f"{s['name']} {'ok' if s['status'] == 'Solve_Succeeded' else s['status']} ({s['iterations']}, "
             f"{s['wall_s']:.0f} s)"
             for s in r["subtasks"]
         )
-        h = r.get("holistic")
+        h = r.get("holistic_solve")
         solve = f"{subtasks} (cell {r['wall_s']:.0f} s)"
         if not r["all_converged"]:  # the figures are the converged subtasks' chain
             last = r["subtasks"][-1]

@@ -44,3 +44,38 @@ def test_a_redone_cell_replaces_its_row_only(tmp_path):
     assert len(rows) == 3 and [r for r in rows if r.get("redone")] == [
         {"box_mass": 5.0, "robot_yaw": 1.0, "redone": True}
     ]
+
+
+def _stopped_holistic_row() -> dict:
+    """A ``--holistic`` cell whose chain stopped at the place: no holistic solve ran (nothing to start it from)."""
+    return {
+        "box_mass": 5.0,
+        "robot_yaw": 0.6,
+        "seed": 0,
+        **scenarios._variant("none", "all", "hard", holistic=True),
+        "wall_s": 319.0,
+        "subtasks": [
+            {"name": "carry", "status": "Solve_Succeeded", "iterations": 79, "wall_s": 137.0, "torque_use_max": 0.9},
+            {
+                "name": "place",
+                "status": "Maximum_Iterations_Exceeded",
+                "iterations": 300,
+                "wall_s": 114.0,
+                "torque_use_max": 0.97,
+            },
+        ],
+        "converged": ["carry"],
+        "all_converged": False,
+    }
+
+
+def test_a_holistic_cell_whose_chain_stopped_is_reported():
+    line = scenarios.summary_line(_stopped_holistic_row())
+    assert "stopped at place" in line and "| holistic " not in line
+    assert "holistic True" in line  # the variant
+
+
+def test_a_holistic_cell_counts_as_done_on_a_rerun():
+    row = {**_stopped_holistic_row(), "holistic_solve": {"status": "Solve_Succeeded"}}
+    assert scenarios._same(row, scenarios._variant("none", "all", "hard", holistic=True))
+    assert not scenarios._same(row, scenarios._variant("none", "all", "hard"))

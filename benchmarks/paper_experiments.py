@@ -11,14 +11,16 @@
 
 Each (variant, cell) is one :func:`scenarios.run_cell` (the S2 chain from the env's reset, its consistency per
 timestep, the env's predicates), written to the JSON as it finishes (atomically); a rerun skips those already
-there. Per experiment a table (printed and in the JSON's ``summary``) and a PNG: subtasks converged and
-iterations per cell, the penetration per shooting node over the plan's time for the first cell (the paper's
-figures), and for the contact transfer the contact errors. S1 is not planned yet (issue 11), so each experiment
+there. Per experiment, over the grid's cells with runs in the JSON (this run's and earlier ones), a table (printed
+and in the JSON's ``summary``) and a PNG: subtasks converged and iterations per cell, the penetration per shooting
+node over the plan's time for the first cell (the paper's figures), and for the contact transfer the contact
+errors. S1 is not planned yet (issue 11), so each experiment
 is S2's alone; the JSON says so.
 
     python benchmarks/paper_experiments.py [--experiments ...] [--grid paper|cell] [--masses ...] [--yaws ...]
         [--seeds 3] [--out FILE]
     python benchmarks/paper_experiments.py --quick     # 2 runs: AllKeyframe and NoKeyframe, one cell, the approach
+    python benchmarks/paper_experiments.py --report    # no solving: the summaries and PNGs from the JSON's runs
 """
 
 from __future__ import annotations
@@ -186,6 +188,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--until", default=SUBTASKS[-1], choices=SUBTASKS, help="the last subtask planned per cell")
     ap.add_argument("--quick", action="store_true", help="smoke run: AllKeyframe and NoKeyframe, one cell, approach")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "paper_experiments.json")
+    ap.add_argument("--report", action="store_true", help="solve nothing: the summaries and PNGs from --out's runs")
     args = ap.parse_args(argv)
     experiments = QUICK["experiments"] if args.quick else tuple(args.experiments)
     until = QUICK["until"] if args.quick else args.until
@@ -204,7 +207,7 @@ def main(argv: list[str] | None = None) -> dict:
     if "contact_transfer" in experiments and errors is None:
         errors = contact_errors()
     todo = list(dict.fromkeys((v, c) for vs, cs in plans.values() for v in vs for c in cs))
-    todo = [(v, c) for v, c in todo if (v, *c, until) not in done]  # resume: runs finished earlier are kept
+    todo = [(v, c) for v, c in todo if (v, *c, until) not in done and not args.report]  # resume: earlier runs kept
     opt = TrajectoryOptimizer(G1Symbolic())
     t_start = time.perf_counter()
 
@@ -222,7 +225,9 @@ def main(argv: list[str] | None = None) -> dict:
         rows.append({"variant": v, **row})
         save()
         tqdm.write(f"{v} {m:g} kg {y:+.1f} rad seed {s}: converged {row['converged']} ({row.get('wall_s', 0):.0f} s)")
-    for e, (names, cells) in plans.items():
+    done = {_key(r) for r in rows}
+    for e, (names, _) in plans.items():  # over every cell of the grid with runs: this run's and earlier ones
+        cells = [c for c in cells_of(e, grid, args.seeds) if any((v, *c, until) in done for v in names)]
         summary[e] = {"until": until, "cells": cells, "variants": summarize(rows, names, cells, until)}
         path = args.out.with_name(f"{args.out.stem}_{e}.png")
         plot(e, rows, names, cells, until, path, errors if e == "contact_transfer" else None)

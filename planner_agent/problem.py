@@ -455,9 +455,9 @@ def _rot_z(yaw):
 
 #: IPOPT settings of the holistic solve over the engine's: its start is the subtasks' optimum, so IPOPT moves it
 #: into the bounds' interior by 1e-8 instead of 1e-2 (``bound_push``, ``bound_frac``; 1e-2 of a time step or a
-#: joint range breaks the dynamics rows there) and starts the barrier at 1e-5 instead of 0.1. Over the S2 cell's
-#: approach and pick-up (5 kg, +0.6 rad) 25 IPOPT iterations against 36 with IPOPT's defaults, to the same optimum
-#: (``benchmarks/holistic_start.py``).
+#: joint range breaks the dynamics rows there) and starts the barrier at 1e-5 instead of 0.1. On the S2 cell of
+#: 5 kg, +0.6 rad: 25 IPOPT iterations against 36 with IPOPT's defaults over the approach and pick-up, to the same
+#: optimum; 68 against 126 over the whole scenario, to an optimum 1.1 % lower (``benchmarks/holistic_start.py``).
 HOLISTIC_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-5}
 _WARM_PUSHES = ("bound_push", "bound_frac", "mult_bound_push", "slack_bound_push", "slack_bound_frac")
 
@@ -877,9 +877,9 @@ class TrajectoryOptimizer:
         IPOPT only. ``multipliers``: also start from the subtasks' multipliers (IPOPT's ``warm_start_init_point``;
         rows matched by node, group and index in the group, so a group that grew, e.g. the self-collision rows with
         the wrist-thigh pairs, maps its later rows approximately; the rows and released bounds the subtasks did not
-        have start at 0). Off by default: over the S2 cell's approach and pick-up it takes 20 iterations against 25
-        (``benchmarks/holistic_start.py``), but on the whole cell more than without them in diagnostic runs; the
-        benchmark's ``--until push`` decides it."""
+        have start at 0). Off by default: on the S2 cell of 5 kg, +0.6 rad it takes 20 iterations against 25 over the
+        approach and pick-up, but 96 against 68 over the whole scenario, to the same optimum
+        (``benchmarks/holistic_start.py``, ``--until pickup`` and ``--until push``)."""
         if self.engine.solver != "ipopt":
             raise ValueError(f"the holistic solve runs on IPOPT; this optimizer's engine uses {self.engine.solver!r}")
         problems = list(problems)

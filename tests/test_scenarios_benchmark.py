@@ -79,3 +79,12 @@ def test_a_holistic_cell_counts_as_done_on_a_rerun():
     row = {**_stopped_holistic_row(), "holistic_solve": {"status": "Solve_Succeeded"}}
     assert scenarios._same(row, scenarios._variant("none", "all", "hard", holistic=True))
     assert not scenarios._same(row, scenarios._variant("none", "all", "hard"))
+
+
+def test_a_holistic_cell_whose_chain_stopped_renders_no_holistic_row():
+    """The README's table from a shipped chain row marked ``--holistic`` with no holistic solve (its chain stopped):
+    one row, the chain's, and no holistic text (the variant flag alone once crashed the table)."""
+    shipped = json.loads((Path(scenarios.__file__).parent / "results" / "scenarios.json").read_text())["rows"]
+    chain = next(r for r in shipped if "holistic_solve" not in r and r.get("converged"))
+    rows = scenarios.markdown_rows([{**chain, "holistic": True}])
+    assert len(rows) == 1 and "**holistic**" not in rows[0] and "(holistic)" not in rows[0]

@@ -2,16 +2,17 @@
 
 Primitives: ``walk`` (1.5 m forward with a 0.6 rad turn on planned footsteps), ``step_up`` (onto the S1 box and
 back down), ``pickup`` (S2: lift the 5 kg box from the table by 0.2 m in double support) with and without the
-eq. (11) keep-out constraints, and the paper's S2 box-mass grid {2.5, 5.0, 7.5} kg solved with one built solver
+eq. (11) keep-out constraints and with the palms as point contacts that do not spin on the box
+(``trolley_scenario.POINT_GRIP``), and the paper's S2 box-mass grid {2.5, 5.0, 7.5} kg solved with one built solver
 (problem data are NLP parameters). For each variant, the median over ``--repeats`` solves (each builds the NLP
 from scratch) of the wall time, then the figures of the last solve: variables, constraints, iterations, time per
 iteration, eq. (1) residual, stance-sole drift, friction and CoP use, swing clearance, joint-torque use, the
 kinematic-replay penetration (max, sum and average over shooting nodes) per category, and the physics
 execution: open loop (``execution.execute``) and with the tracking QP (``tracking.track``), the time of the
-fall (None: no fall), the largest pelvis and CoM errors before it and, for the pick-ups, how far the box really
-rose (its highest point, and where it is 1 s after the hold), tracked with the held box in the QP (the
-tracker's default) and with the plan's palm wrenches as fixed forces (``TrackingGains(box_in_qp=False)``). Writes
-JSON.
+fall (None: no fall), the largest pelvis and CoM errors before it, the largest wrist pitch / yaw motor torque and,
+for the pick-ups, how far the box really rose (its highest point, and where it is 1 s after the hold), tracked
+with the held box in the QP (the tracker's default) and with the plan's palm wrenches as fixed forces
+(``TrackingGains(box_in_qp=False)``). Writes JSON.
 
     python benchmarks/to_primitives.py [--repeats 3] [--out benchmarks/results/to_primitives.json]
 """
@@ -47,12 +48,14 @@ from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, step_up_from_scenario, walk_problem  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.tracking import TrackingGains, track, tracking_env  # noqa: E402
+from locoman.planner_agent.trolley_scenario import POINT_GRIP  # noqa: E402
 
 VARIANTS = {
     "walk": {},
     "step_up": {},
     "pickup": {"avoid_collisions": True},
     "pickup-no-collisions": {"avoid_collisions": False},
+    "pickup-point-grip": {"avoid_collisions": True, **POINT_GRIP},
 }
 ENV_OF = {"walk": "G1BasketRetrieval-v0", "step_up": "G1BasketRetrieval-v0"}
 
@@ -75,7 +78,10 @@ def _execution(env_id: str, plan, reset: dict) -> dict:
     out["open_loop_fall_s"], out["open_loop_base_error_max_m"] = r.fall_time, float(r.base_error.max())
     env = tracking_env(env_id)
     env.reset(seed=0, options=reset)
-    r = track(env, plan)
+    wrists = [env.model.actuator(f"{s}_wrist_{j}_joint").id for s in ("left", "right") for j in ("pitch", "yaw")]
+    wrist_torque = [np.zeros(4)]
+    r = track(env, plan, monitor=lambda t, e: wrist_torque.append(np.abs(e.data.actuator_force[wrists])))
+    out["tracked_wrist_torque_max_nm"] = float(np.max(wrist_torque))  # wrist pitch / yaw motors, limit 5 N m
     out["tracked_fall_s"], out["tracked_base_error_max_m"] = r.fall_time, float(r.base_error.max())
     out["tracked_com_error_max_m"] = float(r.com_error.max())
     if plan.objects:  # how far the box really rose in physics (the plan's lift is box_lift_m)
@@ -202,6 +208,7 @@ def main(argv: list[str] | None = None) -> dict:
         "tracked_com_error_max_m",
         "tracked_box_lift_m",
         "tracked_box_lift_end_m",
+        "tracked_wrist_torque_max_nm",
         "tracked_plan_wrenches_fall_s",
         "tracked_plan_wrenches_box_lift_m",
         "tracked_plan_wrenches_box_lift_end_m",

@@ -68,6 +68,8 @@ HAND_SITES = ("left_hand", "right_hand")  # palm centre, added by envs.g1_model
 HAND_GEOMS = ("left_hand_collision", "right_hand_collision")
 HAND_SITE_OFFSET = np.array([0.10, 0.0, 0.0])  # palm centre in the wrist-yaw-link frame [m]
 HAND_SPHERE_RADIUS = 0.04  # collision sphere approximating the rubber hand [m]
+# The hand sphere's MJCF friction (condim 4): sliding [-], torsional [m: torsion <= 0.02 m x normal force], rolling.
+HAND_FRICTION = (1.2, 0.02, 0.001)
 SOLE_HEIGHT_BELOW_FOOT_SITE = 0.035  # foot-site height above the sole contact spheres' lowest point [m]
 # Contact patch of the sole: the four Menagerie foot spheres span x in [-0.05, 0.12], y in [-0.03, 0.03] [m].
 SOLE_PATCH_X = (-0.05, 0.12)

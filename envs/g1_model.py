@@ -75,7 +75,7 @@ def load_g1_spec(mjcf: str | os.PathLike | None = None) -> mujoco.MjSpec:
             pos=c.HAND_SITE_OFFSET,
             group=3,
             density=0.0,  # the rubber hand's mass is already in the wrist link's inertial
-            friction=[1.2, 0.02, 0.001],
+            friction=list(c.HAND_FRICTION),
             condim=4,
             priority=1,
         )

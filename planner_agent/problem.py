@@ -205,7 +205,13 @@ class WholeBodyProblem:
     ``hand_moment_max`` per axis only, under which the plans hold a box with opposed palm moments that cancel the
     wrist torques of the palm forces on paper and that no palm applies (7 times what a 1 cm patch applies,
     tests/test_planner_pickup.py); :data:`trolley_scenario.PATCH_GRIP` sets it to 1 cm (the physics' palm is a
-    sphere: torsional friction of 2 cm, no rolling friction). ``waist_torque_max``: static waist roll / pitch torque
+    sphere: torsional friction of 2 cm, no rolling friction); 0: a point contact, the palm sphere's: no moment about
+    the face's tangents at the contact point, torsion within the sphere's torsional friction
+    (``constants.HAND_FRICTION``) times ``f_n`` (:data:`trolley_scenario.POINT_GRIP`). ``grip_spin``: eq. (5b)
+    about the face's normal while a palm grips (a sphere pressed on a face rolls but does not spin: its rotation
+    relative to the object about the normal stays what it was at the grasp); off (the default), the spin is free,
+    and the tracker, which holds each palm's attitude on the box, then departs from the plan's wrists (the shipped
+    pick-up turns the palms 34 deg on the box). ``waist_torque_max``: static waist roll / pitch torque
     [N m] while the hands hold something (the weight above the waist and the palm wrenches, base fixed:
     ``G1Symbolic.gravity_torques`` less ``J^T w``); inf (default): unbounded (the G1's limit is 50 N m; in a
     diagnostic run, the pick-up with the eq. (3) grip and no waist bound exceeded it in inverse dynamics).
@@ -248,6 +254,7 @@ class WholeBodyProblem:
     grasp_slack_bound: float = 0.05
     grip_mu: float = 0.5
     grip_patch: float | None = None
+    grip_spin: bool = False
     wrist_torque_max: float = 2.5
     waist_torque_max: float = np.inf
     keep_out_midpoints: bool | int = False
@@ -339,6 +346,7 @@ class _Structure:
     capture_margin: float | None
     grip_mu: float
     grip_patch: float | None
+    grip_spin: bool
     wrist_torque_max: float
     waist_torque_max: float
     keep_out_midpoints: int
@@ -364,6 +372,7 @@ class _Structure:
             prob.capture_margin,
             prob.grip_mu,
             prob.grip_patch,
+            prob.grip_spin,
             prob.wrist_torque_max,
             prob.waist_torque_max,
             int(prob.keep_out_midpoints),
@@ -445,6 +454,15 @@ def face_normal(offset, size) -> np.ndarray:
     n = np.zeros(3)
     n[i] = np.sign(off[i]) or 1.0
     return n
+
+
+def _spin(mdl: G1Symbolic, frame: str, q, q_prev, yaw, yaw_prev):
+    """The rotation of ``frame`` relative to an object turning about the vertical, from the previous node to this
+    one, as ``sin(angle) * axis`` in the object's frame (the axial vector of the relative rotation's skew part)."""
+    R = _rot_z(yaw).T @ mdl.frame_rotation(frame)(q)
+    R_prev = _rot_z(yaw_prev).T @ mdl.frame_rotation(frame)(q_prev)
+    dR = R @ R_prev.T
+    return 0.5 * cs.vertcat(dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1])
 
 
 def _rot_z(yaw):
@@ -616,11 +634,22 @@ class TrajectoryOptimizer:
                     # acts at the palm sphere's centre.
                     tau_c = tau_h + c.HAND_SPHERE_RADIUS * cs.cross(n, f_h)
                     X = st.grip_patch
-                    for axis, limit in ((t1, X * fn), (t2, X * fn), (n, mu_g * X * fn)):
+                    if X > 0:
+                        limits = ((t1, X * fn), (t2, X * fn), (n, mu_g * X * fn))
+                    else:  # a point contact (the palm sphere): no moment about the face's tangents, torsion only
+                        add(f"point_{hnd}_{o}", cs.vertcat(cs.dot(tau_c, t1), cs.dot(tau_c, t2)))
+                        limits = ((n, c.HAND_FRICTION[1] * fn),)
+                    for axis, limit in limits:
                         grip += [limit - cs.dot(tau_c, axis), limit + cs.dot(tau_c, axis)]
                 add(f"grip_{hnd}_{o}", cs.vertcat(*grip), 0.0, np.inf)
                 # Gripping a resting object: no drag along its support (the face's horizontal tangent).
                 add(f"slide_{hnd}_{o}", cs.dot(f_h, t1), -RESTING_GRIP_DRAG, RESTING_GRIP_DRAG)
+                if st.grip_spin:  # eq. (5b) about the face's normal: the palm does not spin on the face
+                    n_o = par(f"offset_{hnd}_{o}") / cs.norm_2(off) if normal is None else np.asarray(normal)
+                    # the previous node by eq. (1)'s integration (rows are linear in the previous node's variables)
+                    r_o = get(f"r_{o}")
+                    spin = _spin(mdl, hnd, q, q - dt * v, r_o[0], r_o[0] - dt * r_o[1])
+                    add(f"spin_{hnd}_{o}", cs.dot(spin, n_o))
         if np.isfinite(st.wrist_torque_max):
             for hnd in sorted({h_ for h_, _, _ in st.grasps}):
                 side = hnd.split("_")[0]
@@ -1139,6 +1168,12 @@ class TrajectoryOptimizer:
                     P[PI[f"grip_min_{hnd}_{o.name}"], k] = ramp * share / prob.grip_mu if s.kind == "grip" else 0.0
                     rows.append(groups[f"grasp_{hnd}_{o.name}"])
                     rows += [groups[g] for g in (f"grip_{hnd}_{o.name}", f"wrist_torque_{hnd}") if g in groups]
+                    if f"point_{hnd}_{o.name}" in groups and s.kind == "grip":
+                        rows.append(groups[f"point_{hnd}_{o.name}"])
+                    if f"spin_{hnd}_{o.name}" in groups and s.kind == "grip" and k > 0:
+                        prev = ph if k > starts[i] else sched.phases[i - 1]
+                        if any(c_.frame == hnd and c_.obj == o.name for c_ in prev.contacts):
+                            rows.append(groups[f"spin_{hnd}_{o.name}"])  # held at the previous node too
                     if not carried:
                         wz = WI[f"w_{hnd}"].start + 2
                         lbw[wz, k], ubw[wz, k] = -1.2 * ramp * share, -0.8 * ramp * share

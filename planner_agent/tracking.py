@@ -27,8 +27,9 @@ the CoM target is shifted by where the stance soles really landed. On the arms, 
 (MJCF ``frictionloss``) is compensated, and while the hands hold an object a joint impedance about the plan
 (``arm_impedance``) rejects the contact moments that acceleration feedback cannot on a light hand. While the palms
 grip a box, each palm's spin about the grasp line (the contact normal) holds its attitude on the box from the
-grasp on (paper eq. (5b) about the normal; the plans leave that spin free, and their palms turn with the lifting
-arms), corrected by the box's measured tilt about that line (``grip_spin_gain``); the impedance's arm reference
+grasp on (paper eq. (5b) about the normal; plans made without ``grip_spin``, which
+``trolley_scenario.POINT_GRIP`` sets, leave that spin free and turn their palms with the lifting arms), corrected
+by the box's measured tilt about that line (``grip_spin_gain``); the impedance's arm reference
 turns with it (damped least squares on the palm Jacobian).
 
 The held box (``TrackingGains.box_in_qp``, on by default, off in :data:`WALKING_GAINS`): once the box rests on

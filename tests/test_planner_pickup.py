@@ -21,7 +21,7 @@ from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, with_object_mass  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
-from locoman.planner_agent.trolley_scenario import PATCH_GRIP  # noqa: E402
+from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
 
 from helpers import assert_penetration_within  # noqa: E402
 
@@ -114,6 +114,7 @@ def test_patch_grip_applies_eq3_at_the_palms_and_keeps_the_torques_within_the_mo
     of the plan's inverse dynamics within the G1's limits (the waist's roll and pitch by the static waist bound).
     The shipped grip, by contrast, holds the box with palm moments beyond what a patch applies."""
     env, problem, model, plan, optimizer = solved
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})  # a replay test leaves the box lifted
     grip_problem = pickup_from_scenario(env, model, **PATCH_GRIP)
     grip = optimizer.solve(grip_problem)
     assert grip.solver.status == "Solve_Succeeded", grip.solver
@@ -185,3 +186,57 @@ def test_pickup_is_tracked_in_physics_without_a_fall(solved):
     z = r.object_positions["box"][:, 2]
     assert z[-1] - z[0] >= 0.165, (z.max() - z[0], z[-1] - z[0])
     assert max(tilt) < 5.0, max(tilt)
+
+
+def _palm_spin_deg(plan, problem, model, hand) -> float:
+    """Largest rotation [deg] of ``hand`` relative to the box about the gripped face's normal since the grasp."""
+    n_box = np.asarray(problem.schedule.phases[-1].contact(hand).pos)
+    n_box = n_box / np.linalg.norm(n_box)
+    R_hand = model.frame_rotation(hand)
+    R0, worst = None, 0.0
+    for k in range(problem.phase_nodes("grasp")[0], len(plan.t)):
+        yaw = plan.objects["box"][k, 5]
+        Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+        R = Rz.T @ np.array(R_hand(plan.q[k]))
+        R0 = R if R0 is None else R0
+        dR = R @ R0.T
+        axial = 0.5 * np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])
+        worst = max(worst, float(np.degrees(np.arcsin(min(1.0, abs(axial @ n_box))))))
+    return worst
+
+
+def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_physics(solved):
+    """``trolley_scenario.POINT_GRIP`` (``grip_patch=0``, ``grip_spin``): converged; the palm wrench is a force
+    at the sphere's contact point plus a torsion within the sphere's torsional friction, and the palms do not
+    spin on the box (eq. (5b) about the normal; the shipped plan turns them by tens of degrees). Tracked with the
+    held box in the QP, the wrists stay within 4 of their 5 N m (the shipped plan saturates them) and the box is
+    lifted within 1 cm of the plan's 20 cm (measured 19.7 against 17.5 cm for the shipped plan)."""
+    env, problem, model, plan, optimizer = solved
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})  # a replay test leaves the box lifted
+    point_problem = pickup_from_scenario(env, model, **POINT_GRIP)
+    point = optimizer.solve(point_problem)
+    assert point.solver.status == "Solve_Succeeded", point.solver
+    carried = np.concatenate([problem.phase_nodes("lift"), problem.phase_nodes("hold")])
+    for hand in ("left_hand", "right_hand"):
+        assert _palm_spin_deg(point, point_problem, model, hand) < 0.5
+        assert _palm_spin_deg(plan, problem, model, hand) > 10.0
+        n_box = np.asarray(point_problem.schedule.phases[-1].contact(hand).pos)
+        for k in carried:
+            yaw = point.objects["box"][k, 5]
+            Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+            n = Rz @ n_box / np.linalg.norm(n_box)
+            f = point.forces[hand][k]
+            moment_c = point.moments[hand][k] + c.HAND_SPHERE_RADIUS * np.cross(n, f)  # about the contact point
+            torsion = moment_c @ n
+            assert np.linalg.norm(moment_c - torsion * n) < 1e-6
+            assert abs(torsion) <= c.HAND_FRICTION[1] * (f @ n) + 1e-6
+
+    tenv = tracking_env("G1Trolley-v0")
+    tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    wrists = [tenv.model.actuator(f"{s}_wrist_{j}_joint").id for s in ("left", "right") for j in ("pitch", "yaw")]
+    wrist_torque = []
+    r = track(tenv, point, monitor=lambda t, env: wrist_torque.append(np.abs(env.data.actuator_force[wrists])))
+    assert not r.fell, r.fall_time
+    z = r.object_positions["box"][:, 2]
+    assert z[-1] - z[0] >= LIFT - 0.01, z[-1] - z[0]
+    assert np.max(wrist_torque) <= 4.0, np.max(wrist_torque, axis=0)

@@ -23,11 +23,14 @@ the agent's cache):
   off in the agent's ``WALKING_GAINS``): its dynamics, the palm forces as variables, the arm torques bounded.
 * ``carry_grip``: the carry planned with ``trolley_scenario.PATCH_GRIP`` (eq. (3) for the palms' patches, the
   hold's grip, wrist and waist torque bounds).
+* ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
+  box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
+  in the QP (``POINT_CARRY_GAINS``).
 
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
 
-    python benchmarks/execution.py [--cases walk ablation push carry carry_held carry_grip s2] [--seeds 3]
+    python benchmarks/execution.py [--cases walk ablation push carry carry_held carry_grip carry_point s2] [--seeds 3]
         [--out FILE.json]
 """
 
@@ -54,12 +57,18 @@ from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
 from locoman.planner_agent.agent import AgentConfig, PlannerAgent, default_cache_dir, make_env  # noqa: E402
 from locoman.planner_agent.tracking import WALKING_GAINS, TrackingGains  # noqa: E402
-from locoman.planner_agent.trolley_scenario import PATCH_GRIP  # noqa: E402
+from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
 from locoman.tasks.predicates import wrap_angle  # noqa: E402
 
 SETTLE_S = 1.0  # [s] held after the plan's end before the final pose is measured
 WALK_TOLERANCE = (0.10, 0.10)  # [m], [rad]: the issue's target for the walk's end
-CASES = ("walk", "ablation", "push", "carry", "carry_held", "carry_grip", "s2")
+CASES = ("walk", "ablation", "push", "carry", "carry_held", "carry_grip", "carry_point", "s2")
+# carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
+# within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
+# the held box in the QP and the palm spheres' torsional friction (0.02 m, constants.HAND_FRICTION).
+POINT_CARRY_GRIP = POINT_GRIP | {"wrist_torque_max": 2.5}
+POINT_CARRY = {"grasp_height": 0.05, "carry_momentum": True}
+POINT_CARRY_GAINS = dataclasses.replace(WALKING_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1])
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -133,9 +142,10 @@ def run_push(forces: list[float], cache: Path) -> list[dict]:
     return rows
 
 
-def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = None, gains=None) -> dict:
+def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = None, gains=None, **settings) -> dict:
+    """One S2 episode; ``settings``: further :class:`AgentConfig` fields (``grasp_height``, ``carry_momentum``)."""
     env = make_env("G1Trolley-v0", mode)
-    config = AgentConfig(until=until, grip=tuple((grip or {}).items()))
+    config = AgentConfig(until=until, grip=tuple((grip or {}).items()), **settings)
     agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache, gains=gains)
     obs, _ = env.reset(seed=0, options={"box_mass": 5.0, "robot_yaw": 0.6})
     plan = agent.reset(env)
@@ -146,6 +156,7 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
         "until": until,
         "grip": grip or {},
         "box_in_qp": bool(gains is not None and gains.box_in_qp),
+        **({"settings": settings, "grip_torsion": gains.grip_torsion} if settings else {}),
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
         "plan_s": float(plan.t[-1]),
@@ -238,6 +249,9 @@ def main(argv: list[str] | None = None) -> dict:
             _scenario_episode("tracked", "carry", args.cache, gains=dataclasses.replace(WALKING_GAINS, box_in_qp=True))
         ],
         "carry_grip": lambda: run_scenario("carry", args.cache, PATCH_GRIP),
+        "carry_point": lambda: [
+            _scenario_episode("tracked", "carry", args.cache, POINT_CARRY_GRIP, POINT_CARRY_GAINS, **POINT_CARRY)
+        ],
         "s2": lambda: run_scenario("push", args.cache),
     }
     for case in args.cases:

@@ -22,11 +22,12 @@ from locoman.io import atomic_write  # noqa: E402
 
 # trolley_scenario.SUBTASKS (tested equal), here without importing the planner's optional dependencies.
 S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
-GRIPS = ("shipped", "patch")  # --grip: the shipped settings or trolley_scenario.PATCH_GRIP
+GRIPS = ("shipped", "patch", "point")  # --grip: the shipped settings, trolley_scenario.PATCH_GRIP or POINT_GRIP
 GRIP_HELP = (
     "how the plans hold the box; shipped: the grip of the published figures; patch: the palms as eq. (3) patches "
-    "with the hold's grip and wrist and waist torque bounds (trolley_scenario.PATCH_GRIP; experimental: README, "
-    "execution)"
+    "with the hold's grip and wrist and waist torque bounds (trolley_scenario.PATCH_GRIP); point: the palms as the "
+    "model's spheres, point contacts that do not spin on the box (trolley_scenario.POINT_GRIP); both experimental: "
+    "README, execution"
 )
 # transcription.SOLVERS (tested equal): importing it would import casadi, absent from the core install.
 SOLVERS = ("ipopt", "fatrop")
@@ -362,9 +363,9 @@ def _cache(args: argparse.Namespace) -> int:
 
 def _grip(name: str) -> dict:
     """``--grip``: the trolley task's grip settings (``plan_trolley_scenario``'s ``grip``)."""
-    from locoman.planner_agent.trolley_scenario import PATCH_GRIP
+    from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP
 
-    return {"shipped": {}, "patch": dict(PATCH_GRIP)}[name]
+    return {"shipped": {}, "patch": dict(PATCH_GRIP), "point": dict(POINT_GRIP)}[name]
 
 
 def _agent(args: argparse.Namespace) -> int:

@@ -160,7 +160,8 @@ class AgentConfig:
     patch, or with 0.6 s steps, the tracked walk falls; ``benchmarks/execution.py``);
     until: the trolley task's last subtask (``trolley_scenario.SUBTASKS``);
     grip: the trolley task's grip settings, as (name, value) pairs (``plan_trolley_scenario``'s ``grip``, e.g.
-    ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones);
+    ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum: the
+    trolley task's ``plan_trolley_scenario`` settings of those names (0 and False: the shipped plans);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
     """
@@ -172,6 +173,8 @@ class AgentConfig:
     cop_margin: float = 0.3
     until: str = "push"
     grip: tuple[tuple[str, object], ...] = ()
+    grasp_height: float = 0.0
+    carry_momentum: bool = False
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -274,6 +277,8 @@ class PlannerAgent:
             settings["until"] = cfg.until
             if cfg.grip:  # only when set: the keys of plans made without it stay valid
                 settings["grip"] = [list(p) for p in cfg.grip]
+            if cfg.grasp_height or cfg.carry_momentum:
+                settings |= {"grasp_height": cfg.grasp_height, "carry_momentum": cfg.carry_momentum}
         state = {
             "task": self.task,
             "planner": planner_fingerprint(),
@@ -318,7 +323,14 @@ class PlannerAgent:
 
             subtasks = SUBTASKS[: SUBTASKS.index(cfg.until) + 1]
             results = plan_trolley_scenario(
-                env, opt, subtasks=subtasks, max_iter=cfg.max_iter, walking=cfg.walking, grip=dict(cfg.grip)
+                env,
+                opt,
+                subtasks=subtasks,
+                max_iter=cfg.max_iter,
+                walking=cfg.walking,
+                grip=dict(cfg.grip),
+                grasp_height=cfg.grasp_height,
+                carry_momentum=cfg.carry_momentum,
             )
             plan = chain(results)
         plan.scenario = env.scenario.name

@@ -34,6 +34,9 @@ import numpy as np
 # object they grasp only while not grasping).
 PARTS = ("feet", "shins", "thighs", "upper_body", "arms", "palms")
 FORMS = ("hard", "penalty", "homotopy")  # eqs. (11), (12), (13)
+# The keep-out's geometry (Obstacle.shape): the order-8 superellipsoid of scaled_penetration or the exact rounded box
+# of rounded_box_penetration.
+SHAPES = ("superellipsoid", "rounded_box")
 PENALTY_WEIGHT = 1e3  # w_pen of eq. (12) (the paper gives none): 1 cm into a 0.2 m box costs ~1e1, Table I's scale
 HOMOTOPY_WEIGHT = 2e2  # w_hom of eq. (13b), the paper's
 
@@ -45,7 +48,9 @@ class Obstacle:
     ``attached_to``: an object of the problem whose centre and yaw it follows (the manipulated box itself), None for
     a fixed one; ``form``: how it keeps them out (:data:`FORMS`: eq. 11, 12 or 13);
     ``weight``: ``w_pen`` of a penalty, ``w_hom`` of a homotopy (None: :data:`PENALTY_WEIGHT`,
-    :data:`HOMOTOPY_WEIGHT`)."""
+    :data:`HOMOTOPY_WEIGHT`); ``shape`` (:data:`SHAPES`): the scaled penetration ``p`` its form keeps >= 0, the
+    order-8 superellipsoid (:func:`scaled_penetration`, the default) or the exact keep-out
+    (:func:`rounded_box_penetration`)."""
 
     name: str
     centre: tuple[float, float, float]
@@ -55,6 +60,7 @@ class Obstacle:
     form: str = "hard"
     weight: float | None = None
     yaw: float = 0.0
+    shape: str = "superellipsoid"
 
     def __post_init__(self):
         unknown = set(self.parts) - set(PARTS)
@@ -62,6 +68,8 @@ class Obstacle:
             raise ValueError(f"obstacle {self.name!r}: unknown parts {sorted(unknown)}; valid: {list(PARTS)}")
         if self.form not in FORMS:
             raise ValueError(f"obstacle {self.name!r}: unknown form {self.form!r}; valid: {list(FORMS)}")
+        if self.shape not in SHAPES:
+            raise ValueError(f"obstacle {self.name!r}: unknown shape {self.shape!r}; valid: {list(SHAPES)}")
         if self.weight is not None and not (self.form != "hard" and self.weight > 0):
             raise ValueError(f"obstacle {self.name!r}: a weight > 0 is for the penalty and homotopy forms only")
 
@@ -72,6 +80,13 @@ class Obstacle:
             return point, np.asarray(self.centre)
         c, s = np.cos(self.yaw), np.sin(self.yaw)
         return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ (point - np.asarray(self.centre)), np.zeros(3)
+
+    def penetration(self, point, centre, radius):
+        """The scaled penetration (``< 0``: inside) of a sphere (``point``, ``radius`` [m]) into this obstacle with
+        its centre at ``centre`` (in its axes: :meth:`local`), by its :attr:`shape`."""
+        if self.shape == "rounded_box":
+            return rounded_box_penetration(point, centre, self.half, radius)
+        return scaled_penetration(point, centre, self.half, radius, order=8)
 
     @property
     def cost_weight(self) -> float:
@@ -119,8 +134,31 @@ def superellipsoid_error(half, radius: float, order: int, samples: int = 100_000
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     half = np.asarray(half, float)
     x = d * np.sum((np.abs(d) / (half + radius)) ** order, axis=1, keepdims=True) ** (-1.0 / order)
+    gap = _boundary_gaps(x, half)
+    return float(max(radius - gap.min(), 0.0)), float(max(gap.max() - radius, 0.0))
+
+
+def _boundary_gaps(x: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Signed distance [m] of sphere centres ``x`` (n, 3) from the box of ``half`` extents (negative inside)."""
     inside = np.all(np.abs(x) <= half, axis=1)
-    gap = np.where(inside, -np.min(half - np.abs(x), axis=1), np.linalg.norm(np.maximum(np.abs(x) - half, 0), axis=1))
+    outside = np.linalg.norm(np.maximum(np.abs(x) - half, 0), axis=1)
+    return np.where(inside, -np.min(half - np.abs(x), axis=1), outside)
+
+
+def rounded_box_error(half, radius: float, samples: int = 20_000, seed: int = 0):
+    """(deepest, widest) [m] of :func:`rounded_box_penetration` as :func:`superellipsoid_error` measures them (its
+    ``p = 0`` boundary found by bisection along ``samples`` random directions)."""
+    d = np.random.default_rng(seed).normal(size=(samples, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    half = np.asarray(half, float)
+    x_ = cs.SX.sym("x", 3)
+    p = cs.Function("p", [x_], [rounded_box_penetration(x_, np.zeros(3), half, radius)]).map(samples)
+    lo, hi = np.zeros(samples), np.full(samples, 2.0 * float(np.linalg.norm(half + radius)))
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        out = np.asarray(p((d * mid[:, None]).T)).ravel() < 0.0
+        lo, hi = np.where(out, mid, lo), np.where(out, hi, mid)
+    gap = _boundary_gaps(d * lo[:, None], half)
     return float(max(radius - gap.min(), 0.0)), float(max(gap.max() - radius, 0.0))
 
 
@@ -129,6 +167,32 @@ def scaled_penetration(point, centre, half, radius, order: int = 4):
     (``centre``, ``half`` extents [m]); casadi or numpy inputs."""
     x = (point - centre) / (np.asarray(half) + radius)
     return cs.power(cs.sum1(cs.power(x, order)), 2.0 / order) - 1.0
+
+
+ROUNDED_BOX_SMOOTHING = 0.005  # [m] softplus / log-sum-exp smoothing of :func:`rounded_box_penetration`
+
+
+def rounded_box_penetration(point, centre, half, radius, smoothing: float = ROUNDED_BOX_SMOOTHING):
+    """Scaled penetration of a sphere (centre ``point``, ``radius`` [m]) into the box (``centre``, ``half`` extents
+    [m]) from the sphere centre's smoothed signed distance ``s`` to the box: ``p = 2 (s - radius) / (min(half) +
+    radius)``, scaled like :func:`scaled_penetration` at a face. Its ``p = 0`` boundary is the sphere's true keep-out
+    (the box grown by the radius, edges and corners rounded with it) to a fraction of a millimetre, where the
+    superellipsoid's cuts into the box at its corners or keeps the sphere out beyond contact; inside the box the
+    distance is the largest of the axes' ``|x_i| - half_i`` (log-sum-exp), so the gradient points out of the box
+    everywhere (the exact distance outside alone has none inside). ``smoothing`` [m]: of ``|x|``, of the
+    ``max(., 0)`` per axis (softplus) and of the inside's max (casadi or numpy inputs)."""
+    eps = smoothing
+    x = point - centre
+    a = [cs.sqrt(x[i] ** 2 + (0.2 * eps) ** 2) - 0.2 * eps - half[i] for i in range(3)]  # |x_i| - half_i
+
+    def softplus(u):
+        return eps * cs.log1p(cs.exp(u / eps))
+
+    outside = cs.sqrt(sum(softplus(u) ** 2 for u in a) + 1e-8) - 1e-4
+    top = cs.fmax(cs.fmax(a[0], a[1]), a[2])  # log-sum-exp of the a_i, shifted by their max for range
+    inner = top + eps * cs.log(sum(cs.exp((u - top) / eps) for u in a))
+    s_ = outside - softplus(-inner)
+    return 2.0 * (s_ - radius) / (float(np.min(half)) + radius)
 
 
 def ellipsoid_penetration(point, centre, half, radius):

@@ -325,6 +325,7 @@ def pickup_from_scenario(
     nodes: tuple[int, int, int, int] = (8, 3, 8, 3),
     dt: float = 0.2,
     grasp_points: dict[str, tuple[float, float, float]] | None = None,
+    grasp_height: float = 0.0,
     **kw,
 ) -> WholeBodyProblem:
     """The pick-up primitive in a scenario env (S2: the box on the table; S1: the box on the floor), in double
@@ -335,7 +336,9 @@ def pickup_from_scenario(
     time steps ``dt`` [s]. The box mass is the env's current one (the reset's ``box_mass``) unless given [kg].
     ``q0``: the start configuration (at rest; e.g. where a walk ended), else bent knees at the standoff.
     ``grasp_points``: where each palm touches the box (``left_hand``, ``right_hand`` -> a point on a side face, in
-    the box's body frame [m], e.g. a keyframe's contacts); None: the centres of its +-y faces.
+    the box's body frame [m], e.g. a keyframe's contacts); None: on its +-y faces, ``grasp_height`` [m] above their
+    centres (above the box's centre of mass, a box held by two point contacts hangs from the grasp line: gravity
+    turns a tilt about that line back instead of the palms' torsional friction alone).
 
     Warm start: IK keyframes from ``perception.retarget``: pre-grasp (palms ``approach`` [m] outside the side
     faces), grasp and lifted, blended over the phases (start -> pre-grasp over 70 % of the reach, -> grasp).
@@ -353,9 +356,11 @@ def pickup_from_scenario(
     box_yaw = float(np.arctan2(env.data.xmat[b][3], env.data.xmat[b][0]))  # the reset's yaw noise
     if grasp_points is None:
         grasp_points = {
-            "left_hand": (0.0, box.size[1] / 2, box.size[2] / 2),
-            "right_hand": (0.0, -box.size[1] / 2, box.size[2] / 2),
+            "left_hand": (0.0, box.size[1] / 2, box.size[2] / 2 + grasp_height),
+            "right_hand": (0.0, -box.size[1] / 2, box.size[2] / 2 + grasp_height),
         }
+    elif grasp_height:
+        raise ValueError("grasp_height places the default grasp points; with grasp_points given, leave it 0")
     if set(grasp_points) != {"left_hand", "right_hand"}:
         raise ValueError(f"grasp_points names left_hand and right_hand, got {sorted(grasp_points)}")
     surface, normals, offsets = {}, {}, {}  # per hand: the contact point (from the centre), face normal, palm centre

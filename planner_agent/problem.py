@@ -75,7 +75,6 @@ from locoman.planner_agent.collision import (
     ellipsoid_penetration,
     homotopy_row,
     penetration_penalty,
-    scaled_penetration,
     self_collision_terms,
 )
 from locoman.planner_agent.contacts import patch_cone
@@ -531,7 +530,7 @@ class TrajectoryOptimizer:
         def collide(ob: Obstacle, point, centre, radius, gate=1.0) -> list:
             """The keep-out of a robot sphere (centre ``point``, ``radius``) from ``ob`` (box centre ``centre``, in the
             box's axes) in ``ob``'s form: a row (eqs. 11, 13a; returned) or a cost term gated by ``gate`` (eq. 12)."""
-            p_ = scaled_penetration(point, centre, ob.half, radius, order=8)
+            p_ = ob.penetration(point, centre, radius)
             if ob.form == "penalty":
                 penalties.append(gate * penetration_penalty(p_, ob.cost_weight))
                 return []

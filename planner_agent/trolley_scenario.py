@@ -104,6 +104,15 @@ POINT_GRIP = {"grip_patch": 0.0, "grip_spin": True}
 # Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without
 # it the carry twisted the waist to its limits and lifted the box through the head (found in the kinematic replay).
 CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture)
+# ``plan_trolley_scenario(carry_momentum=True)``: the carry with the walks' angular-momentum and CoM-acceleration
+# terms (the pick-up zeroes them). Without them the carry plans swing the robot's centroidal angular momentum by
+# ~1.5 kg m^2/s at every touchdown and ask the robot and box for lateral accelerations that need a CoP beyond the
+# soles; tracked with the held box in the QP, the CoM of robot and box then stays within 2.6 cm of the plan's.
+CARRY_MOMENTUM_WEIGHTS = dataclasses.replace(
+    CARRY_WEIGHTS,
+    angular_momentum=WholeBodyWeights().angular_momentum,
+    com_acceleration=WholeBodyWeights().com_acceleration,
+)
 # Placing: the carry's weights with 10 times the base and arm velocity terms. With the carry's, the robot stood up
 # from its bow in the release's first interval (0.3 s), and the right palm swept 7.7 cm deep through the box's top
 # edge between the nodes (the 100 Hz replay); 5.5 cm with these and the keep-out at the intervals' quarters.
@@ -158,6 +167,8 @@ def plan_trolley_scenario(
     terms: KeyframeTerms | None = None,
     collisions: str = "hard",
     grip: dict | None = None,
+    grasp_height: float = 0.0,
+    carry_momentum: bool = False,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -180,7 +191,10 @@ def plan_trolley_scenario(
     by the homotopy eq. (13), the knees apart by eq. (11); the tables stay eq. (11).
 
     ``grip``: ``WholeBodyProblem`` settings of the box's grip for the pick-up, the carry and the place (e.g.
-    :data:`PATCH_GRIP`; None: the pick-up's defaults and :data:`CARRY`'s ``grip_mu`` and ``wrist_torque_max``)."""
+    :data:`PATCH_GRIP`, :data:`POINT_GRIP`; None: the pick-up's defaults and :data:`CARRY`'s ``grip_mu`` and
+    ``wrist_torque_max``); ``grasp_height`` [m]: the palms this far above the side faces' centres
+    (``pickup_from_scenario``; not with a keyframe's contacts); ``carry_momentum``: the carry's weights
+    :data:`CARRY_MOMENTUM_WEIGHTS` instead of :data:`CARRY_WEIGHTS`."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     walking = dict(walking or {})
@@ -240,6 +254,10 @@ def plan_trolley_scenario(
     if "pickup" not in subtasks:
         return out
     grasp = {"grasp_points": guides["box_picked"].contacts} if "box_picked" in guides else {}  # the keyframe's contacts
+    if grasp_height:
+        if grasp:
+            raise ValueError("grasp_height moves the default grasp points; the keyframes give their own contacts")
+        grasp = {"grasp_height": grasp_height}
     pickup = pickup_from_scenario(env, model, q0=q, standoff=standoff, **grasp, **grip)
     # The held box keeps the arms out by ARM_SPHERES too, from the pick-up on (the carry starts where it ends).
     arms = tuple(
@@ -276,7 +294,7 @@ def plan_trolley_scenario(
             name="carry",
             **(CARRY | held),
             **carrying,
-            **{**common, "weights": CARRY_WEIGHTS},
+            **{**common, "weights": CARRY_MOMENTUM_WEIGHTS if carry_momentum else CARRY_WEIGHTS},
         )
         if not solve("carry", problem):
             return out

@@ -181,9 +181,10 @@ def test_grip_option_and_bad_grip_settings(capsys):
     import gymnasium
 
     from locoman.cli import _grip
-    from locoman.planner_agent.trolley_scenario import PATCH_GRIP, plan_trolley_scenario
+    from locoman.planner_agent.primitives import pickup_from_scenario
+    from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP, plan_trolley_scenario
 
-    assert _grip("patch") == PATCH_GRIP and _grip("shipped") == {}
+    assert _grip("patch") == PATCH_GRIP and _grip("point") == POINT_GRIP and _grip("shipped") == {}
     with pytest.raises(SystemExit):
         main(["agent", "--task", "trolley", "--grip", "firm"])
     assert "invalid choice: 'firm'" in capsys.readouterr().err
@@ -193,3 +194,11 @@ def test_grip_option_and_bad_grip_settings(capsys):
         plan_trolley_scenario(env, grip={"grip_squeeze": 30.0})
     with pytest.raises(ValueError, match="'mu'.*set by the scenario.*grip_patch"):
         plan_trolley_scenario(env, grip={"mu": 0.5})
+    # the palms above the side faces' centres, in the box frame from its bottom (its body origin)
+    size = env.scenario.object(env.scenario.manipulated_box).size
+    up = pickup_from_scenario(env, grasp_height=0.05).schedule.phases[-1].contact("left_hand").pos
+    centre = pickup_from_scenario(env).schedule.phases[-1].contact("left_hand").pos
+    assert up[2] - centre[2] == pytest.approx(0.05) and centre[2] == pytest.approx(0.0)
+    assert up[1] == pytest.approx(size[1] / 2 + c.HAND_SPHERE_RADIUS)
+    with pytest.raises(ValueError, match="grasp_height.*grasp_points given"):
+        pickup_from_scenario(env, grasp_height=0.05, grasp_points={"left_hand": (0, 0, 0), "right_hand": (0, 0, 0)})

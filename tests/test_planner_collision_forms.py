@@ -19,6 +19,8 @@ from locoman.planner_agent.collision import (  # noqa: E402
     ellipsoid_penetration,
     homotopy_row,
     penetration_penalty,
+    rounded_box_error,
+    rounded_box_penetration,
     scaled_penetration,
     superellipsoid_error,
 )
@@ -59,6 +61,26 @@ def test_superellipsoid_error_at_the_held_box():
     assert deep16 <= 0.001 and 0.009 <= wide16 <= 0.012
     on_face = np.array([half[0] + 0.045, 0.0, 0.0])
     assert abs(float(scaled_penetration(on_face, np.zeros(3), half, 0.045, order=8))) <= 1e-12
+
+
+def test_rounded_box_is_exact_at_the_boundary_and_points_out_of_the_box_inside():
+    """``Obstacle(shape="rounded_box")``: on its boundary the 4.5 cm sphere touches the held S2 box to within a
+    millimetre everywhere (corners included: the order-8 superellipsoid's 10 mm, above), and inside the box its
+    gradient points out through the nearest face, where the exact distance outside alone would have none."""
+    half = np.array([0.15, 0.18, 0.12])
+    deep, wide = rounded_box_error(half, 0.045)
+    assert deep <= 0.0005 and wide <= 0.002, (deep, wide)
+    import casadi as cs
+
+    x = cs.SX.sym("x", 3)
+    p = rounded_box_penetration(x, np.zeros(3), half, 0.045)
+    grad = cs.Function("g", [x], [cs.gradient(p, x)])
+    for inside, face in (((0.10, 0.05, 0.0), 0), ((0.0, 0.15, 0.02), 1), ((0.02, 0.0, -0.10), 2)):
+        g = np.asarray(grad(inside)).ravel()
+        assert np.argmax(np.abs(g)) == face and np.sign(g[face]) == np.sign(inside[face]), (inside, g)
+        assert float(cs.Function("p", [x], [p])(inside)) < -0.5  # >= 2 cm deep: well inside the keep-out
+    with pytest.raises(ValueError, match="unknown shape 'sphere'.*superellipsoid.*rounded_box"):
+        Obstacle("box", (0, 0, 0), (0.1, 0.1, 0.1), shape="sphere")
 
 
 def test_obstacle_rejects_unknown_forms_and_misplaced_weights():

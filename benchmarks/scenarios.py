@@ -43,6 +43,7 @@ from locoman.perception.keyframes import (  # noqa: E402
     default_keyframes,
     with_contacts,
 )
+from locoman.planner_agent.collision import SHAPES  # noqa: E402
 from locoman.planner_agent.consistency import (  # noqa: E402
     contact_report,
     dynamics_residual,
@@ -74,6 +75,7 @@ def run_cell(
     contacts: str = "refined",
     series: bool = False,
     holistic: bool = False,
+    held_keep_out: str = "superellipsoid",
 ) -> dict:
     """One cell; ``keyframes``: "none" (the IK keyframes), "default" (the shipped set) or a keyframe file, with the
     ``terms`` (``KeyframeTerms.parse``) and its ``contacts`` (``perception.keyframes.CONTACT_SOURCES``);
@@ -83,7 +85,8 @@ def run_cell(
     ``trolley_scenario.solve_holistic``) from the converged subtasks; the row's figures are its plan's (if it
     converges), ``subtask_chain`` the subtask chain's, ``holistic_solve`` the solve's (status, iterations, wall
     time, objective against the subtasks' sum; absent where the chain stopped before the push: nothing to start
-    from). The row's ``holistic`` stays its variant's flag."""
+    from). The row's ``holistic`` stays its variant's flag. ``held_keep_out``: the box's keep-out shape while the robot
+    handles it (``plan_trolley_scenario``'s)."""
     env = gymnasium.make("G1Trolley-v0").unwrapped
     reset = {"box_mass": mass, "robot_yaw": yaw}
     env.reset(seed=seed, options=reset)
@@ -96,12 +99,17 @@ def run_cell(
         "robot_yaw": yaw,
         "seed": seed,
         "until": until,
-        **_variant(keyframes, terms, collisions, contacts, holistic),
+        **_variant(keyframes, terms, collisions, contacts, holistic, held_keep_out),
     }
     t0 = time.perf_counter()
     try:
         results = plan_trolley_scenario(
-            env, opt, subtasks=SUBTASKS[: SUBTASKS.index(until) + 1], collisions=collisions, **guidance
+            env,
+            opt,
+            subtasks=SUBTASKS[: SUBTASKS.index(until) + 1],
+            collisions=collisions,
+            held_keep_out=held_keep_out,
+            **guidance,
         )
     except ValueError as e:  # e.g. a keyframe whose contacts are not on its object
         return {**row, "error": str(e), "subtasks": [], "converged": [], "all_converged": False}
@@ -192,7 +200,14 @@ def _figures(env, model, done: list, seed: int, reset: dict, series: bool = Fals
     return row
 
 
-def _variant(keyframes: str, terms: str, collisions: str, contacts: str = "refined", holistic: bool = False) -> dict:
+def _variant(
+    keyframes: str,
+    terms: str,
+    collisions: str,
+    contacts: str = "refined",
+    holistic: bool = False,
+    held_keep_out: str = "superellipsoid",
+) -> dict:
     guided = keyframes != "none"
     return {
         "keyframes": keyframes,
@@ -200,6 +215,7 @@ def _variant(keyframes: str, terms: str, collisions: str, contacts: str = "refin
         "contacts": contacts if guided else "none",
         "collisions": collisions,
         "holistic": holistic,
+        "held_keep_out": held_keep_out,
     }
 
 
@@ -216,8 +232,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--collisions", default="hard", choices=COLLISION_SETS, help="the collision forms")
     ap.add_argument("--contacts", default="refined", choices=CONTACT_SOURCES, help="with --keyframes: their contacts")
     ap.add_argument("--holistic", action="store_true", help="then the holistic solve (eq. 14) from the subtasks")
+    ap.add_argument(
+        "--held-keep-out", default="superellipsoid", choices=SHAPES, help="the held box's keep-out shape (eq. 11)"
+    )
     args = ap.parse_args(argv)
-    variant = _variant(args.keyframes, args.keyframe_terms, args.collisions, args.contacts, args.holistic)
+    variant = _variant(
+        args.keyframes, args.keyframe_terms, args.collisions, args.contacts, args.holistic, args.held_keep_out
+    )
     rows = _rows(args.out)
     header = {**planner_header(), "subtasks": list(SUBTASKS)}
     opt = TrajectoryOptimizer(G1Symbolic())  # one optimizer: solvers are reused across cells of one structure
@@ -239,6 +260,7 @@ def main(argv: list[str] | None = None) -> dict:
             args.collisions,
             args.contacts,
             holistic=args.holistic,
+            held_keep_out=args.held_keep_out,
         )
         rows = _record(args.out, header, row, cell)
         r = row
@@ -319,6 +341,8 @@ def markdown_rows(rows: list[dict]) -> list[str]:
         )
         lateral = 100 * r.get("trolley_lateral_speed_max_m_s", float("nan"))
         label = " (holistic)" if r.get("figures_of") == "holistic" else ""
+        if r.get("held_keep_out", "superellipsoid") != "superellipsoid":
+            label += f", held box {r['held_keep_out']}"
         flags = r["flags_at_end"]
         ends = "".join(f"{k}, " for k in ("box_on_trolley", "trolley_grasped") if flags.get(k))
         out.append(

@@ -326,6 +326,7 @@ def pickup_from_scenario(
     dt: float = 0.2,
     grasp_points: dict[str, tuple[float, float, float]] | None = None,
     grasp_height: float = 0.0,
+    held_keep_out: str = "superellipsoid",
     **kw,
 ) -> WholeBodyProblem:
     """The pick-up primitive in a scenario env (S2: the box on the table; S1: the box on the floor), in double
@@ -345,8 +346,9 @@ def pickup_from_scenario(
 
     ``avoid_collisions`` (default) keeps the arm, torso and pelvis spheres out of the box (at its planned pose)
     and the table top, and the palms out of the box before the grasp and out of the table: eq. (11) as hard
-    constraints at the nodes and half nodes. The table top is grown by ``table_margin`` [m] on every side: a
-    tracked arm lags its plan by a centimetre or two; a wrist that touches the table drags on it."""
+    constraints at the nodes and half nodes; ``held_keep_out``: the box's keep-out shape (``collision.SHAPES``: the
+    order-8 superellipsoid, or the exact ``"rounded_box"``). The table top is grown by ``table_margin`` [m] on every
+    side: a tracked arm lags its plan by a centimetre or two; a wrist that touches the table drags on it."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
 
     model = model or G1Symbolic()
@@ -415,7 +417,8 @@ def pickup_from_scenario(
     guess += [(1 - a) * q_grasp + a * q_lifted for a in np.arange(1, n_lift + 1) / n_lift]
     guess += [q_lifted] * n_hold
 
-    obstacles = [Obstacle(box.name, tuple(centre), tuple(np.asarray(box.size) / 2), ("upper_body", "palms"), box.name)]
+    half = tuple(np.asarray(box.size) / 2)
+    obstacles = [Obstacle(box.name, tuple(centre), half, ("upper_body", "palms"), box.name, shape=held_keep_out)]
     obstacles += list(table_obstacles(env, table_margin, legs=False))
     settings = {
         "objects": (

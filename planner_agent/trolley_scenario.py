@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from locoman.envs import constants as c
-from locoman.planner_agent.collision import Obstacle
+from locoman.planner_agent.collision import SHAPES, Obstacle
 from locoman.planner_agent.keyframes import (
     CONTACT_TOLERANCE,
     KeyframeTarget,
@@ -169,6 +169,7 @@ def plan_trolley_scenario(
     grip: dict | None = None,
     grasp_height: float = 0.0,
     carry_momentum: bool = False,
+    held_keep_out: str = "superellipsoid",
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -194,9 +195,14 @@ def plan_trolley_scenario(
     :data:`PATCH_GRIP`, :data:`POINT_GRIP`; None: the pick-up's defaults and :data:`CARRY`'s ``grip_mu`` and
     ``wrist_torque_max``); ``grasp_height`` [m]: the palms this far above the side faces' centres
     (``pickup_from_scenario``; not with a keyframe's contacts); ``carry_momentum``: the carry's weights
-    :data:`CARRY_MOMENTUM_WEIGHTS` instead of :data:`CARRY_WEIGHTS`."""
+    :data:`CARRY_MOMENTUM_WEIGHTS` instead of :data:`CARRY_WEIGHTS`; ``held_keep_out`` (``collision.SHAPES``): the
+    shape of the box's keep-out while the robot handles it (pick-up, carry, place): the order-8 superellipsoid, or
+    the exact ``"rounded_box"`` (on the 5 kg, +0.6 rad cell the holistic plan's elbow then stays 5.5 mm out of the
+    box's corner instead of 11.2 mm; ``benchmarks/scenarios.py --held-keep-out``)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
+    if held_keep_out not in SHAPES:
+        raise ValueError(f"held_keep_out must be one of {list(SHAPES)}, got {held_keep_out!r}")
     walking = dict(walking or {})
     grip = dict(grip or {})
     if distance is None:
@@ -258,7 +264,7 @@ def plan_trolley_scenario(
         if grasp:
             raise ValueError("grasp_height moves the default grasp points; the keyframes give their own contacts")
         grasp = {"grasp_height": grasp_height}
-    pickup = pickup_from_scenario(env, model, q0=q, standoff=standoff, **grasp, **grip)
+    pickup = pickup_from_scenario(env, model, q0=q, standoff=standoff, held_keep_out=held_keep_out, **grasp, **grip)
     # The held box keeps the arms out by ARM_SPHERES too, from the pick-up on (the carry starts where it ends).
     arms = tuple(
         dataclasses.replace(o, parts=(*o.parts, "arms")) if o.attached_to == box_body.name else o
@@ -311,6 +317,7 @@ def plan_trolley_scenario(
         tuple(np.asarray(box.size) / 2),
         ("upper_body", "arms", "thighs", "palms"),
         box.name,
+        shape=held_keep_out,
     )
     # The shins out of where the box comes to rest (the shin rows keep out of a fixed box only): a knee in the squat
     # went 1 cm into it.

@@ -97,8 +97,10 @@ PATCH_GRIP = {
 }
 # The palms as what the G1 model's hands are, spheres (``grip=POINT_GRIP``): a point contact on each face (no
 # moment about the face's tangents, torsion within the sphere's torsional friction) that does not spin on the face
-# (eq. (5b) about the normal), so the plan's static wrist torques are what the physics' palms load the wrists with.
-POINT_GRIP = {"grip_patch": 0.0, "grip_spin": True}
+# (eq. (5b) about the normal), so the plan's static wrist torques are what the physics' palms load the wrists with;
+# the waist's roll and pitch within 45 N m as in PATCH_GRIP (without, the pick-up's waist pitch needed 1.02 times
+# its 50 N m limit by inverse dynamics).
+POINT_GRIP = {"grip_patch": 0.0, "grip_spin": True, "waist_torque_max": 45.0}
 
 
 # Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without

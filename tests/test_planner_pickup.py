@@ -208,14 +208,16 @@ def _palm_spin_deg(plan, problem, model, hand) -> float:
 def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_physics(solved):
     """``trolley_scenario.POINT_GRIP`` (``grip_patch=0``, ``grip_spin``): converged; the palm wrench is a force
     at the sphere's contact point plus a torsion within the sphere's torsional friction, and the palms do not
-    spin on the box (eq. (5b) about the normal; the shipped plan turns them by tens of degrees). Tracked with the
-    held box in the QP, the wrists stay within 4 of their 5 N m (the shipped plan saturates them) and the box is
-    lifted within 1 cm of the plan's 20 cm (measured 19.7 against 17.5 cm for the shipped plan)."""
+    spin on the box (eq. (5b) about the normal; the shipped plan turns them by tens of degrees), and every joint
+    torque of its inverse dynamics is within the G1's limits. Tracked with the held box in the QP, the wrists stay
+    within 4 of their 5 N m (the shipped plan saturates them) and the box is lifted within 1 cm of the plan's 20 cm
+    (``benchmarks/to_primitives.py``: 19.8 cm a second after the hold, 17.5 cm for the shipped plan)."""
     env, problem, model, plan, optimizer = solved
     env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})  # a replay test leaves the box lifted
     point_problem = pickup_from_scenario(env, model, **POINT_GRIP)
     point = optimizer.solve(point_problem)
     assert point.solver.status == "Solve_Succeeded", point.solver
+    assert inverse_dynamics(point).within_limits
     carried = np.concatenate([problem.phase_nodes("lift"), problem.phase_nodes("hold")])
     for hand in ("left_hand", "right_hand"):
         assert _palm_spin_deg(point, point_problem, model, hand) < 0.5

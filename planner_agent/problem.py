@@ -279,6 +279,8 @@ class WholeBodyProblem:
             )
         if self.release_slip is not None and not self.release_slip >= 0:
             raise ValueError(f"release_slip is a distance >= 0 [m] or None, got {self.release_slip!r}")
+        if self.grip_patch is not None and not self.grip_patch >= 0:
+            raise ValueError(f"grip_patch is a half side >= 0 [m] (0: a point) or None, got {self.grip_patch!r}")
         names = [o.name for o in self.objects] + [t.name for t in self.trolleys]
         for ph in self.schedule.phases:
             if not any(ph.contact(f) for f in SOLES):

@@ -200,5 +200,7 @@ def test_grip_option_and_bad_grip_settings(capsys):
     centre = pickup_from_scenario(env).schedule.phases[-1].contact("left_hand").pos
     assert up[2] - centre[2] == pytest.approx(0.05) and centre[2] == pytest.approx(0.0)
     assert up[1] == pytest.approx(size[1] / 2 + c.HAND_SPHERE_RADIUS)
+    with pytest.raises(ValueError, match="grip_patch is a half side >= 0"):
+        pickup_from_scenario(env, grip_patch=-0.01)
     with pytest.raises(ValueError, match="grasp_height.*grasp_points given"):
         pickup_from_scenario(env, grasp_height=0.05, grasp_points={"left_hand": (0, 0, 0), "right_hand": (0, 0, 0)})

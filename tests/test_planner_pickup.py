@@ -107,6 +107,22 @@ def test_grip_is_within_the_friction_pyramid_and_the_wrist_torque_limit(solved):
             assert np.all(np.abs(tau) <= problem.wrist_torque_max + 1e-6), (hand, k, tau)
 
 
+def _solve_grip(solved, settings: dict):
+    """The pick-up planned with the grip ``settings`` from the reset (a replay test leaves the box lifted in the
+    module's env): converged, with its inverse dynamics within the G1's joint torque limits."""
+    env, _, model, _, optimizer = solved
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    problem = pickup_from_scenario(env, model, **settings)
+    plan = optimizer.solve(problem)
+    assert plan.solver.status == "Solve_Succeeded", plan.solver
+    assert inverse_dynamics(plan).within_limits
+    return problem, plan
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    return np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+
+
 def test_patch_grip_applies_eq3_at_the_palms_and_keeps_the_torques_within_the_motors(solved):
     """With ``trolley_scenario.PATCH_GRIP``: converged; eq. (3) for each palm's patch, about the contact point on
     the face (the palm sphere's surface), the palm moment within ``grip_patch * f_n`` about the face's tangents and
@@ -114,11 +130,7 @@ def test_patch_grip_applies_eq3_at_the_palms_and_keeps_the_torques_within_the_mo
     of the plan's inverse dynamics within the G1's limits (the waist's roll and pitch by the static waist bound).
     The shipped grip, by contrast, holds the box with palm moments beyond what a patch applies."""
     env, problem, model, plan, optimizer = solved
-    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})  # a replay test leaves the box lifted
-    grip_problem = pickup_from_scenario(env, model, **PATCH_GRIP)
-    grip = optimizer.solve(grip_problem)
-    assert grip.solver.status == "Solve_Succeeded", grip.solver
-    assert inverse_dynamics(grip).within_limits
+    grip_problem, grip = _solve_grip(solved, PATCH_GRIP)
     carried = np.concatenate([problem.phase_nodes("lift"), problem.phase_nodes("hold")])
     X = grip_problem.grip_patch
     worst = {}
@@ -195,9 +207,7 @@ def _palm_spin_deg(plan, problem, model, hand) -> float:
     R_hand = model.frame_rotation(hand)
     R0, worst = None, 0.0
     for k in range(problem.phase_nodes("grasp")[0], len(plan.t)):
-        yaw = plan.objects["box"][k, 5]
-        Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
-        R = Rz.T @ np.array(R_hand(plan.q[k]))
+        R = _rot_z(plan.objects["box"][k, 5]).T @ np.array(R_hand(plan.q[k]))
         R0 = R if R0 is None else R0
         dR = R @ R0.T
         axial = 0.5 * np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])
@@ -213,20 +223,14 @@ def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_phy
     within 4 of their 5 N m (the shipped plan saturates them) and the box is lifted within 1 cm of the plan's 20 cm
     (``benchmarks/to_primitives.py``: 19.8 cm a second after the hold, 17.5 cm for the shipped plan)."""
     env, problem, model, plan, optimizer = solved
-    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})  # a replay test leaves the box lifted
-    point_problem = pickup_from_scenario(env, model, **POINT_GRIP)
-    point = optimizer.solve(point_problem)
-    assert point.solver.status == "Solve_Succeeded", point.solver
-    assert inverse_dynamics(point).within_limits
+    point_problem, point = _solve_grip(solved, POINT_GRIP)
     carried = np.concatenate([problem.phase_nodes("lift"), problem.phase_nodes("hold")])
     for hand in ("left_hand", "right_hand"):
         assert _palm_spin_deg(point, point_problem, model, hand) < 0.5
         assert _palm_spin_deg(plan, problem, model, hand) > 10.0
         n_box = np.asarray(point_problem.schedule.phases[-1].contact(hand).pos)
         for k in carried:
-            yaw = point.objects["box"][k, 5]
-            Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
-            n = Rz @ n_box / np.linalg.norm(n_box)
+            n = _rot_z(point.objects["box"][k, 5]) @ n_box / np.linalg.norm(n_box)
             f = point.forces[hand][k]
             moment_c = point.moments[hand][k] + c.HAND_SPHERE_RADIUS * np.cross(n, f)  # about the contact point
             torsion = moment_c @ n

@@ -7,7 +7,9 @@ inside it; at order 4 its corners are cut by ~16 %). ``p < 0`` means penetration
 or a corner, the superellipsoid is not the sphere's true keep-out (the box grown by the radius, its edges rounded
 with it): :func:`superellipsoid_error` measures by how much. With the rows' order 8, a 4.5 cm robot sphere on the
 boundary of the held S2 box (0.30 x 0.36 x 0.24 m) can be 10.1 mm inside the box at a corner (tests); order 16
-would leave 0.5 mm there and keep it up to 10.7 mm further out than needed elsewhere.
+would leave 0.5 mm there and keep it up to 10.7 mm further out than needed elsewhere. An obstacle of
+``shape="rounded_box"`` uses the true keep-out instead (:func:`rounded_box_penetration`, a smoothed signed distance:
+exact to a fraction of a millimetre, with a gradient out of the box inside it; opt-in).
 
 Each obstacle keeps the robot out in one of the paper's three forms (:attr:`Obstacle.form`):
 

@@ -210,10 +210,11 @@ class WholeBodyProblem:
     about the face's normal while a palm grips (a sphere pressed on a face rolls but does not spin: its rotation
     relative to the object about the normal stays what it was at the grasp); off (the default), the spin is free,
     and the tracker, which holds each palm's attitude on the box, then departs from the plan's wrists (the shipped
-    pick-up turns the palms 34 deg on the box). ``waist_torque_max``: static waist roll / pitch torque
-    [N m] while the hands hold something (the weight above the waist and the palm wrenches, base fixed:
-    ``G1Symbolic.gravity_torques`` less ``J^T w``); inf (default): unbounded (the G1's limit is 50 N m; in a
-    diagnostic run, the pick-up with the eq. (3) grip and no waist bound exceeded it in inverse dynamics).
+    pick-up turns the palms by tens of degrees on the box, tests/test_planner_pickup.py). ``waist_torque_max``:
+    static waist roll / pitch torque [N m] while the hands hold something (the weight above the waist and the palm
+    wrenches, base fixed: ``G1Symbolic.gravity_torques`` less ``J^T w``); inf (default): unbounded (the G1's limit
+    is 50 N m; in a diagnostic run, the pick-up with the eq. (3) grip and no waist bound exceeded it in inverse
+    dynamics).
 
     Collisions: ``leg_self_collision``: the two shins apart (:data:`collision.LEG_SPHERE_PAIRS`);
     ``wrist_thigh_collision``: each wrist out of its thigh (:data:`collision.WRIST_THIGH_PAIRS`, off by default);
@@ -646,7 +647,8 @@ class TrajectoryOptimizer:
                 # Gripping a resting object: no drag along its support (the face's horizontal tangent).
                 add(f"slide_{hnd}_{o}", cs.dot(f_h, t1), -RESTING_GRIP_DRAG, RESTING_GRIP_DRAG)
                 if st.grip_spin:  # eq. (5b) about the face's normal: the palm does not spin on the face
-                    n_o = par(f"offset_{hnd}_{o}") / cs.norm_2(off) if normal is None else np.asarray(normal)
+                    offset = par(f"offset_{hnd}_{o}")  # the normal in the box's frame, as ``n`` above
+                    n_o = offset / cs.norm_2(offset) if normal is None else np.asarray(normal)
                     # the previous node by eq. (1)'s integration (rows are linear in the previous node's variables)
                     r_o = get(f"r_{o}")
                     spin = _spin(mdl, hnd, q, q - dt * v, r_o[0], r_o[0] - dt * r_o[1])

@@ -109,7 +109,8 @@ CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeigh
 # ``plan_trolley_scenario(carry_momentum=True)``: the carry with the walks' angular-momentum and CoM-acceleration
 # terms (the pick-up zeroes them). Without them the carry plans swing the robot's centroidal angular momentum by
 # ~1.5 kg m^2/s at every touchdown and ask the robot and box for lateral accelerations that need a CoP beyond the
-# soles; tracked with the held box in the QP, the CoM of robot and box then stays within 2.6 cm of the plan's.
+# soles (in session 21's hand runs, tracked with the held box in the QP, the CoM of robot and box then stayed
+# within 2.6 cm of the plan's; benchmarks/execution.py --cases carry_point uses it).
 CARRY_MOMENTUM_WEIGHTS = dataclasses.replace(
     CARRY_WEIGHTS,
     angular_momentum=WholeBodyWeights().angular_momentum,

@@ -9,11 +9,13 @@ the agent's cache):
   within 10 cm / 0.1 rad, no fall) after ``SETTLE_S`` of holding.
 * ``ablation``: the tracked walk (seed 0) with the plan's walk settings or the tracker's gains changed one at a
   time from the agent's (``AgentConfig``: 0.5 s steps of at most 0.25 m, CoP within 30 % of the sole;
-  ``tracking.WALKING_GAINS``): ``walk_problem``'s 0.6 s steps, the full sole patch, and the tracker's default
-  (stiff CoM, node-interpolated swing) gains.
+  ``tracking.WALKING_GAINS``): ``walk_problem``'s 0.6 s steps, the full sole patch, the tracker's default
+  (stiff CoM, node-interpolated swing) gains, and each walking gain off in turn.
 * ``push``: the tracked walk with a push on the pelvis (``envs.disturbances.PelvisPush``, 0.1 s, forwards and
-  sideways along the reset heading, at the first single support's middle): the largest force of ``--forces``
-  [N] survived (no fall, ending within the walk's tolerances).
+  to either side of the reset heading, at the first single support's middle, while the left sole swings): per
+  direction, which of ``--forces`` [N] it survives (no fall, ending within the walk's tolerances);
+  ``push_no_stepping``: the same with ``tracking.FIXED_FOOTSTEP_GAINS``, the walking gains without the footstep
+  adaptation (the trolley task's, below).
 * ``carry`` / ``s2``: scenario S2 (``G1Trolley-v0``, 5 kg, yaw 0.6) planned up to the carry (walk to the box,
   pick it up, carry it to the trolley) and whole (the box onto the trolley, the push): tracked and open loop,
   the failure, the subtasks reached (the env's latched flags) and ``info["success"]``; while both palms touch the
@@ -23,6 +25,8 @@ the agent's cache):
   off in the agent's ``WALKING_GAINS``): its dynamics, the palm forces as variables, the arm torques bounded.
 * ``carry_grip``: the carry planned with ``trolley_scenario.PATCH_GRIP`` (eq. (3) for the palms' patches, the
   hold's grip, wrist and waist torque bounds).
+* ``carry_stepping``: the carry (shipped grip) and ``carry_point`` tracked with the footstep adaptation
+  (``tracking.WALKING_GAINS``; the trolley task's walks keep their planned footsteps, ``FIXED_FOOTSTEP_GAINS``).
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -30,7 +34,8 @@ the agent's cache):
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
 
-    python benchmarks/execution.py [--cases walk ablation push carry carry_held carry_grip carry_point s2] [--seeds 3]
+    python benchmarks/execution.py [--cases walk ablation push push_no_stepping carry carry_held carry_grip carry_point
+        carry_stepping s2] [--seeds 3]
         [--out FILE.json]
 """
 
@@ -56,19 +61,31 @@ from locoman.envs.disturbances import PelvisPush  # noqa: E402
 from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
 from locoman.planner_agent.agent import AgentConfig, PlannerAgent, default_cache_dir, make_env  # noqa: E402
-from locoman.planner_agent.tracking import WALKING_GAINS, TrackingGains  # noqa: E402
+from locoman.planner_agent.tracking import FIXED_FOOTSTEP_GAINS, WALKING_GAINS, TrackingGains  # noqa: E402
 from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
 from locoman.tasks.predicates import wrap_angle  # noqa: E402
 
 SETTLE_S = 1.0  # [s] held after the plan's end before the final pose is measured
 WALK_TOLERANCE = (0.10, 0.10)  # [m], [rad]: the issue's target for the walk's end
-CASES = ("walk", "ablation", "push", "carry", "carry_held", "carry_grip", "carry_point", "s2")
+CASES = (
+    "walk",
+    "ablation",
+    "push",
+    "push_no_stepping",
+    "carry",
+    "carry_held",
+    "carry_grip",
+    "carry_point",
+    "carry_stepping",
+    "s2",
+)
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
 # the held box in the QP and the palm spheres' torsional friction (0.02 m, constants.HAND_FRICTION).
 POINT_CARRY_GRIP = POINT_GRIP | {"wrist_torque_max": 2.5}
 POINT_CARRY = {"grasp_height": 0.05, "carry_momentum": True}
-POINT_CARRY_GAINS = dataclasses.replace(WALKING_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1])
+POINT_CARRY_GAINS = dataclasses.replace(FIXED_FOOTSTEP_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1])
+POINT_CARRY_STEPPING = dataclasses.replace(WALKING_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1])
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -121,7 +138,10 @@ ABLATIONS = {
     "CoP on the full sole": ({"cop_margin": 1.0}, None),
     "the tracker's default gains": ({}, TrackingGains()),
     "no DCM gains": ({}, dataclasses.replace(WALKING_GAINS, com_dcm_k=None)),
-    "no swing splines": ({}, dataclasses.replace(WALKING_GAINS, swing_spline=False)),
+    "no swing splines": ({}, dataclasses.replace(WALKING_GAINS, swing_spline=False, step_adjust=None)),
+    "no footstep adaptation": ({}, FIXED_FOOTSTEP_GAINS),
+    "no CoM spline": ({}, dataclasses.replace(WALKING_GAINS, com_spline=False)),
+    "CoP on 60 % of the patch": ({}, dataclasses.replace(WALKING_GAINS, cop_margin=0.6)),
 }
 
 
@@ -133,11 +153,14 @@ def run_ablation(cache: Path) -> list[dict]:
     return rows
 
 
-def run_push(forces: list[float], cache: Path) -> list[dict]:
+PUSHES = {"front": (1.0, 0.0, 0.0), "left": (0.0, 1.0, 0.0), "right": (0.0, -1.0, 0.0)}  # seed 0 faces +x
+
+
+def run_push(forces: list[float], cache: Path, gains=None) -> list[dict]:
     rows = []
-    for direction, axis in (("front", np.array([1.0, 0.0, 0.0])), ("side", np.array([0.0, 1.0, 0.0]))):
+    for direction, axis in PUSHES.items():
         for f in forces:
-            r = _walk_episode("tracked", 0, cache, force=f * axis)
+            r = _walk_episode("tracked", 0, cache, force=f * np.array(axis), gains=gains)
             rows.append({"direction": direction, "force_n": f, **r})
     return rows
 
@@ -156,6 +179,7 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
         "until": until,
         "grip": grip or {},
         "box_in_qp": bool(gains is not None and gains.box_in_qp),
+        "step_adjust": None if gains is None else gains.step_adjust,
         **({"settings": settings, "grip_torsion": gains.grip_torsion} if settings else {}),
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
@@ -244,13 +268,20 @@ def main(argv: list[str] | None = None) -> dict:
         "walk": lambda: run_walk(args.seeds, args.cache),
         "ablation": lambda: run_ablation(args.cache),
         "push": lambda: run_push(args.forces, args.cache),
+        "push_no_stepping": lambda: run_push(args.forces, args.cache, FIXED_FOOTSTEP_GAINS),
         "carry": lambda: run_scenario("carry", args.cache),
         "carry_held": lambda: [
-            _scenario_episode("tracked", "carry", args.cache, gains=dataclasses.replace(WALKING_GAINS, box_in_qp=True))
+            _scenario_episode(
+                "tracked", "carry", args.cache, gains=dataclasses.replace(FIXED_FOOTSTEP_GAINS, box_in_qp=True)
+            )
         ],
         "carry_grip": lambda: run_scenario("carry", args.cache, PATCH_GRIP),
         "carry_point": lambda: [
             _scenario_episode("tracked", "carry", args.cache, POINT_CARRY_GRIP, POINT_CARRY_GAINS, **POINT_CARRY)
+        ],
+        "carry_stepping": lambda: [
+            _scenario_episode("tracked", "carry", args.cache, gains=WALKING_GAINS),
+            _scenario_episode("tracked", "carry", args.cache, POINT_CARRY_GRIP, POINT_CARRY_STEPPING, **POINT_CARRY),
         ],
         "s2": lambda: run_scenario("push", args.cache),
     }

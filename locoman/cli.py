@@ -318,7 +318,7 @@ def _report_and_save(args, env, env_id: str, reset: dict, model, plan, mu: float
     print(f"wrote {out}" + ("" if s.success else " (IPOPT did not converge: the last iterate is kept)"))
     frames, fell = [], False
     if args.execute:  # closed loop in physics: the whole-body tracking QP at 500 Hz
-        from locoman.planner_agent.tracking import WALKING_GAINS, track, tracking_env
+        from locoman.planner_agent.tracking import FIXED_FOOTSTEP_GAINS, WALKING_GAINS, track, tracking_env
 
         tenv = tracking_env(env_id, width=args.width, height=args.height)
         tenv.reset(seed=args.seed, options=reset)
@@ -328,8 +328,10 @@ def _report_and_save(args, env, env_id: str, reset: dict, model, plan, mu: float
                 frames.append(e.render_camera(args.camera))
 
         print("executing in physics (tracking QP, torque control at 500 Hz) ...", flush=True)
-        walks = args.primitive == "walk" or args.task == "trolley"  # dynamic walks: WALKING_GAINS
-        r = track(tenv, plan, gains=WALKING_GAINS if walks else None, monitor=monitor)
+        # Dynamic walks: WALKING_GAINS (S2: its planned footsteps, as the agent); the quasi-static plans the defaults.
+        plan_of = "trolley" if args.task == "trolley" else args.primitive
+        gains = {"walk": WALKING_GAINS, "trolley": FIXED_FOOTSTEP_GAINS}.get(plan_of)
+        r = track(tenv, plan, gains=gains, monitor=monitor)
         fell = r.fell
         carried = "".join(
             f"; {n} up {100 * (r.object_positions[n][-1, 2] - r.object_positions[n][0, 2]):.1f} cm at the end"

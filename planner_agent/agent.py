@@ -200,7 +200,8 @@ class PlannerAgent:
         """``plan``: execute this plan (or plan file) instead of planning (it must start at the reset state);
         ``cache_dir``: the plan cache (``None``: :func:`default_cache_dir`; ``False``: no cache); ``optimizer``: a
         ``problem.TrajectoryOptimizer`` to reuse (its NLPs stay built across cells); ``gains``: the tracker's
-        ``tracking.TrackingGains`` (default ``tracking.WALKING_GAINS``: every task starts with a walk)."""
+        ``tracking.TrackingGains`` (default: the walk task ``tracking.WALKING_GAINS``, with the footstep adaptation;
+        the trolley task ``tracking.FIXED_FOOTSTEP_GAINS``, its planned footsteps)."""
         _check("task", task, TASKS)
         _check("mode", mode, MODES)
         self.task, self.mode = task, mode
@@ -248,9 +249,10 @@ class PlannerAgent:
 
             self._actions = plan_to_actions(self.plan, u.config.ctrl_dt)[1].astype(np.float32)
         else:
-            from locoman.planner_agent.tracking import WALKING_GAINS, PlanTracker
+            from locoman.planner_agent.tracking import FIXED_FOOTSTEP_GAINS, WALKING_GAINS, PlanTracker
 
-            self._tracker = PlanTracker(u, self.plan, self.gains or WALKING_GAINS)
+            default = WALKING_GAINS if self.task == "walk" else FIXED_FOOTSTEP_GAINS
+            self._tracker = PlanTracker(u, self.plan, self.gains or default)
         return self.plan
 
     def _check_start(self, env, tolerance: tuple[float, float] = (0.05, 0.1)) -> None:

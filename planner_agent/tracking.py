@@ -43,6 +43,18 @@ Table I quantity): the palm forces are internal to it. The plan's palm wrenches 
 box's load between the palms as its dynamics need (the plans hold it with opposed palm moments that a palm sphere
 cannot apply), and the arm impedance is off (the contact is modelled).
 
+Footsteps (``TrackingGains.step_adjust``, on in :data:`WALKING_GAINS`): the G1's soles are 6 cm wide, so the CoP
+can correct a lateral DCM error of a centimetre or two at most, which a single support of 0.75 s multiplies by
+e^(omega t) ~ 17. A swing sole therefore lands away from its planned footstep by a gain times the DCM error
+``xi - xi_ref`` (``xi = c + c_dot / omega``, the CoM target re-anchored on the stance soles as above), in its
+footstep's frame: forwards 1, sideways 2, within 15 cm forwards or back, 12 cm outwards and 2 cm inwards (a sole
+crossing under the body meets the other leg). The offset is low-passed over 0.05 s, frozen over the swing's last
+0.05 s and blended into the swing spline by a smoothstep, from where the sole lifted off to the adapted footstep;
+a landed footstep moves the CoM target with it (the re-anchoring). The CoM target itself is a C2 spline through the
+plan's node CoMs (``com_spline``): interpolated linearly, its velocity steps at every node by 1.6-3.5 cm of DCM,
+which the footsteps would follow. The stance soles' CoP may use 80 % of the patch (``cop_margin``; the four foot
+spheres sit at its corners).
+
 Status (measured, ``benchmarks/to_primitives.py``, ``benchmarks/execution.py`` and the tests): the step-up (onto
 the S1 box, both feet on top, back down; 11 s) and the S2 pick-up (reach, grasp, lift 0.2 m, hold; the box carried
 at least 16.5 cm up in physics) are executed without a fall with the default gains; the walk planned for execution
@@ -52,12 +64,14 @@ with 0.6 s steps or the CoP on the whole sole still fall, and so does a sideways
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
 import qpsolvers
+from scipy.interpolate import CubicSpline
 
 from locoman.envs import constants as c
 from locoman.envs.g1_model import load_g1_spec
@@ -133,6 +147,16 @@ class TrackingGains:
     # dynamic walk at millimetre errors and roll the stance foot). None: com_kp, com_kd in x and y too.
     com_dcm_k: float | None = None
     swing_spline: bool = False  # swing soles on a clamped cubic spline through their nodes, landing on time (below)
+    # The CoM target on a C2 cubic spline through the plan's node CoMs, its velocity the spline's slope. False: the
+    # nodes interpolated linearly, each interval's slope its velocity: eq. (1)'s implicit Euler makes that the next
+    # node's velocity, a step of 0.06-0.13 m/s (1.6-3.5 cm of DCM) at every node of a walk.
+    com_spline: bool = False
+    # Footstep adaptation (needs ``swing_spline``; "Footsteps" in the module docstring): a swing sole lands
+    # ``step_adjust`` = (forward, lateral) times the DCM error (in its footstep's frame) away from its planned
+    # footstep, within ``step_adjust_max`` = (forward and back, outward, inward) [m]. None: the planned footsteps.
+    step_adjust: tuple[float, float] | None = None
+    step_adjust_max: tuple[float, float, float] = (0.15, 0.12, 0.02)
+    step_adjust_tau: float = 0.05  # low-pass time constant of the footstep's offset [s]
 
 
 # Dynamic walks: the DCM gains and the spline swings. The quasi-static plans (the step-up, the pick-up) keep the
@@ -143,7 +167,18 @@ class TrackingGains:
 # S2 carry falls 6.1 s into the carry (at 27.4 s; its wrists are at their limit in 0.7 % of the gripped steps), with
 # the plan's wrenches it walks on and drops the box (at 38.1 s; wrists at their limit in 28 %);
 # ``benchmarks/execution.py --cases carry carry_held``.
-WALKING_GAINS = TrackingGains(com_dcm_k=3.0, swing_spline=True, box_in_qp=False)
+#
+# The walks also adapt their footsteps to the DCM error (``step_adjust``, "Footsteps" in the module docstring), on the
+# CoM spline and 80 % of the sole's CoP: the tracked walk then survives 40 N pushes for 0.1 s to either side, which
+# fell it at 20 N with the planned footsteps (``benchmarks/execution.py --cases push push_no_stepping``).
+WALKING_GAINS = TrackingGains(
+    com_dcm_k=3.0, swing_spline=True, box_in_qp=False, com_spline=True, step_adjust=(1.0, 2.0), cop_margin=0.8
+)
+# Scenario S2's walks keep the planned footsteps for now (``agent.PlannerAgent``'s trolley task): with the footstep
+# adaptation its carry drops the box at 28.7 s instead of 38.1 s, and the carry with the point grip falls in the same
+# step as without (``benchmarks/execution.py --cases carry carry_stepping``). The figures of the evaluation grid were
+# measured with these.
+FIXED_FOOTSTEP_GAINS = dataclasses.replace(WALKING_GAINS, com_spline=False, step_adjust=None, cop_margin=0.6)
 
 
 class TrackingRollout(NamedTuple):
@@ -248,6 +283,12 @@ class PlanTracker:
         self.env, self.plan, self.g = env, plan, gains or TrackingGains()
         self.ref = _Reference(plan)
         self._swings = {f: self._swing_splines(f) for f in SOLES} if self.g.swing_spline else {f: [] for f in SOLES}
+        if self.g.step_adjust is not None and not self.g.swing_spline:
+            raise ValueError("step_adjust moves the swing splines' footsteps: it needs swing_spline=True")
+        self._swing_index = dict.fromkeys(SOLES, -1)  # footstep adaptation: the swing under way, per sole
+        self._liftoff_offset = {f: np.zeros(3) for f in SOLES}  # where it lifted off, against the plan [m]
+        self._step_offset = {f: np.zeros(3) for f in SOLES}  # its footstep's offset [m]
+        self._com_spline = CubicSpline(plan.t, self.ref.com)
         m = env.model
         self.body = {f: m.body(spec.body).id for f, spec in CONTACT_FRAMES.items()}
         self.offset = {f: np.asarray(spec.offset) for f, spec in CONTACT_FRAMES.items()}
@@ -296,8 +337,6 @@ class PlanTracker:
         attitude in the reference), so that the sole lands when the plan starts loading it. (The plan still has it
         3-5 cm up there, landing a whole double-support interval late and, along the interpolated nodes, at
         0.3 m/s: the other foot then slid.)"""
-        from scipy.interpolate import CubicSpline
-
         ref, t = self.ref, self.plan.t
         unloaded = self.plan.forces[f][:, 2] <= self.g.contact_force
         out, k, n = [], 1, self.plan.n_nodes
@@ -311,11 +350,38 @@ class PlanTracker:
             if k + 1 < n:  # node k is the last swing node, k + 1 the touchdown: land at t_k
                 ref.frames[f][k], ref.rot[f][k] = ref.frames[f][k + 1], ref.rot[f][k + 1]
             nodes = np.arange(first - 1, k + 1)
-            out.append(
-                (float(t[first - 1]), float(t[k]), CubicSpline(t[nodes], ref.frames[f][nodes], bc_type="clamped"))
-            )
+            spline = CubicSpline(t[nodes], ref.frames[f][nodes], bc_type="clamped")
+            out.append((float(t[first - 1]), float(t[k]), spline, k))
             k += 1
         return out
+
+    def _footstep(self, f: str, swing: int, t: float, dcm_error: np.ndarray, p: np.ndarray):
+        """The offset (position [m], velocity [m/s], acceleration [m/s^2], world) of swing sole ``f``'s target from
+        its spline at ``t`` in its ``swing``-th swing: from where the sole lifted off (against the plan) to its
+        adapted footstep, blended by a smoothstep over the swing. The footstep moves by ``step_adjust`` times the
+        DCM error ``xi - xi_ref`` [m] (x, y) in the footstep's frame, clipped to ``step_adjust_max``, low-passed
+        (``step_adjust_tau``) and frozen over the swing's last 0.05 s."""
+        g = self.g
+        t0, t1, spline, land = self._swings[f][swing]
+        if self._swing_index[f] != swing:  # lift-off: start from where the sole is
+            self._swing_index[f] = swing
+            self._liftoff_offset[f] = np.append(p[:2] - spline(t0)[:2], 0.0)
+            self._step_offset[f] = np.zeros(3)
+        if t1 - t > 0.05:
+            R = self.ref.rot[f][land]
+            yaw = np.arctan2(R[1, 0], R[0, 0])
+            Rz = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+            step = np.asarray(g.step_adjust) * (Rz.T @ dcm_error)
+            fwd, out, inward = g.step_adjust_max
+            side = 1.0 if f == "left_sole" else -1.0  # the footstep frame's +y points out of the left sole
+            step = np.array([np.clip(step[0], -fwd, fwd), np.clip(step[1], *sorted((-side * inward, side * out)))])
+            alpha = min(self.env.config.ctrl_dt / g.step_adjust_tau, 1.0)
+            self._step_offset[f] += alpha * (np.append(Rz @ step, 0.0) - self._step_offset[f])
+        T = max(t1 - t0, 1e-6)
+        x = np.clip((t - t0) / T, 0.0, 1.0)
+        s, ds, dds = 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / T, (6 - 12 * x) / T**2
+        d0, d1 = self._liftoff_offset[f], self._step_offset[f]
+        return (1 - s) * d0 + s * d1, ds * (d1 - d0), dds * (d1 - d0)
 
     def _jac(self, frame_or_body, point=None, dot=False) -> tuple[np.ndarray, np.ndarray]:
         m, d = self.env.model, self.env.data
@@ -511,7 +577,10 @@ class PlanTracker:
         mujoco.mj_jacSubtreeCom(m, d, Jc, 1)
         Jc = Jc[:, :NV_ROBOT]
         com, com_v = d.subtree_com[1].copy(), Jc @ qd
-        com_ref, com_v_ref = ref.lerp(ref.com, t), ref.rate(ref.com, t)
+        if g.com_spline:
+            com_ref, com_v_ref = self._com_spline(t), self._com_spline(t, 1)
+        else:
+            com_ref, com_v_ref = ref.lerp(ref.com, t), ref.rate(ref.com, t)
         mass, external = ref.mass, list(self.plan.forces)
         if held:
             bid, planned = self._box
@@ -528,14 +597,15 @@ class PlanTracker:
             com_v_ref = (ref.mass * com_v_ref + m_box * self.ref.rate(planned[:, :3], t)) / mass
             external = [f for f in external if f not in HANDS]
         f_net = sum(self.plan.forces[f][kn] for f in external) + mass * np.array([0, 0, -9.81])
-        # Re-anchor the CoM to where the stance soles really are (a footstep landed off by a centimetre would
-        # otherwise put the planned CoM that far off the support).
+        # Re-anchor the CoM to where the stance soles really are (a footstep landed off by a centimetre, or moved by
+        # the footstep adaptation, would otherwise put the planned CoM that far off the support).
         com_ref[:2] += np.mean([self._frame_position(f)[:2] - ref.frames[f][kn][:2] for f in stance], axis=0)
         kp, kd = np.full(3, g.com_kp), np.full(3, g.com_kd)
+        w = np.sqrt(9.81 / max(com[2] - np.mean([self._frame_position(f)[2] for f in stance]), 0.3))
         if g.com_dcm_k is not None:  # horizontal: the DCM law's gains, omega of the LIPM over the stance soles
-            w = np.sqrt(9.81 / max(com[2] - np.mean([self._frame_position(f)[2] for f in stance]), 0.3))
             kp[:2], kd[:2] = w * (w + g.com_dcm_k), w + g.com_dcm_k
         a_com = f_net / mass + kp * (com_ref - com) + kd * (com_v_ref - com_v)
+        dcm_error = (com - com_ref + (com_v - com_v_ref) / w)[:2]  # xi - xi_ref, xi = c + c_dot / omega [m]
         wide = []  # tasks over the robot's and the held box's accelerations
         if held:
             wide.append((np.hstack([ref.mass * Jc, m_box * Jb]) / mass, a_com, g.w_com))
@@ -553,11 +623,14 @@ class PlanTracker:
             Jp, Jr = self._jac(f)
             bid, p = self.body[f], self._frame_position(f)
             p_ref, v_ref, a_ff = ref.lerp(ref.frames[f], t), ref.rate(ref.frames[f], t), np.zeros(3)
-            for t0, t1, spline in self._swings[f]:
+            for i, (t0, t1, spline, _) in enumerate(self._swings[f]):
                 if t0 <= t <= t1:
                     p_ref, v_ref, a_ff = spline(t), spline(t, 1), spline(t, 2)
+                    if g.step_adjust is not None:
+                        dp, dv, da = self._footstep(f, i, t, dcm_error, p)
+                        p_ref, v_ref, a_ff = p_ref + dp, v_ref + dv, a_ff + da
             if f in late:  # planned down but not touching yet: keep descending over the footstep
-                p_ref = ref.frames[f][kn] - np.array([0.0, 0.0, 0.01])
+                p_ref = ref.frames[f][kn] + self._step_offset[f] - np.array([0.0, 0.0, 0.01])
                 v_ref = np.array([0.0, 0.0, -g.touchdown_speed])
             a = a_ff + g.swing_kp * (p_ref - p) + g.swing_kd * (v_ref - Jp @ qd)
             R_ref = ref.rot[f][k + 1]

@@ -87,6 +87,36 @@ def test_tracked_walk_from_the_reset_reaches_its_goal_through_gymnasiums_loop(ca
     assert walked > 1.3  # it really walked (the plan's 1.5 m are between the soles' midpoints)
 
 
+@pytest.mark.parametrize("side", [1.0, -1.0], ids=["left", "right"])
+def test_tracked_walk_steps_out_of_a_sideways_push(cache, side):
+    """40 N on the pelvis for 0.1 s, sideways in the first single support (the left sole swinging): the footstep
+    adaptation carries the walk on to its goal. Without it (session 22's walking gains) the same push fells it."""
+    from locoman.envs.disturbances import PelvisPush
+    from locoman.planner_agent.tracking import WALKING_GAINS
+
+    yaw = RESET["robot_yaw"]
+    push = 40.0 * side * np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    ends = {}
+    for name, gains in (("stepping", WALKING_GAINS), ("fixed", _no_stepping(WALKING_GAINS))):
+        env = PelvisPush(make_env(ENV, "tracked"), push, start_s=0.0)
+        obs, _ = env.reset(seed=1, options=RESET)
+        agent = PlannerAgent("walk", "tracked", cache_dir=cache, gains=gains)
+        plan = agent.reset(env)
+        _, a, b = next(p for p in plan.phases if p[0].startswith("step"))
+        env.start_s = float(0.5 * (plan.t[a] + plan.t[b]))
+        ends[name] = (run_episode(env, agent, obs, max_s=float(plan.t[-1]) + 1.0), plan)
+    ep, plan = ends["stepping"]
+    assert ep.failure == "" and ep.truncated
+    assert np.hypot(ep.base[0] - plan.q[-1, 0], ep.base[1] - plan.q[-1, 1]) < 0.10
+    assert ends["fixed"][0].failure == "fallen"
+
+
+def _no_stepping(gains):
+    import dataclasses
+
+    return dataclasses.replace(gains, step_adjust=None, com_spline=False, cop_margin=0.6)
+
+
 def test_plan_cache_key_follows_the_planner_source(monkeypatch):
     """A cached plan is keyed on the source of the modules that shape plans: the same reset with other planner
     code looks for another file (the cache never serves a plan made by other code)."""

@@ -15,7 +15,8 @@ the agent's cache):
   to either side of the reset heading, at the first single support's middle, while the left sole swings): per
   direction, which of ``--forces`` [N] it survives (no fall, ending within the walk's tolerances);
   ``push_no_stepping``: the same with ``tracking.FIXED_FOOTSTEP_GAINS``, the walking gains without the footstep
-  adaptation (the trolley task's, below).
+  adaptation (the trolley task's, below); ``push_ablation``: 40 N to either side with each of the walking gains'
+  footstep adaptation, CoM spline and CoP margin undone in turn.
 * ``carry`` / ``s2``: scenario S2 (``G1Trolley-v0``, 5 kg, yaw 0.6) planned up to the carry (walk to the box,
   pick it up, carry it to the trolley) and whole (the box onto the trolley, the push): tracked and open loop,
   the failure, the subtasks reached (the env's latched flags) and ``info["success"]``; while both palms touch the
@@ -34,9 +35,8 @@ the agent's cache):
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
 
-    python benchmarks/execution.py [--cases walk ablation push push_no_stepping carry carry_held carry_grip carry_point
-        carry_stepping s2] [--seeds 3]
-        [--out FILE.json]
+    python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
+        carry_grip carry_point carry_stepping s2] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -72,6 +72,7 @@ CASES = (
     "ablation",
     "push",
     "push_no_stepping",
+    "push_ablation",
     "carry",
     "carry_held",
     "carry_grip",
@@ -143,6 +144,23 @@ ABLATIONS = {
     "no CoM spline": ({}, dataclasses.replace(WALKING_GAINS, com_spline=False)),
     "CoP on 60 % of the patch": ({}, dataclasses.replace(WALKING_GAINS, cop_margin=0.6)),
 }
+
+
+PUSH_ABLATIONS = {
+    "WALKING_GAINS": WALKING_GAINS,
+    "no footstep adaptation": dataclasses.replace(WALKING_GAINS, step_adjust=None),
+    "no CoM spline": dataclasses.replace(WALKING_GAINS, com_spline=False),
+    "CoP on 60 % of the patch": dataclasses.replace(WALKING_GAINS, cop_margin=0.6),
+}
+
+
+def run_push_ablation(cache: Path, force: float = 40.0) -> list[dict]:
+    rows = []
+    for name, gains in PUSH_ABLATIONS.items():
+        for direction in ("left", "right"):
+            r = _walk_episode("tracked", 0, cache, force=force * np.array(PUSHES[direction]), gains=gains)
+            rows.append({"variant": name, "direction": direction, "force_n": force, **r})
+    return rows
 
 
 def run_ablation(cache: Path) -> list[dict]:
@@ -269,6 +287,7 @@ def main(argv: list[str] | None = None) -> dict:
         "ablation": lambda: run_ablation(args.cache),
         "push": lambda: run_push(args.forces, args.cache),
         "push_no_stepping": lambda: run_push(args.forces, args.cache, FIXED_FOOTSTEP_GAINS),
+        "push_ablation": lambda: run_push_ablation(args.cache),
         "carry": lambda: run_scenario("carry", args.cache),
         "carry_held": lambda: [
             _scenario_episode(

@@ -51,15 +51,16 @@ footstep's frame: forwards 1, sideways 2, within 15 cm forwards or back, 12 cm o
 crossing under the body meets the other leg). The offset is low-passed over 0.05 s, frozen over the swing's last
 0.05 s and blended into the swing spline by a smoothstep, from where the sole lifted off to the adapted footstep;
 a landed footstep moves the CoM target with it (the re-anchoring). The CoM target itself is a C2 spline through the
-plan's node CoMs (``com_spline``): interpolated linearly, its velocity steps at every node by 1.6-3.5 cm of DCM,
-which the footsteps would follow. The stance soles' CoP may use 80 % of the patch (``cop_margin``; the four foot
-spheres sit at its corners).
+plan's node CoMs (``com_spline``): interpolated linearly, its velocity steps at every node, and so would the
+footsteps. The stance soles' CoP may use 80 % of the patch (``cop_margin``; the four foot spheres sit at its
+corners). Each of the three is needed for a 40 N push sideways (``benchmarks/execution.py --cases push_ablation``).
 
 Status (measured, ``benchmarks/to_primitives.py``, ``benchmarks/execution.py`` and the tests): the step-up (onto
 the S1 box, both feet on top, back down; 11 s) and the S2 pick-up (reach, grasp, lift 0.2 m, hold; the box carried
 at least 16.5 cm up in physics) are executed without a fall with the default gains; the walk planned for execution
-(``agent.AgentConfig``: 0.5 s steps, CoP within 30 % of the sole) with :data:`WALKING_GAINS` too. Walks planned
-with 0.6 s steps or the CoP on the whole sole still fall, and so does a sideways push of 20 N for 0.1 s.
+(``agent.AgentConfig``: 0.5 s steps, CoP within 30 % of the sole) with :data:`WALKING_GAINS` too, through pushes
+of 40 N for 0.1 s to either side (20 N fell it with the planned footsteps). Walks planned with 0.6 s steps or the
+CoP on the whole sole still fall.
 """
 
 from __future__ import annotations
@@ -149,7 +150,7 @@ class TrackingGains:
     swing_spline: bool = False  # swing soles on a clamped cubic spline through their nodes, landing on time (below)
     # The CoM target on a C2 cubic spline through the plan's node CoMs, its velocity the spline's slope. False: the
     # nodes interpolated linearly, each interval's slope its velocity: eq. (1)'s implicit Euler makes that the next
-    # node's velocity, a step of 0.06-0.13 m/s (1.6-3.5 cm of DCM) at every node of a walk.
+    # node's velocity, a step in the DCM target at every node.
     com_spline: bool = False
     # Footstep adaptation (needs ``swing_spline``; "Footsteps" in the module docstring): a swing sole lands
     # ``step_adjust`` = (forward, lateral) times the DCM error (in its footstep's frame) away from its planned

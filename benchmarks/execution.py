@@ -28,6 +28,8 @@ the agent's cache):
   hold's grip, wrist and waist torque bounds).
 * ``carry_stepping``: the carry (shipped grip) and ``carry_point`` tracked with the footstep adaptation
   (``tracking.WALKING_GAINS``; the trolley task's walks keep their planned footsteps, ``FIXED_FOOTSTEP_GAINS``).
+* ``carry_short``: ``carry_point`` planned with the carry's steps within 15 cm (``AgentConfig.carry_max_step``; the
+  carry falls in its first long strides), tracked with the planned footsteps and with the footstep adaptation.
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -36,7 +38,7 @@ Also the agent's median wall time per ``predict`` and the episode's real-time fa
 of the control loop; planning excluded) on this machine. Writes JSON.
 
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
-        carry_grip carry_point carry_stepping s2] [--seeds 3] [--out FILE.json]
+        carry_grip carry_point carry_stepping carry_short s2] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ CASES = (
     "carry_grip",
     "carry_point",
     "carry_stepping",
+    "carry_short",
     "s2",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
@@ -87,6 +90,7 @@ POINT_CARRY_GRIP = POINT_GRIP | {"wrist_torque_max": 2.5}
 POINT_CARRY = {"grasp_height": 0.05, "carry_momentum": True}
 POINT_CARRY_GAINS = dataclasses.replace(FIXED_FOOTSTEP_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1])
 POINT_CARRY_STEPPING = dataclasses.replace(WALKING_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1])
+SHORT_CARRY = POINT_CARRY | {"carry_max_step": 0.15}  # carry_short: carry_point's plan with steps of 15 cm at most
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -301,6 +305,10 @@ def main(argv: list[str] | None = None) -> dict:
         "carry_stepping": lambda: [
             _scenario_episode("tracked", "carry", args.cache, gains=WALKING_GAINS),
             _scenario_episode("tracked", "carry", args.cache, POINT_CARRY_GRIP, POINT_CARRY_STEPPING, **POINT_CARRY),
+        ],
+        "carry_short": lambda: [
+            _scenario_episode("tracked", "carry", args.cache, POINT_CARRY_GRIP, gains, **SHORT_CARRY)
+            for gains in (POINT_CARRY_GAINS, POINT_CARRY_STEPPING)
         ],
         "s2": lambda: run_scenario("push", args.cache),
     }

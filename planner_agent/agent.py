@@ -160,8 +160,9 @@ class AgentConfig:
     patch, or with 0.6 s steps, the tracked walk falls; ``benchmarks/execution.py``);
     until: the trolley task's last subtask (``trolley_scenario.SUBTASKS``);
     grip: the trolley task's grip settings, as (name, value) pairs (``plan_trolley_scenario``'s ``grip``, e.g.
-    ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum: the
-    trolley task's ``plan_trolley_scenario`` settings of those names (0 and False: the shipped plans);
+    ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum,
+    carry_max_step [m]: the trolley task's ``plan_trolley_scenario`` settings of those names (0 and False: the
+    shipped plans);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
     """
@@ -175,6 +176,7 @@ class AgentConfig:
     grip: tuple[tuple[str, object], ...] = ()
     grasp_height: float = 0.0
     carry_momentum: bool = False
+    carry_max_step: float = 0.0
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -281,6 +283,8 @@ class PlannerAgent:
                 settings["grip"] = [list(p) for p in cfg.grip]
             if cfg.grasp_height or cfg.carry_momentum:
                 settings |= {"grasp_height": cfg.grasp_height, "carry_momentum": cfg.carry_momentum}
+            if cfg.carry_max_step:
+                settings["carry_max_step"] = cfg.carry_max_step
         state = {
             "task": self.task,
             "planner": planner_fingerprint(),
@@ -333,6 +337,7 @@ class PlannerAgent:
                 grip=dict(cfg.grip),
                 grasp_height=cfg.grasp_height,
                 carry_momentum=cfg.carry_momentum,
+                carry_max_step=cfg.carry_max_step or None,
             )
             plan = chain(results)
         plan.scenario = env.scenario.name

@@ -173,6 +173,7 @@ def plan_trolley_scenario(
     grasp_height: float = 0.0,
     carry_momentum: bool = False,
     held_keep_out: str = "superellipsoid",
+    carry_max_step: float | None = None,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -201,7 +202,9 @@ def plan_trolley_scenario(
     :data:`CARRY_MOMENTUM_WEIGHTS` instead of :data:`CARRY_WEIGHTS`; ``held_keep_out`` (``collision.SHAPES``): the
     shape of the box's keep-out while the robot handles it (pick-up, carry, place): the order-8 superellipsoid, or
     the exact ``"rounded_box"`` (on the 5 kg, +0.6 rad cell the holistic plan's elbow then stays 5.5 mm out of the
-    box's corner instead of 11.2 mm; ``benchmarks/scenarios.py --held-keep-out``)."""
+    box's corner instead of 11.2 mm; ``benchmarks/scenarios.py --held-keep-out``); ``carry_max_step`` [m]: the
+    carry's longest step (None: ``walk_to``'s 0.25 m; tracked, the carry falls in its first long strides, in
+    single supports of 1.15 s: ``benchmarks/execution.py --cases carry_short``)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -220,6 +223,10 @@ def plan_trolley_scenario(
         )
     held = {"grip_mu": CARRY["grip_mu"], "wrist_torque_max": CARRY["wrist_torque_max"]} | grip  # carry and place
     carrying = {"cop_margin": walking["cop_margin"]} if "cop_margin" in walking else {}
+    if carry_max_step is not None:
+        if carry_max_step <= 0:
+            raise ValueError(f"carry_max_step must be a positive step length [m], got {carry_max_step}")
+        carrying["max_step"] = float(carry_max_step)
     unknown = [s for s in subtasks if s not in SUBTASKS]
     if unknown or list(subtasks) != list(SUBTASKS[: len(subtasks)]):
         raise ValueError(f"subtasks must be a prefix of {list(SUBTASKS)}, got {list(subtasks)}")

@@ -144,7 +144,8 @@ ABLATIONS = {
     "the tracker's default gains": ({}, TrackingGains()),
     "no DCM gains": ({}, dataclasses.replace(WALKING_GAINS, com_dcm_k=None)),
     "no swing splines": ({}, dataclasses.replace(WALKING_GAINS, swing_spline=False, step_adjust=None)),
-    "no footstep adaptation": ({}, FIXED_FOOTSTEP_GAINS),
+    "no footstep adaptation": ({}, dataclasses.replace(WALKING_GAINS, step_adjust=None)),
+    "FIXED_FOOTSTEP_GAINS (the walking gains before the adaptation)": ({}, FIXED_FOOTSTEP_GAINS),
     "no CoM spline": ({}, dataclasses.replace(WALKING_GAINS, com_spline=False)),
     "CoP on 60 % of the patch": ({}, dataclasses.replace(WALKING_GAINS, cop_margin=0.6)),
 }

@@ -149,13 +149,9 @@ ABLATIONS = {
     "no CoM spline": ({}, dataclasses.replace(WALKING_GAINS, com_spline=False)),
     "CoP on 60 % of the patch": ({}, dataclasses.replace(WALKING_GAINS, cop_margin=0.6)),
 }
-
-
-PUSH_ABLATIONS = {
-    "WALKING_GAINS": WALKING_GAINS,
-    "no footstep adaptation": dataclasses.replace(WALKING_GAINS, step_adjust=None),
-    "no CoM spline": dataclasses.replace(WALKING_GAINS, com_spline=False),
-    "CoP on 60 % of the patch": dataclasses.replace(WALKING_GAINS, cop_margin=0.6),
+# The push ablation: the walking gains, and each of the footstep adaptation's three changes undone alone.
+PUSH_ABLATIONS = {"WALKING_GAINS": WALKING_GAINS} | {
+    name: ABLATIONS[name][1] for name in ("no footstep adaptation", "no CoM spline", "CoP on 60 % of the patch")
 }
 
 

@@ -289,7 +289,7 @@ class PlanTracker:
         self._swing_index = dict.fromkeys(SOLES, -1)  # footstep adaptation: the swing under way, per sole
         self._liftoff_offset = {f: np.zeros(3) for f in SOLES}  # where it lifted off, against the plan [m]
         self._step_offset = {f: np.zeros(3) for f in SOLES}  # its footstep's offset [m]
-        self._com_spline = CubicSpline(plan.t, self.ref.com)
+        self._com_spline = CubicSpline(plan.t, self.ref.com) if self.g.com_spline else None
         m = env.model
         self.body = {f: m.body(spec.body).id for f, spec in CONTACT_FRAMES.items()}
         self.offset = {f: np.asarray(spec.offset) for f, spec in CONTACT_FRAMES.items()}

@@ -92,12 +92,12 @@ def test_tracked_walk_steps_out_of_a_sideways_push(cache, side):
     """40 N on the pelvis for 0.1 s, sideways in the first single support (the left sole swinging): the footstep
     adaptation carries the walk on to its goal. Without it (session 22's walking gains) the same push fells it."""
     from locoman.envs.disturbances import PelvisPush
-    from locoman.planner_agent.tracking import WALKING_GAINS
+    from locoman.planner_agent.tracking import FIXED_FOOTSTEP_GAINS, WALKING_GAINS
 
     yaw = RESET["robot_yaw"]
     push = 40.0 * side * np.array([-np.sin(yaw), np.cos(yaw), 0.0])
     ends = {}
-    for name, gains in (("stepping", WALKING_GAINS), ("fixed", _no_stepping(WALKING_GAINS))):
+    for name, gains in (("stepping", WALKING_GAINS), ("fixed", FIXED_FOOTSTEP_GAINS)):
         env = PelvisPush(make_env(ENV, "tracked"), push, start_s=0.0)
         obs, _ = env.reset(seed=1, options=RESET)
         agent = PlannerAgent("walk", "tracked", cache_dir=cache, gains=gains)
@@ -109,12 +109,6 @@ def test_tracked_walk_steps_out_of_a_sideways_push(cache, side):
     assert ep.failure == "" and ep.truncated
     assert np.hypot(ep.base[0] - plan.q[-1, 0], ep.base[1] - plan.q[-1, 1]) < 0.10
     assert ends["fixed"][0].failure == "fallen"
-
-
-def _no_stepping(gains):
-    import dataclasses
-
-    return dataclasses.replace(gains, step_adjust=None, com_spline=False, cop_margin=0.6)
 
 
 def test_plan_cache_key_follows_the_planner_source(monkeypatch):

@@ -17,7 +17,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
     inverse_dynamics,
     kinematic_replay,
 )
-from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic, rpy_matrix  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, with_object_mass  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
@@ -119,10 +119,6 @@ def _solve_grip(solved, settings: dict):
     return problem, plan
 
 
-def _rot_z(yaw: float) -> np.ndarray:
-    return np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
-
-
 def test_patch_grip_applies_eq3_at_the_palms_and_keeps_the_torques_within_the_motors(solved):
     """With ``trolley_scenario.PATCH_GRIP``: converged; eq. (3) for each palm's patch, about the contact point on
     the face (the palm sphere's surface), the palm moment within ``grip_patch * f_n`` about the face's tangents and
@@ -207,7 +203,7 @@ def _palm_spin_deg(plan, problem, model, hand) -> float:
     R_hand = model.frame_rotation(hand)
     R0, worst = None, 0.0
     for k in range(problem.phase_nodes("grasp")[0], len(plan.t)):
-        R = _rot_z(plan.objects["box"][k, 5]).T @ np.array(R_hand(plan.q[k]))
+        R = rpy_matrix(plan.objects["box"][k, 3:6] * [0, 0, 1]).T @ np.array(R_hand(plan.q[k]))
         R0 = R if R0 is None else R0
         dR = R @ R0.T
         axial = 0.5 * np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])
@@ -230,7 +226,7 @@ def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_phy
         assert _palm_spin_deg(plan, problem, model, hand) > 10.0
         n_box = np.asarray(point_problem.schedule.phases[-1].contact(hand).pos)
         for k in carried:
-            n = _rot_z(point.objects["box"][k, 5]) @ n_box / np.linalg.norm(n_box)
+            n = rpy_matrix(point.objects["box"][k, 3:6] * [0, 0, 1]) @ n_box / np.linalg.norm(n_box)
             f = point.forces[hand][k]
             moment_c = point.moments[hand][k] + c.HAND_SPHERE_RADIUS * np.cross(n, f)  # about the contact point
             torsion = moment_c @ n

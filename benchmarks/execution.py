@@ -30,6 +30,10 @@ the agent's cache):
   (``tracking.WALKING_GAINS``; the trolley task's walks keep their planned footsteps, ``FIXED_FOOTSTEP_GAINS``).
 * ``carry_short``: ``carry_point`` planned with the carry's steps within 15 cm (``AgentConfig.carry_max_step``; the
   carry falls in its first long strides), tracked with the planned footsteps and with the footstep adaptation.
+* ``carry_brisk``: ``carry_short`` with 0.5 s steps (``AgentConfig.carry_step_duration``, as the agent's walks;
+  the carry's default is 0.8 s), tracked with ``POINT_CARRY_GAINS`` and with the palms' spin tied to the box's
+  (``SPIN_CARRY_GAINS``: ``TrackingGains.w_grip_spin``); ``s2_brisk``: the whole S2 so, open loop and tracked with
+  ``SPIN_CARRY_GAINS``.
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -38,7 +42,7 @@ Also the agent's median wall time per ``predict`` and the episode's real-time fa
 of the control loop; planning excluded) on this machine. Writes JSON.
 
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
-        carry_grip carry_point carry_stepping carry_short s2] [--seeds 3] [--out FILE.json]
+        carry_grip carry_point carry_stepping carry_short carry_brisk s2 s2_brisk] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -81,7 +85,9 @@ CASES = (
     "carry_point",
     "carry_stepping",
     "carry_short",
+    "carry_brisk",
     "s2",
+    "s2_brisk",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -91,6 +97,9 @@ POINT_CARRY = {"grasp_height": 0.05, "carry_momentum": True}
 POINT_CARRY_GAINS = dataclasses.replace(FIXED_FOOTSTEP_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1])
 POINT_CARRY_STEPPING = dataclasses.replace(WALKING_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1])
 SHORT_CARRY = POINT_CARRY | {"carry_max_step": 0.15}  # carry_short: carry_point's plan with steps of 15 cm at most
+BRISK_CARRY = SHORT_CARRY | {"carry_step_duration": 0.5}  # carry_brisk: and 0.5 s steps, as the agent's walks
+# The palms spin with the box about the grasp line in the QP (TrackingGains.w_grip_spin), as torsional friction does.
+SPIN_CARRY_GAINS = dataclasses.replace(POINT_CARRY_GAINS, w_grip_spin=1000.0)
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -307,7 +316,15 @@ def main(argv: list[str] | None = None) -> dict:
             _scenario_episode("tracked", "carry", args.cache, POINT_CARRY_GRIP, gains, **SHORT_CARRY)
             for gains in (POINT_CARRY_GAINS, POINT_CARRY_STEPPING)
         ],
+        "carry_brisk": lambda: [
+            _scenario_episode("tracked", "carry", args.cache, POINT_CARRY_GRIP, gains, **BRISK_CARRY)
+            for gains in (POINT_CARRY_GAINS, SPIN_CARRY_GAINS)
+        ],
         "s2": lambda: run_scenario("push", args.cache),
+        "s2_brisk": lambda: [
+            _scenario_episode(mode, "push", args.cache, POINT_CARRY_GRIP, SPIN_CARRY_GAINS, **BRISK_CARRY)
+            for mode in ("open_loop", "tracked")
+        ],
     }
     for case in args.cases:
         out[case] = runs[case]()

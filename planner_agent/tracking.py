@@ -41,7 +41,11 @@ torsion limit, and the arm torques stay within their motors' limits (rows droppe
 infeasible). The box's pose tracks the plan's, and the CoM task is the CoM of robot and box (``c_all``, the plan's
 Table I quantity): the palm forces are internal to it. The plan's palm wrenches no longer enter; the QP shares the
 box's load between the palms as its dynamics need (the plans hold it with opposed palm moments that a palm sphere
-cannot apply), and the arm impedance is off (the contact is modelled).
+cannot apply), and the arm impedance is off (the contact is modelled). With ``w_grip_spin`` each palm also spins with
+the box about the grasp line (a soft task on their relative angular acceleration about it): that is what MuJoCo's
+torsional friction does while the torsion is within its limit, and without it the QP's torsion was a force its
+model applied but the physics did not, so the box's attitude about the grasp line went uncorrected (a point-grip
+carry, tracked: the box pitched 4-7 deg in the palms through the carry and tipped out near its end; with it 1-3 deg).
 
 Footsteps (``TrackingGains.step_adjust``, on in :data:`WALKING_GAINS`): the G1's soles are 6 cm wide, so the CoP
 can correct a lateral DCM error of a centimetre or two at most, which a single support of 0.75 s multiplies by
@@ -142,6 +146,10 @@ class TrackingGains:
     grip_torsion: float = 0.01  # [m]
     w_grip: float = 1e-3
     arm_torque_margin: float = 0.9
+    # The held box: weight of each palm's spin acceleration about the grasp line equal to the box's (MuJoCo's
+    # torsional friction holds the palm and the box together about n while the torsion is within its limit; the
+    # torsion variable is its reaction). A soft task: a torsion at its limit lets them slip. None: the spin is free.
+    w_grip_spin: float | None = None
     # Walking (WALKING_GAINS): horizontal CoM feedback by the DCM law p_des = p_ref + (1 + k/omega)(xi - xi_ref),
     # a = omega^2 (c - p_des), i.e. kp = omega (omega + k), kd = omega + k with omega = sqrt(g / CoM height above the
     # stance soles): about 26 s^-2 and 6.8 s^-1 at k = 3 (com_kp, com_kd, 200 and 28, saturate the CoP of a
@@ -513,11 +521,18 @@ class PlanTracker:
             n = normals[h]
             point = palms[h] + c.HAND_SPHERE_RADIUS * n  # where the box presses on the palm sphere
             Jp, Jr = self._jac(self.body[h], point)
-            Jdp, _ = self._jac(self.body[h], point, dot=True)
+            Jdp, Jdr = self._jac(self.body[h], point, dot=True)
             mujoco.mj_jac(m, d, jp, jr, point, bid)
             Jbp, Jbr = jp[:, dofs].copy(), jr[:, dofs].copy()
             mujoco.mj_jacDot(m, d, jp, jr, point, bid)
-            Jdbp = jp[:, dofs].copy()
+            Jdbp, Jdbr = jp[:, dofs].copy(), jr[:, dofs].copy()
+            if g.w_grip_spin is not None:  # static torsional friction: the palm spins with the box about n
+                row = np.zeros((1, nx))
+                row[0, :nr], row[0, box] = n @ Jr, -(n @ Jbr)
+                spin_rate = n @ (Jr @ qd - Jbr @ qd_b)
+                a_spin = -(n @ (Jdr @ qd - Jdbr @ qd_b)) - g.contact_kd * spin_rate
+                H += g.w_grip_spin * row.T @ row
+                r -= g.w_grip_spin * row[0] * a_spin
             dyn[:, sl.start : sl.start + 3], dyn[:, sl.start + 3] = Jbp.T, Jbr.T @ n
             row = np.zeros((3, nx))
             row[:, :nr], row[:, box] = Jp, -Jbp

@@ -174,6 +174,7 @@ def plan_trolley_scenario(
     carry_momentum: bool = False,
     held_keep_out: str = "superellipsoid",
     carry_max_step: float | None = None,
+    carry_step_duration: float | None = None,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -204,7 +205,8 @@ def plan_trolley_scenario(
     the exact ``"rounded_box"`` (on the 5 kg, +0.6 rad cell the holistic plan's elbow then stays 5.5 mm out of the
     box's corner instead of 11.2 mm; ``benchmarks/scenarios.py --held-keep-out``); ``carry_max_step`` [m]: the
     carry's longest step (None: ``walk_to``'s 0.25 m; tracked, the carry falls in its first long strides, in
-    single supports of 1.15 s: ``benchmarks/execution.py --cases carry_short``)."""
+    single supports of 1.15 s: ``benchmarks/execution.py --cases carry_short``); ``carry_step_duration`` [s]: the
+    carry's nominal step duration (None: :data:`CARRY`'s 0.8 s)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -227,6 +229,10 @@ def plan_trolley_scenario(
         if carry_max_step <= 0:
             raise ValueError(f"carry_max_step must be a positive step length [m], got {carry_max_step}")
         carrying["max_step"] = float(carry_max_step)
+    if carry_step_duration is not None:
+        if carry_step_duration <= 0:
+            raise ValueError(f"carry_step_duration must be a positive duration [s], got {carry_step_duration}")
+        carrying["step_duration"] = float(carry_step_duration)
     unknown = [s for s in subtasks if s not in SUBTASKS]
     if unknown or list(subtasks) != list(SUBTASKS[: len(subtasks)]):
         raise ValueError(f"subtasks must be a prefix of {list(SUBTASKS)}, got {list(subtasks)}")
@@ -308,8 +314,7 @@ def plan_trolley_scenario(
             objects=(box,),
             obstacles=(*keep_out, *(t for t in tables if "feet" in t.parts), platform),
             name="carry",
-            **(CARRY | held),
-            **carrying,
+            **(CARRY | held | carrying),
             **{**common, "weights": CARRY_MOMENTUM_WEIGHTS if carry_momentum else CARRY_WEIGHTS},
         )
         if not solve("carry", problem):

@@ -33,7 +33,8 @@ the agent's cache):
 * ``carry_brisk``: ``carry_short`` with 0.5 s steps (``AgentConfig.carry_step_duration``, as the agent's walks;
   the carry's default is 0.8 s), tracked with ``POINT_CARRY_GAINS`` and with the palms' spin tied to the box's
   (``SPIN_CARRY_GAINS``: ``TrackingGains.w_grip_spin``); ``s2_brisk``: the whole S2 so, open loop and tracked with
-  ``SPIN_CARRY_GAINS``.
+  ``SPIN_CARRY_GAINS``; ``carry_turn`` / ``s2_turn``: the same with the box turning with the robot in the carry
+  (``AgentConfig.carry_turn``, ``trolley_scenario.CARRY_TURN``).
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -42,7 +43,8 @@ Also the agent's median wall time per ``predict`` and the episode's real-time fa
 of the control loop; planning excluded) on this machine. Writes JSON.
 
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
-        carry_grip carry_point carry_stepping carry_short carry_brisk s2 s2_brisk] [--seeds 3] [--out FILE.json]
+        carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
+        s2_turn] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -86,8 +88,10 @@ CASES = (
     "carry_stepping",
     "carry_short",
     "carry_brisk",
+    "carry_turn",
     "s2",
     "s2_brisk",
+    "s2_turn",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -98,6 +102,7 @@ POINT_CARRY_GAINS = dataclasses.replace(FIXED_FOOTSTEP_GAINS, box_in_qp=True, gr
 POINT_CARRY_STEPPING = dataclasses.replace(WALKING_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1])
 SHORT_CARRY = POINT_CARRY | {"carry_max_step": 0.15}  # carry_short: carry_point's plan with steps of 15 cm at most
 BRISK_CARRY = SHORT_CARRY | {"carry_step_duration": 0.5}  # carry_brisk: and 0.5 s steps, as the agent's walks
+TURN_CARRY = BRISK_CARRY | {"carry_turn": True}  # carry_turn: and the box turning with the robot (CARRY_TURN)
 # The palms spin with the box about the grasp line in the QP (TrackingGains.w_grip_spin), as torsional friction does.
 SPIN_CARRY_GAINS = dataclasses.replace(POINT_CARRY_GAINS, w_grip_spin=1000.0)
 
@@ -321,6 +326,13 @@ def main(argv: list[str] | None = None) -> dict:
             for gains in (POINT_CARRY_GAINS, SPIN_CARRY_GAINS)
         ],
         "s2": lambda: run_scenario("push", args.cache),
+        "carry_turn": lambda: [
+            _scenario_episode("tracked", "carry", args.cache, POINT_CARRY_GRIP, SPIN_CARRY_GAINS, **TURN_CARRY)
+        ],
+        "s2_turn": lambda: [
+            _scenario_episode(mode, "push", args.cache, POINT_CARRY_GRIP, SPIN_CARRY_GAINS, **TURN_CARRY)
+            for mode in ("open_loop", "tracked")
+        ],
         "s2_brisk": lambda: [
             _scenario_episode(mode, "push", args.cache, POINT_CARRY_GRIP, SPIN_CARRY_GAINS, **BRISK_CARRY)
             for mode in ("open_loop", "tracked")

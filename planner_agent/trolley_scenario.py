@@ -116,6 +116,12 @@ CARRY_MOMENTUM_WEIGHTS = dataclasses.replace(
     angular_momentum=WholeBodyWeights().angular_momentum,
     com_acceleration=WholeBodyWeights().com_acceleration,
 )
+# ``plan_trolley_scenario(carry_turn=True)``: the box turns with the robot in the carry. With the pick-up's weights
+# (the arms' posture term 1e-2, the box's velocity terms 1e3, which penalize its yaw rate too) the carry keeps the
+# box's world yaw while the robot turns by about 1 rad to face the trolley at the carry's end: the arms end twisted,
+# the box off to the right, and tracked, the box tips in the palms over those last seconds (19.3 deg at most against
+# 3.3 deg with these; benchmarks/execution.py --cases carry_brisk carry_turn).
+CARRY_TURN = {"arm_posture": 1.0, "object_velocity": 10.0}
 # Placing: the carry's weights with 10 times the base and arm velocity terms. With the carry's, the robot stood up
 # from its bow in the release's first interval (0.3 s), and the right palm swept 7.7 cm deep through the box's top
 # edge between the nodes (the 100 Hz replay); 5.5 cm with these and the keep-out at the intervals' quarters.
@@ -175,6 +181,7 @@ def plan_trolley_scenario(
     held_keep_out: str = "superellipsoid",
     carry_max_step: float | None = None,
     carry_step_duration: float | None = None,
+    carry_turn: bool = False,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -206,7 +213,8 @@ def plan_trolley_scenario(
     box's corner instead of 11.2 mm; ``benchmarks/scenarios.py --held-keep-out``); ``carry_max_step`` [m]: the
     carry's longest step (None: ``walk_to``'s 0.25 m; tracked, the carry falls in its first long strides, in
     single supports of 1.15 s: ``benchmarks/execution.py --cases carry_short``); ``carry_step_duration`` [s]: the
-    carry's nominal step duration (None: :data:`CARRY`'s 0.8 s)."""
+    carry's nominal step duration (None: :data:`CARRY`'s 0.8 s); ``carry_turn``: the carry's weights changed by
+    :data:`CARRY_TURN` (the box turns with the robot)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -299,6 +307,9 @@ def plan_trolley_scenario(
     place_xy = t_pos + R_t @ [0.0, box_local_y]
     stance = place_xy + R_t @ [0.0, -standoff]
     if "carry" in subtasks:
+        carry_weights = CARRY_MOMENTUM_WEIGHTS if carry_momentum else CARRY_WEIGHTS
+        if carry_turn:
+            carry_weights = dataclasses.replace(carry_weights, **CARRY_TURN)
         # Back away from the table first (straight back, CARRY_BACK_OFF), then turn to the trolley: a turn at the
         # pick-up stance swept the box over the table and the path to the trolley clipped the table's corner leg.
         here = sole_midpoint(model, q)
@@ -315,7 +326,7 @@ def plan_trolley_scenario(
             obstacles=(*keep_out, *(t for t in tables if "feet" in t.parts), platform),
             name="carry",
             **(CARRY | held | carrying),
-            **{**common, "weights": CARRY_MOMENTUM_WEIGHTS if carry_momentum else CARRY_WEIGHTS},
+            **{**common, "weights": carry_weights},
         )
         if not solve("carry", problem):
             return out
@@ -355,7 +366,8 @@ def plan_trolley_scenario(
         cop_margin=0.6,
         base_rate=5.0,
         name="place",
-        **({"waist_torque_max": PLACE_WAIST_TORQUE} | held),  # the carry's grip and wrist limits: it ends at them
+        # the carry's grip and wrist limits (it ends at them), the waist's within PLACE_WAIST_TORQUE
+        **(held | {"waist_torque_max": min(PLACE_WAIST_TORQUE, held.get("waist_torque_max", math.inf))}),
         **{**common, "weights": PLACE_WEIGHTS},
     )
     if not solve("place", place):

@@ -20,7 +20,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic, rpy_matrix  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, with_object_mass  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
-from locoman.planner_agent.tracking import track, tracking_env  # noqa: E402
+from locoman.planner_agent.tracking import TrackingGains, track, tracking_env  # noqa: E402
 from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
 
 from helpers import assert_penetration_within  # noqa: E402
@@ -211,7 +211,13 @@ def _palm_spin_deg(plan, problem, model, hand) -> float:
     return worst
 
 
-def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_physics(solved):
+@pytest.fixture(scope="module")
+def point_solved(solved):
+    """The pick-up planned with ``trolley_scenario.POINT_GRIP``: (problem, plan)."""
+    return _solve_grip(solved, POINT_GRIP)
+
+
+def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_physics(solved, point_solved):
     """``trolley_scenario.POINT_GRIP`` (``grip_patch=0``, ``grip_spin``): converged; the palm wrench is a force
     at the sphere's contact point plus a torsion within the sphere's torsional friction, and the palms do not
     spin on the box (eq. (5b) about the normal; the shipped plan turns them by tens of degrees), and every joint
@@ -219,7 +225,7 @@ def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_phy
     within 4 of their 5 N m (the shipped plan saturates them) and the box is lifted within 1 cm of the plan's 20 cm
     (``benchmarks/to_primitives.py``: 19.8 cm a second after the hold, 17.5 cm for the shipped plan)."""
     env, problem, model, plan, optimizer = solved
-    point_problem, point = _solve_grip(solved, POINT_GRIP)
+    point_problem, point = point_solved
     carried = np.concatenate([problem.phase_nodes("lift"), problem.phase_nodes("hold")])
     for hand in ("left_hand", "right_hand"):
         assert _palm_spin_deg(point, point_problem, model, hand) < 0.5
@@ -242,3 +248,32 @@ def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_phy
     z = r.object_positions["box"][:, 2]
     assert z[-1] - z[0] >= LIFT - 0.01, z[-1] - z[0]
     assert np.max(wrist_torque) <= 4.0, np.max(wrist_torque, axis=0)
+
+
+def test_tracker_rights_a_box_twisted_in_the_palms_when_their_spin_is_tied_to_it(point_solved):
+    """The point-grip pick-up tracked with the held box in the QP and the palms' spin about the grasp line tied to
+    the box's (``TrackingGains.w_grip_spin``, as MuJoCo's torsional friction ties them): a 3 N m torque about the
+    grasp line for 0.3 s in the hold, beyond what the palms' torsional friction holds, twists the box by more than
+    15 deg in the palms; 2.5 s later the tracker has turned it back within 11 deg of level (measured 8.4 deg; with
+    the spin free, the QP's torsion is a force the physics does not apply and the box stays at 14.4 deg), and it is
+    still held up."""
+    _, point = point_solved
+    tenv = tracking_env("G1Trolley-v0")
+    tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    m, d = tenv.model, tenv.data
+    box, palms = m.body("box").id, [m.geom(g).id for g in c.HAND_GEOMS]
+    t_push = (point.t[-1] - 0.5, point.t[-1] - 0.2)  # in the hold
+    tilt = []
+
+    def monitor(t, env):
+        n = d.geom_xpos[palms[1]] - d.geom_xpos[palms[0]]
+        d.xfrc_applied[box, 3:] = 3.0 * n / np.linalg.norm(n) if t_push[0] <= t < t_push[1] else 0.0
+        tilt.append(np.degrees(np.arccos(np.clip(d.xmat[box][8], -1.0, 1.0))))
+
+    gains = TrackingGains(grip_torsion=c.HAND_FRICTION[1], w_grip_spin=1000.0)
+    r = track(tenv, point, gains=gains, monitor=monitor, settle_s=2.5)
+    assert not r.fell, r.fall_time
+    assert max(tilt) > 15.0, max(tilt)
+    assert tilt[-1] < 11.0, tilt[-1]
+    z = r.object_positions["box"][:, 2]
+    assert z[-1] - z[0] >= LIFT - 0.04, z[-1] - z[0]

@@ -44,8 +44,9 @@ box's load between the palms as its dynamics need (the plans hold it with oppose
 cannot apply), and the arm impedance is off (the contact is modelled). With ``w_grip_spin`` each palm also spins with
 the box about the grasp line (a soft task on their relative angular acceleration about it): that is what MuJoCo's
 torsional friction does while the torsion is within its limit, and without it the QP's torsion was a force its
-model applied but the physics did not, so the box's attitude about the grasp line went uncorrected (a point-grip
-carry, tracked: the box pitched 4-7 deg in the palms through the carry and tipped out near its end; with it 1-3 deg).
+model applied but the physics did not, so the box's attitude about the grasp line went uncorrected (the point-grip
+carry with 0.5 s steps, ``benchmarks/execution.py --cases carry_brisk``: without it the box tips out of the palms
+near the carry's end, with it the box is carried to the end; ``tests/test_planner_pickup.py`` twists a held box).
 
 Footsteps (``TrackingGains.step_adjust``, on in :data:`WALKING_GAINS`): the G1's soles are 6 cm wide, so the CoP
 can correct a lateral DCM error of a centimetre or two at most, which a single support of 0.75 s multiplies by

@@ -251,29 +251,32 @@ def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_phy
 
 
 def test_tracker_rights_a_box_twisted_in_the_palms_when_their_spin_is_tied_to_it(point_solved):
-    """The point-grip pick-up tracked with the held box in the QP and the palms' spin about the grasp line tied to
-    the box's (``TrackingGains.w_grip_spin``, as MuJoCo's torsional friction ties them): a 3 N m torque about the
-    grasp line for 0.3 s in the hold, beyond what the palms' torsional friction holds, twists the box by more than
-    15 deg in the palms; 2.5 s later the tracker has turned it back within 11 deg of level (measured 8.4 deg; with
-    the spin free, the QP's torsion is a force the physics does not apply and the box stays at 14.4 deg), and it is
-    still held up."""
+    """The point-grip pick-up tracked with the held box in the QP: a 3 N m torque about the grasp line for 0.3 s
+    in the hold, beyond what the palms' torsional friction holds, twists the box by more than 15 deg in the palms.
+    With the palms' spin about the grasp line tied to the box's (``TrackingGains.w_grip_spin``, as MuJoCo's
+    torsional friction ties them) the tracker turns it back within 11 deg of level 2.5 s later (measured 8.8 deg);
+    with the spin free, the QP's torsion is a force the physics does not apply, and the box stays tilted by more than
+    12 deg (14.5). Either way it is still held up."""
     _, point = point_solved
-    tenv = tracking_env("G1Trolley-v0")
-    tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
-    m, d = tenv.model, tenv.data
-    box, palms = m.body("box").id, [m.geom(g).id for g in c.HAND_GEOMS]
     t_push = (point.t[-1] - 0.5, point.t[-1] - 0.2)  # in the hold
-    tilt = []
+    final = {}
+    for w_grip_spin in (None, 1000.0):
+        tenv = tracking_env("G1Trolley-v0")
+        tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+        m, d = tenv.model, tenv.data
+        box, palms = m.body("box").id, [m.geom(g).id for g in c.HAND_GEOMS]
+        tilt = []
 
-    def monitor(t, env):
-        n = d.geom_xpos[palms[1]] - d.geom_xpos[palms[0]]
-        d.xfrc_applied[box, 3:] = 3.0 * n / np.linalg.norm(n) if t_push[0] <= t < t_push[1] else 0.0
-        tilt.append(np.degrees(np.arccos(np.clip(d.xmat[box][8], -1.0, 1.0))))
+        def monitor(t, env, d=d, box=box, palms=palms, tilt=tilt):
+            n = d.geom_xpos[palms[1]] - d.geom_xpos[palms[0]]
+            d.xfrc_applied[box, 3:] = 3.0 * n / np.linalg.norm(n) if t_push[0] <= t < t_push[1] else 0.0
+            tilt.append(np.degrees(np.arccos(np.clip(d.xmat[box][8], -1.0, 1.0))))
 
-    gains = TrackingGains(grip_torsion=c.HAND_FRICTION[1], w_grip_spin=1000.0)
-    r = track(tenv, point, gains=gains, monitor=monitor, settle_s=2.5)
-    assert not r.fell, r.fall_time
-    assert max(tilt) > 15.0, max(tilt)
-    assert tilt[-1] < 11.0, tilt[-1]
-    z = r.object_positions["box"][:, 2]
-    assert z[-1] - z[0] >= LIFT - 0.04, z[-1] - z[0]
+        gains = TrackingGains(grip_torsion=c.HAND_FRICTION[1], w_grip_spin=w_grip_spin)
+        r = track(tenv, point, gains=gains, monitor=monitor, settle_s=2.5)
+        assert not r.fell, (w_grip_spin, r.fall_time)
+        assert max(tilt) > 15.0, (w_grip_spin, max(tilt))
+        z = r.object_positions["box"][:, 2]
+        assert z[-1] - z[0] >= LIFT - 0.04, (w_grip_spin, z[-1] - z[0])
+        final[w_grip_spin] = tilt[-1]
+    assert final[1000.0] < 11.0 < 12.0 < final[None], final

@@ -34,7 +34,10 @@ the agent's cache):
   the carry's default is 0.8 s), tracked with ``POINT_CARRY_GAINS`` and with the palms' spin tied to the box's
   (``SPIN_CARRY_GAINS``: ``TrackingGains.w_grip_spin``); ``s2_brisk``: the whole S2 so, open loop and tracked with
   ``SPIN_CARRY_GAINS``; ``carry_turn`` / ``s2_turn``: the same with the box turning with the robot in the carry
-  (``AgentConfig.carry_turn``, ``trolley_scenario.CARRY_TURN``).
+  (``AgentConfig.carry_turn``, ``trolley_scenario.CARRY_TURN``); ``s2_place``: ``s2_turn`` with the place's waist
+  bound at 35 N m (``AgentConfig.place_waist_torque``; ``trolley_scenario.PLACE_WAIST_TORQUE`` is 45), tracked with
+  ``SPIN_CARRY_GAINS`` and with the palms' friction and torsion sharing one budget in the QP (``CONE_CARRY_GAINS``:
+  ``TrackingGains.grip_cone_coupled``, as in MuJoCo's elliptic cone).
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -44,7 +47,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
 
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
-        s2_turn] [--seeds 3] [--out FILE.json]
+        s2_turn s2_place] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -92,6 +95,7 @@ CASES = (
     "s2",
     "s2_brisk",
     "s2_turn",
+    "s2_place",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -105,6 +109,10 @@ BRISK_CARRY = SHORT_CARRY | {"carry_step_duration": 0.5}  # carry_brisk: and 0.5
 TURN_CARRY = BRISK_CARRY | {"carry_turn": True}  # carry_turn: and the box turning with the robot (CARRY_TURN)
 # The palms spin with the box about the grasp line in the QP (TrackingGains.w_grip_spin), as torsional friction does.
 SPIN_CARRY_GAINS = dataclasses.replace(POINT_CARRY_GAINS, w_grip_spin=1000.0)
+# s2_place: the place's waist bound lowered (its bow saturated the waist pitch motor), and the palms' friction and
+# torsion as one budget in the QP (TrackingGains.grip_cone_coupled).
+PLACE_CARRY = TURN_CARRY | {"place_waist_torque": 35.0}
+CONE_CARRY_GAINS = dataclasses.replace(SPIN_CARRY_GAINS, grip_cone_coupled=True)
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -214,6 +222,7 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
         "box_in_qp": bool(gains is not None and gains.box_in_qp),
         "step_adjust": None if gains is None else gains.step_adjust,
         **({"settings": settings, "grip_torsion": gains.grip_torsion} if settings else {}),
+        **({"w_grip_spin": gains.w_grip_spin, "grip_cone_coupled": gains.grip_cone_coupled} if gains else {}),
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
         "plan_s": float(plan.t[-1]),
@@ -332,6 +341,10 @@ def main(argv: list[str] | None = None) -> dict:
         "s2_turn": lambda: [
             _scenario_episode(mode, "push", args.cache, POINT_CARRY_GRIP, SPIN_CARRY_GAINS, **TURN_CARRY)
             for mode in ("open_loop", "tracked")
+        ],
+        "s2_place": lambda: [
+            _scenario_episode("tracked", "push", args.cache, POINT_CARRY_GRIP, gains, **PLACE_CARRY)
+            for gains in (SPIN_CARRY_GAINS, CONE_CARRY_GAINS)
         ],
         "s2_brisk": lambda: [
             _scenario_episode(mode, "push", args.cache, POINT_CARRY_GRIP, SPIN_CARRY_GAINS, **BRISK_CARRY)

@@ -47,6 +47,11 @@ torsional friction does while the torsion is within its limit, and without it th
 model applied but the physics did not, so the box's attitude about the grasp line went uncorrected (the point-grip
 carry with 0.5 s steps, ``benchmarks/execution.py --cases carry_brisk``: without it the box tips out of the palms
 near the carry's end, with it the box is carried to the end; ``tests/test_planner_pickup.py`` twists a held box).
+With ``grip_cone_coupled`` a palm's friction and torsion share one budget, ``|t . f| / grip_mu + |m| / grip_torsion
+<= N``: MuJoCo's elliptic cone couples them, so a palm whose torsion is near its limit slides along the face under
+a tangential load the pyramid alone allows (in the place's bow the box's right side slid 5.6 cm down the right palm
+and off it; ``tests/test_planner_pickup.py`` loads a held box both ways, ``benchmarks/execution.py --cases
+s2_place``).
 
 Footsteps (``TrackingGains.step_adjust``, on in :data:`WALKING_GAINS`): the G1's soles are 6 cm wide, so the CoP
 can correct a lateral DCM error of a centimetre or two at most, which a single support of 0.75 s multiplies by
@@ -151,6 +156,11 @@ class TrackingGains:
     # torsional friction holds the palm and the box together about n while the torsion is within its limit; the
     # torsion variable is its reaction). A soft task: a torsion at its limit lets them slip. None: the spin is free.
     w_grip_spin: float | None = None
+    # The held box: the palms' friction and torsion share one budget, |t . f| / grip_mu + |m| / grip_torsion <= N (a
+    # polytope inside MuJoCo's elliptic cone, which couples them), so the QP squeezes harder where both are high.
+    # False: each apart, |t . f| <= grip_mu N and |m| <= grip_torsion N (together they leave the cone: a palm whose
+    # torsion is at its limit slides along the face).
+    grip_cone_coupled: bool = False
     # Walking (WALKING_GAINS): horizontal CoM feedback by the DCM law p_des = p_ref + (1 + k/omega)(xi - xi_ref),
     # a = omega^2 (c - p_des), i.e. kp = omega (omega + k), kd = omega + k with omega = sqrt(g / CoM height above the
     # stance soles): about 26 s^-2 and 6.8 s^-1 at k = 3 (com_kp, com_kd, 200 and 28, saturate the CoP of a
@@ -328,6 +338,7 @@ class PlanTracker:
         self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         self._tau = np.zeros(c.NUM_JOINTS)
         self.failures = 0
+        self.grip_wrench: dict[str, tuple[float, float, float]] = {}  # the last step's, while the box is held
         self._touched = {f: bool(plan.forces[f][min(1, plan.n_nodes - 1)][2] > self.g.contact_force) for f in SOLES}
         self._touchdown_t = dict.fromkeys(SOLES, -np.inf)
         self._carrying = any(np.abs(plan.forces.get(h, np.zeros((1, 3)))).max() > 1e-3 for h in HANDS)
@@ -544,13 +555,16 @@ class PlanTracker:
             t1 = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
             t1 /= np.linalg.norm(t1)
             t2 = np.cross(n, t1)
-            Gi = np.zeros((7, nx))
+            if g.grip_cone_coupled:  # |t . f| / grip_mu + |m| / grip_torsion <= N, inside MuJoCo's elliptic cone
+                rows = [(tv, s) for tv in (t1, -t1, t2, -t2) for s in (1.0, -1.0)]
+            else:  # |t . f| <= grip_mu N and |m| <= grip_torsion N apart
+                rows = [(tv, 0.0) for tv in (t1, -t1, t2, -t2)] + [(np.zeros(3), 1.0), (np.zeros(3), -1.0)]
+            Gi = np.zeros((1 + len(rows), nx))
             Gi[0, sl.start : sl.start + 3] = n  # n . f <= -f_min
-            for i, tv in enumerate((t1, -t1, t2, -t2)):
-                Gi[1 + i, sl.start : sl.start + 3] = tv + g.grip_mu * n
-            Gi[5, sl.start : sl.start + 3] = Gi[6, sl.start : sl.start + 3] = g.grip_torsion * n
-            Gi[5, sl.start + 3], Gi[6, sl.start + 3] = 1.0, -1.0
-            hi = np.zeros(7)
+            for i, (tv, s) in enumerate(rows, start=1):
+                Gi[i, sl.start : sl.start + 3] = tv / g.grip_mu + n if tv.any() else n
+                Gi[i, sl.start + 3] = s / g.grip_torsion
+            hi = np.zeros(len(Gi))
             hi[0] = -g.grip_f_min
             ineq_G.append(Gi)
             ineq_h.append(hi)
@@ -785,6 +799,15 @@ class PlanTracker:
             return self._tau
         qdd = x[:NV_ROBOT]
         tau = Tau @ x + tau0
+        # The QP's palm wrenches on the held box, per hand: (normal force N [N], tangential force [N], torsion [N m]).
+        self.grip_wrench = {
+            h: (
+                float(-grip_normals[h] @ x[sl][:3]),
+                float(np.linalg.norm(np.cross(grip_normals[h], x[sl][:3]))),
+                float(x[sl][3]),
+            )
+            for h, sl in hand_cols.items()
+        }
         # Arms: Coulomb friction compensation (the joints' dry friction, MJCF frictionloss 0.3 N m, is a constraint
         # force the dynamics rows above do not see; a wrist asked for less stays put) and, while the hands hold an
         # object, a joint impedance about the plan (the env's PD gains times ``arm_impedance``): acceleration

@@ -182,6 +182,7 @@ def plan_trolley_scenario(
     carry_max_step: float | None = None,
     carry_step_duration: float | None = None,
     carry_turn: bool = False,
+    place_waist_torque: float | None = None,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -214,7 +215,8 @@ def plan_trolley_scenario(
     carry's longest step (None: ``walk_to``'s 0.25 m; tracked, the carry falls in its first long strides, in
     single supports of 1.15 s: ``benchmarks/execution.py --cases carry_short``); ``carry_step_duration`` [s]: the
     carry's nominal step duration (None: :data:`CARRY`'s 0.8 s); ``carry_turn``: the carry's weights changed by
-    :data:`CARRY_TURN` (the box turns with the robot)."""
+    :data:`CARRY_TURN` (the box turns with the robot); ``place_waist_torque`` [N m]: the place's bound on the waist's
+    static torques (None: :data:`PLACE_WAIST_TORQUE`, or the grip's ``waist_torque_max`` where smaller)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -241,6 +243,8 @@ def plan_trolley_scenario(
         if carry_step_duration <= 0:
             raise ValueError(f"carry_step_duration must be a positive duration [s], got {carry_step_duration}")
         carrying["step_duration"] = float(carry_step_duration)
+    if place_waist_torque is not None and not 0 < place_waist_torque <= PLACE_WAIST_TORQUE:
+        raise ValueError(f"place_waist_torque must be in (0, {PLACE_WAIST_TORQUE}] N m, got {place_waist_torque}")
     unknown = [s for s in subtasks if s not in SUBTASKS]
     if unknown or list(subtasks) != list(SUBTASKS[: len(subtasks)]):
         raise ValueError(f"subtasks must be a prefix of {list(SUBTASKS)}, got {list(subtasks)}")
@@ -355,6 +359,7 @@ def plan_trolley_scenario(
             double_support(4 * 0.2, 4, left, right, "release", (), (on_deck,)),
         )
     )
+    waist = place_waist_torque or min(PLACE_WAIST_TORQUE, held.get("waist_torque_max", math.inf))
     place = WholeBodyProblem(
         sched,
         q,
@@ -363,11 +368,14 @@ def plan_trolley_scenario(
         q_guess=np.tile(q, (sched.n_nodes, 1)),
         keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
         release_slip=RELEASE_SLIP,
+        # the wrists out of the thighs: letting go low beside the legs, the right wrist swept 1.9 cm into its hip
+        # between the nodes (the 100 Hz replay; on another CPU the same problem's iterates had kept it out)
+        wrist_thigh_collision=True,
         cop_margin=0.6,
         base_rate=5.0,
         name="place",
-        # the carry's grip and wrist limits (it ends at them), the waist's within PLACE_WAIST_TORQUE
-        **(held | {"waist_torque_max": min(PLACE_WAIST_TORQUE, held.get("waist_torque_max", math.inf))}),
+        # the carry's grip and wrist limits (it ends at them), the waist's within PLACE_WAIST_TORQUE or lower
+        **(held | {"waist_torque_max": waist}),
         **{**common, "weights": PLACE_WEIGHTS},
     )
     if not solve("place", place):

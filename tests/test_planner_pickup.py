@@ -280,3 +280,40 @@ def test_tracker_rights_a_box_twisted_in_the_palms_when_their_spin_is_tied_to_it
         assert z[-1] - z[0] >= LIFT - 0.04, (w_grip_spin, z[-1] - z[0])
         final[w_grip_spin] = tilt[-1]
     assert final[1000.0] < 11.0 < 12.0 < final[None], final
+
+
+def test_palms_hold_a_loaded_box_when_friction_and_torsion_share_the_cone(point_solved):
+    """The point-grip pick-up tracked with the palms' spin tied to the box, in the hold: a 2 N m torque about the
+    grasp line and 20 N down on the box for 0.5 s load both the palms' torsion and their friction. MuJoCo's
+    elliptic cone shares one budget between them; with the QP's friction pyramid and torsion limit apart the palms
+    slide along the box's faces by more than 2 cm (measured 3.3 and 2.8) and the box sinks below the lift; with the
+    coupled rows (``TrackingGains.grip_cone_coupled``) the QP squeezes harder and each palm slides under 1.2 cm (0.9,
+    0.7), the box within 1.5 cm of the lift (0.6)."""
+    _, point = point_solved
+    t_push = (point.t[-1] - 0.7, point.t[-1] - 0.2)  # in the hold
+    slide, lift = {}, {}
+    for coupled in (False, True):
+        tenv = tracking_env("G1Trolley-v0")
+        tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+        m, d = tenv.model, tenv.data
+        box, palms = m.body("box").id, [m.geom(g).id for g in c.HAND_GEOMS]
+        on_box = []  # the palm spheres' centres in the box's frame, from just before the load [m]
+
+        def monitor(t, env, d=d, box=box, palms=palms, on_box=on_box):
+            n = d.geom_xpos[palms[1]] - d.geom_xpos[palms[0]]
+            loaded = t_push[0] <= t < t_push[1]
+            d.xfrc_applied[box, 3:] = 2.0 * n / np.linalg.norm(n) if loaded else 0.0
+            d.xfrc_applied[box, 2] = -20.0 if loaded else 0.0
+            if t >= t_push[0] - 0.01:
+                R = d.xmat[box].reshape(3, 3)
+                on_box.append([R.T @ (d.geom_xpos[g] - d.xpos[box]) for g in palms])
+
+        gains = TrackingGains(grip_torsion=c.HAND_FRICTION[1], w_grip_spin=1000.0, grip_cone_coupled=coupled)
+        r = track(tenv, point, gains=gains, monitor=monitor, settle_s=1.0)
+        assert not r.fell, (coupled, r.fall_time)
+        on_box = np.array(on_box)
+        slide[coupled] = np.max(np.linalg.norm(on_box - on_box[0], axis=2), axis=0)  # per palm [m]
+        z = r.object_positions["box"][:, 2]
+        lift[coupled] = z[-1] - z[0]
+    assert np.all(slide[False] > 0.02) and np.all(slide[True] < 0.012), slide
+    assert lift[True] >= LIFT - 0.015 > lift[False], lift

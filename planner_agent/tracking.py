@@ -49,8 +49,8 @@ carry with 0.5 s steps, ``benchmarks/execution.py --cases carry_brisk``: without
 near the carry's end, with it the box is carried to the end; ``tests/test_planner_pickup.py`` twists a held box).
 With ``grip_cone_coupled`` a palm's friction and torsion share one budget, ``|t . f| / grip_mu + |m| / grip_torsion
 <= N``: MuJoCo's elliptic cone couples them, so a palm whose torsion is near its limit slides along the face under
-a tangential load the pyramid alone allows (in the place's bow the box's right side slid 5.6 cm down the right palm
-and off it; ``tests/test_planner_pickup.py`` loads a held box both ways, ``benchmarks/execution.py --cases
+a tangential load the pyramid alone allows (in diagnostic traces of the S2 place's bow the box's side slid down one
+palm and off it; ``tests/test_planner_pickup.py`` loads a held box both ways, ``benchmarks/execution.py --cases
 s2_place``).
 
 Footsteps (``TrackingGains.step_adjust``, on in :data:`WALKING_GAINS`): the G1's soles are 6 cm wide, so the CoP
@@ -338,7 +338,6 @@ class PlanTracker:
         self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         self._tau = np.zeros(c.NUM_JOINTS)
         self.failures = 0
-        self.grip_wrench: dict[str, tuple[float, float, float]] = {}  # the last step's, while the box is held
         self._touched = {f: bool(plan.forces[f][min(1, plan.n_nodes - 1)][2] > self.g.contact_force) for f in SOLES}
         self._touchdown_t = dict.fromkeys(SOLES, -np.inf)
         self._carrying = any(np.abs(plan.forces.get(h, np.zeros((1, 3)))).max() > 1e-3 for h in HANDS)
@@ -799,15 +798,6 @@ class PlanTracker:
             return self._tau
         qdd = x[:NV_ROBOT]
         tau = Tau @ x + tau0
-        # The QP's palm wrenches on the held box, per hand: (normal force N [N], tangential force [N], torsion [N m]).
-        self.grip_wrench = {
-            h: (
-                float(-grip_normals[h] @ x[sl][:3]),
-                float(np.linalg.norm(np.cross(grip_normals[h], x[sl][:3]))),
-                float(x[sl][3]),
-            )
-            for h, sl in hand_cols.items()
-        }
         # Arms: Coulomb friction compensation (the joints' dry friction, MJCF frictionloss 0.3 N m, is a constraint
         # force the dynamics rows above do not see; a wrist asked for less stays put) and, while the hands hold an
         # object, a joint impedance about the plan (the env's PD gains times ``arm_impedance``): acceleration

@@ -288,7 +288,7 @@ def test_palms_hold_a_loaded_box_when_friction_and_torsion_share_the_cone(point_
     elliptic cone shares one budget between them; with the QP's friction pyramid and torsion limit apart the palms
     slide along the box's faces by more than 2 cm (measured 3.3 and 2.8) and the box sinks below the lift; with the
     coupled rows (``TrackingGains.grip_cone_coupled``) the QP squeezes harder and each palm slides under 1.2 cm (0.9,
-    0.7), the box within 1.5 cm of the lift (0.6)."""
+    0.7), the box within 1.5 cm of the lift (measured 0.6)."""
     _, point = point_solved
     t_push = (point.t[-1] - 0.7, point.t[-1] - 0.2)  # in the hold
     slide, lift = {}, {}

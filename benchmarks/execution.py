@@ -239,8 +239,10 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
 class _GripMonitor:
     """The box in the palms while both palm spheres touch it: its largest tilt (angle of its z axis from the
     vertical [deg], ``predicates.TIP_ANGLE`` ends the episode), how far it slid down between the palms [m]
-    (its height above the palms' midpoint, first grasped sample minus the lowest), and the wrists' pitch and yaw
-    motor torques: the largest [N m] and the share of the samples with one within 1 % of its limit."""
+    (its height above the palms' midpoint, first grasped sample minus the lowest), how far each palm (left, right)
+    moved on the box (its sphere's centre in the box's frame, the farthest from the first grasped sample [m]), and
+    the wrists' pitch and yaw motor torques: the largest [N m] and the share of the samples with one within 1 % of
+    its limit."""
 
     def __init__(self, env):
         m = env.model
@@ -249,7 +251,7 @@ class _GripMonitor:
         wrists = [n for n in c.JOINT_NAMES if "wrist_pitch" in n or "wrist_yaw" in n]
         self.wrists = [m.actuator(n).id for n in wrists]
         self.wrist_limit = np.array([m.jnt_actfrcrange[m.joint(n).id, 1] for n in wrists])
-        self.tilt, self.heights, self.wrist = 0.0, [], []
+        self.tilt, self.heights, self.wrist, self.on_box = 0.0, [], [], []
 
     def __call__(self, env) -> None:
         m, d = env.model, env.data
@@ -263,14 +265,23 @@ class _GripMonitor:
         self.tilt = max(self.tilt, float(np.degrees(np.arccos(np.clip(d.xmat[self.box][8], -1.0, 1.0)))))
         self.heights.append(float(d.xpos[self.box][2] - np.mean([d.geom_xpos[g][2] for g in self.palms])))
         self.wrist.append(np.abs(d.actuator_force[self.wrists]))
+        R = d.xmat[self.box].reshape(3, 3)
+        self.on_box.append([R.T @ (d.geom_xpos[g] - d.xpos[self.box]) for g in self.palms])
 
     def summary(self) -> dict:
         if not self.heights:
-            return {"grip_max_tilt_deg": self.tilt, "grip_slide_m": None, "wrist_max_nm": None, "wrist_at_limit": None}
-        wrist = np.array(self.wrist)
+            return {
+                "grip_max_tilt_deg": self.tilt,
+                "grip_slide_m": None,
+                "palm_slide_m": None,
+                "wrist_max_nm": None,
+                "wrist_at_limit": None,
+            }
+        wrist, on_box = np.array(self.wrist), np.array(self.on_box)
         return {
             "grip_max_tilt_deg": self.tilt,
             "grip_slide_m": self.heights[0] - min(self.heights),
+            "palm_slide_m": np.max(np.linalg.norm(on_box - on_box[0], axis=2), axis=0).tolist(),
             "wrist_max_nm": float(wrist.max()),
             "wrist_at_limit": float(np.mean(np.any(wrist >= 0.99 * self.wrist_limit, axis=1))),
         }

@@ -560,8 +560,8 @@ class PlanTracker:
                 rows = [(tv, 0.0) for tv in (t1, -t1, t2, -t2)] + [(np.zeros(3), 1.0), (np.zeros(3), -1.0)]
             Gi = np.zeros((1 + len(rows), nx))
             Gi[0, sl.start : sl.start + 3] = n  # n . f <= -f_min
-            for i, (tv, s) in enumerate(rows, start=1):
-                Gi[i, sl.start : sl.start + 3] = tv / g.grip_mu + n if tv.any() else n
+            for i, (tv, s) in enumerate(rows, start=1):  # (t . f) / grip_mu + s m / grip_torsion <= N = -n . f
+                Gi[i, sl.start : sl.start + 3] = tv / g.grip_mu + n
                 Gi[i, sl.start + 3] = s / g.grip_torsion
             hi = np.zeros(len(Gi))
             hi[0] = -g.grip_f_min

@@ -37,7 +37,10 @@ the agent's cache):
   (``AgentConfig.carry_turn``, ``trolley_scenario.CARRY_TURN``); ``s2_place``: ``s2_turn`` with the place's waist
   bound at 35 N m (``AgentConfig.place_waist_torque``; ``trolley_scenario.PLACE_WAIST_TORQUE`` is 45), tracked with
   ``SPIN_CARRY_GAINS`` and with the palms' friction and torsion sharing one budget in the QP (``CONE_CARRY_GAINS``:
-  ``TrackingGains.grip_cone_coupled``, as in MuJoCo's elliptic cone).
+  ``TrackingGains.grip_cone_coupled``, as in MuJoCo's elliptic cone); ``s2_upright``: ``s2_turn`` with the palms'
+  whole attitude fixed on the box (``WholeBodyProblem.grip_roll``) and the holding arms' static torques within 0.75
+  of their limits (``arm_torque_ratio``) and the place out of the env's fall predicate (``AgentConfig.place_upright``,
+  ``WholeBodyProblem.upright``), tracked with ``SPIN_CARRY_GAINS``.
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -47,7 +50,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
 
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
-        s2_turn s2_place] [--seeds 3] [--out FILE.json]
+        s2_turn s2_place s2_upright] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -96,6 +99,7 @@ CASES = (
     "s2_brisk",
     "s2_turn",
     "s2_place",
+    "s2_upright",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -113,6 +117,11 @@ SPIN_CARRY_GAINS = dataclasses.replace(POINT_CARRY_GAINS, w_grip_spin=1000.0)
 # torsion as one budget in the QP (TrackingGains.grip_cone_coupled).
 PLACE_CARRY = TURN_CARRY | {"place_waist_torque": 35.0}
 CONE_CARRY_GAINS = dataclasses.replace(SPIN_CARRY_GAINS, grip_cone_coupled=True)
+# s2_upright: the palms' whole attitude fixed on the box (``grip_roll``: a palm sphere turned about a tangent of the
+# face rolls along it) and each holding arm's static torques within 0.75 of its motors' limits (``arm_torque_ratio``;
+# the tracker holds the arms within 0.9); the place out of the env's fall predicate (``place_upright``).
+UPRIGHT_GRIP = POINT_CARRY_GRIP | {"grip_roll": True, "arm_torque_ratio": 0.75}
+UPRIGHT_CARRY = TURN_CARRY | {"place_upright": True}
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -242,7 +251,8 @@ class _GripMonitor:
     (its height above the palms' midpoint, first grasped sample minus the lowest), how far each palm (left, right)
     moved on the box (its sphere's centre in the box's frame, the farthest from the first grasped sample [m]), and
     the wrists' pitch and yaw motor torques: the largest [N m] and the share of the samples with one within 1 % of
-    its limit."""
+    its limit; the waist pitch motor's share of those samples within 1 % of its limit and the first time it got
+    there [s]."""
 
     def __init__(self, env):
         m = env.model
@@ -251,7 +261,9 @@ class _GripMonitor:
         wrists = [n for n in c.JOINT_NAMES if "wrist_pitch" in n or "wrist_yaw" in n]
         self.wrists = [m.actuator(n).id for n in wrists]
         self.wrist_limit = np.array([m.jnt_actfrcrange[m.joint(n).id, 1] for n in wrists])
-        self.tilt, self.heights, self.wrist, self.on_box = 0.0, [], [], []
+        self.waist = m.actuator("waist_pitch_joint").id
+        self.waist_limit = float(m.jnt_actfrcrange[m.joint("waist_pitch_joint").id, 1])
+        self.tilt, self.heights, self.wrist, self.on_box, self.waist_at = 0.0, [], [], [], []
 
     def __call__(self, env) -> None:
         m, d = env.model, env.data
@@ -267,6 +279,8 @@ class _GripMonitor:
         self.wrist.append(np.abs(d.actuator_force[self.wrists]))
         R = d.xmat[self.box].reshape(3, 3)
         self.on_box.append([R.T @ (d.geom_xpos[g] - d.xpos[self.box]) for g in self.palms])
+        if abs(d.actuator_force[self.waist]) >= 0.99 * self.waist_limit:
+            self.waist_at.append(float(d.time))
 
     def summary(self) -> dict:
         if not self.heights:
@@ -276,6 +290,8 @@ class _GripMonitor:
                 "palm_slide_m": None,
                 "wrist_max_nm": None,
                 "wrist_at_limit": None,
+                "waist_pitch_at_limit": None,
+                "waist_pitch_limit_first_s": None,
             }
         wrist, on_box = np.array(self.wrist), np.array(self.on_box)
         return {
@@ -284,6 +300,8 @@ class _GripMonitor:
             "palm_slide_m": np.max(np.linalg.norm(on_box - on_box[0], axis=2), axis=0).tolist(),
             "wrist_max_nm": float(wrist.max()),
             "wrist_at_limit": float(np.mean(np.any(wrist >= 0.99 * self.wrist_limit, axis=1))),
+            "waist_pitch_at_limit": len(self.waist_at) / len(self.heights),
+            "waist_pitch_limit_first_s": self.waist_at[0] if self.waist_at else None,
         }
 
 
@@ -356,6 +374,9 @@ def main(argv: list[str] | None = None) -> dict:
         "s2_place": lambda: [
             _scenario_episode("tracked", "push", args.cache, POINT_CARRY_GRIP, gains, **PLACE_CARRY)
             for gains in (SPIN_CARRY_GAINS, CONE_CARRY_GAINS)
+        ],
+        "s2_upright": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **UPRIGHT_CARRY)
         ],
         "s2_brisk": lambda: [
             _scenario_episode(mode, "push", args.cache, POINT_CARRY_GRIP, SPIN_CARRY_GAINS, **BRISK_CARRY)

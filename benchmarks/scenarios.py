@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import locoman  # noqa: E402
+from locoman.envs import constants as c  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
 from locoman.perception.keyframes import (  # noqa: E402
@@ -61,6 +62,19 @@ from locoman.planner_agent.trolley_scenario import (  # noqa: E402
     plan_trolley_scenario,
     solve_holistic,
 )
+
+
+def _torque_use(plan) -> dict:
+    """The largest joint torque of the plan's inverse dynamics over its limit, the joint and the subtask (phase
+    name prefix) where it is asked for."""
+    ratio = inverse_dynamics(plan).limit_ratio
+    k, j = np.unravel_index(np.nanargmax(ratio), ratio.shape)
+    phase = next((name for name, a, b in plan.phases if a <= k < b), "")
+    return {
+        "torque_use_max": float(ratio[k, j]),
+        "torque_use_joint": c.JOINT_NAMES[j],
+        "torque_use_phase": phase,
+    }
 
 
 def run_cell(
@@ -181,7 +195,7 @@ def _figures(env, model, done: list, seed: int, reset: dict, series: bool = Fals
         "sole_drift_m": rep.sole_drift,
         "friction_use": rep.friction_use,
         "cop_use": rep.cop_use,
-        "torque_use_max": float(np.nanmax(inverse_dynamics(plan).limit_ratio)),
+        **_torque_use(plan),
         **{f"penetration_max_{k}_m": float(v.max()) for k, v in pen.per_sample.items()},
         **{f"penetration_avg_{k}_m": v for k, v in pen.mean.items()},
     }
@@ -349,10 +363,17 @@ def markdown_rows(rows: list[dict]) -> list[str]:
             f"| {r['box_mass']:.1f} kg, {r['robot_yaw']:+.1f} rad{label} "
             f"| {solve} | {r['chained_nodes']}, {r['chained_duration_s']:.1f} s | {r['dynamics_residual']:.1e} "
             f"| {1000 * r['sole_drift_m']:.1f} mm | {r['friction_use']:.2f} / {r['cop_use']:.2f} "
-            f"| {r['torque_use_max']:.2f} | {pen} | {lateral:.2f} cm/s "
+            f"| {r['torque_use_max']:.2f}{_torque_where(r)} | {pen} | {lateral:.2f} cm/s "
             f"| {ends}trolley_pushed {flags.get('trolley_pushed', 0.0):.2f} m; success {r['success_at_end']} |"
         )
     return out
+
+
+def _torque_where(row: dict) -> str:
+    """The joint and phase of the row's largest torque use, where it exceeds the limit (none in older rows)."""
+    if row["torque_use_max"] <= 1.0 or "torque_use_joint" not in row:
+        return ""
+    return f" ({row['torque_use_joint'].removesuffix('_joint')}, {row['torque_use_phase']})"
 
 
 def _variant_label(row: dict) -> str:

@@ -7,7 +7,10 @@ per core); ``vm`` is today's default SX engine (merged subexpressions, symmetric
 cold compiled solve (empty cache: code generation and gcc in the build time), then warm compiled solves, each in a
 new Python process that loads the libraries from the disk cache (median of ``--repeats``). Reported per engine:
 wall time of the solve call [s] (problem construction excluded), build [s], IPOPT [s], iterations, seconds per
-iteration, objective; the speed-ups per iteration of compiled over vm and over baseline; the relative objective
+iteration, objective, and IPOPT's time split per iteration between evaluating the NLP's functions and derivatives
+(casadi's timers) and the rest (MUMPS's factorizations and solves, bookkeeping); the speed-ups per iteration of
+compiled over vm (whole, and of the evaluations alone) and over baseline, and the most a faster evaluation could
+give per iteration (vm's iteration over its part without evaluations); the relative objective
 difference between the engines and whether their iteration counts agree. The cache is a fresh temporary directory
 unless ``--cache-dir`` is given (it sets ``LOCOMAN_CACHE_DIR``). Writes JSON atomically.
 
@@ -78,6 +81,11 @@ def _solve(name: str, model: G1Symbolic, engine: str, max_iter: int = 300) -> di
         "objective": stats.objective,
         "status": stats.status,
         "violation": stats.constraint_violation,
+        # IPOPT's time split: evaluating the NLP's functions and derivatives (what compiling changes), the rest
+        # (its linear algebra, MUMPS, and bookkeeping)
+        "eval_s": stats.eval_s,
+        "eval_s_per_iteration": stats.eval_s / max(stats.iterations, 1),
+        "other_s_per_iteration": (stats.solve_s - stats.eval_s) / max(stats.iterations, 1),
     }
 
 
@@ -111,6 +119,9 @@ def run(name: str, model: G1Symbolic, repeats: int = 3, fatrop: bool = False) ->
     warm, vm, base = row["compiled_warm"], row["vm"], row["baseline"]
     row["speedup_per_iteration"] = vm["s_per_iteration"] / warm["s_per_iteration"]
     row["speedup_per_iteration_vs_baseline"] = base["s_per_iteration"] / warm["s_per_iteration"]
+    row["eval_speedup_per_iteration"] = vm["eval_s_per_iteration"] / warm["eval_s_per_iteration"]
+    # The most any evaluation speed-up can give per iteration: vm's iteration without its evaluations.
+    row["speedup_bound_per_iteration"] = vm["s_per_iteration"] / vm["other_s_per_iteration"]
     row["objective_rel_diff"] = abs(warm["objective"] - vm["objective"]) / abs(vm["objective"])
     row["objective_rel_diff_vs_baseline"] = abs(warm["objective"] - base["objective"]) / abs(base["objective"])
     row["same_iterations"] = warm["iterations"] == vm["iterations"] == cold["iterations"]
@@ -121,7 +132,7 @@ def run(name: str, model: G1Symbolic, repeats: int = 3, fatrop: bool = False) ->
     return row
 
 
-S2_SUBTASKS = ("approach", "pickup", "carry", "place")  # the ones that converge today
+S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")  # the whole scenario
 
 
 def run_s2(model: G1Symbolic, mass: float, yaw: float, seed: int) -> dict:
@@ -209,8 +220,9 @@ def main(argv: list[str] | None = None) -> dict:
                 f"violation {e['violation']:.1e}"
             )
         print(
-            f"{'':10} per iteration: compiled {r['speedup_per_iteration']:.2f}x vm, "
-            f"{r['speedup_per_iteration_vs_baseline']:.2f}x baseline; "
+            f"{'':10} per iteration: compiled {r['speedup_per_iteration']:.2f}x vm (evaluations "
+            f"{r['eval_speedup_per_iteration']:.2f}x; at most {r['speedup_bound_per_iteration']:.2f}x with free "
+            f"evaluations), {r['speedup_per_iteration_vs_baseline']:.2f}x baseline; "
             f"objective rel. diff {r['objective_rel_diff']:.1e} "
             f"(vs baseline {r['objective_rel_diff_vs_baseline']:.1e}); same iterations: {r['same_iterations']} "
             f"(as baseline: {r['same_iterations_as_baseline']})"

@@ -161,7 +161,7 @@ class AgentConfig:
     until: the trolley task's last subtask (``trolley_scenario.SUBTASKS``);
     grip: the trolley task's grip settings, as (name, value) pairs (``plan_trolley_scenario``'s ``grip``, e.g.
     ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum,
-    carry_max_step [m], carry_step_duration [s], carry_turn, place_waist_torque [N m]: the trolley task's
+    carry_max_step [m], carry_step_duration [s], carry_turn, place_waist_torque [N m], place_upright: the trolley task's
     ``plan_trolley_scenario`` settings of those names (0 and False: the shipped plans);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
@@ -180,6 +180,7 @@ class AgentConfig:
     carry_step_duration: float = 0.0
     carry_turn: bool = False
     place_waist_torque: float = 0.0
+    place_upright: bool = False
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -294,6 +295,8 @@ class PlannerAgent:
                 settings["carry_turn"] = True
             if cfg.place_waist_torque:
                 settings["place_waist_torque"] = cfg.place_waist_torque
+            if cfg.place_upright:
+                settings["place_upright"] = True
         state = {
             "task": self.task,
             "planner": planner_fingerprint(),
@@ -350,6 +353,7 @@ class PlannerAgent:
                 carry_step_duration=cfg.carry_step_duration or None,
                 carry_turn=cfg.carry_turn,
                 place_waist_torque=cfg.place_waist_torque or None,
+                place_upright=cfg.place_upright,
             )
             plan = chain(results)
         plan.scenario = env.scenario.name

@@ -101,6 +101,16 @@ HANDS = ("left_hand", "right_hand")
 # horizontal tangent, in the object's frame: the squeeze along the face normal is free).
 RESTING_GRIP_DRAG = 5.0
 WAIST_TORQUE_JOINTS = ("waist_roll_joint", "waist_pitch_joint")  # 50 N m motors (the yaw has 88)
+# ``WholeBodyProblem.upright``: the env's fall predicate (``constants.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT``,
+# ``MAX_TORSO_TILT``) kept this far away at every node, for the tracking errors and the interpolation between nodes.
+UPRIGHT_HEIGHT_MARGIN = 0.03  # [m]
+UPRIGHT_TILT_MARGIN = 0.1  # [rad]
+# The arm joints with 25 N m motors (the wrists' pitch and yaw have 5: ``wrist_torque_max``), per hand.
+ARM_TORQUE_JOINTS = {
+    hand: tuple(f"{hand.split('_')[0]}_{j}_joint" for j in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"))
+    + (f"{hand.split('_')[0]}_wrist_roll_joint",)
+    for hand in ("left_hand", "right_hand")
+}
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
 LEG_ROLL = (7, 13)  # q indices of the hip roll joints
 WALK_BASE_HEIGHT = 0.742  # pelvis height above the soles in the bent-knee posture [m]
@@ -210,11 +220,24 @@ class WholeBodyProblem:
     about the face's normal while a palm grips (a sphere pressed on a face rolls but does not spin: its rotation
     relative to the object about the normal stays what it was at the grasp); off (the default), the spin is free,
     and the tracker, which holds each palm's attitude on the box, then departs from the plan's wrists (the shipped
-    pick-up turns the palms by tens of degrees on the box, tests/test_planner_pickup.py). ``waist_torque_max``:
-    static waist roll / pitch torque [N m] while the hands hold something (the weight above the waist and the palm
-    wrenches, base fixed: ``G1Symbolic.gravity_torques`` less ``J^T w``); inf (default): unbounded (the G1's limit
-    is 50 N m; in a diagnostic run, the pick-up with the eq. (3) grip and no waist bound exceeded it in inverse
-    dynamics).
+    pick-up turns the palms by tens of degrees on the box, tests/test_planner_pickup.py). ``grip_roll``: eq. (5b)
+    about every axis, the palm's whole attitude on the face stays what it was at the grasp: a sphere that turns
+    about a tangent of the face rolls along it by its radius times the angle, which a plan holding the palm's centre
+    on its grasp point does not model (the S2 place's bow, with ``grip_spin`` only, turned the right palm 1.9 rad
+    about the face's horizontal tangent; tracked, the palm sphere rolled 6 cm up the face and off its top edge).
+    ``waist_torque_max``: static waist roll / pitch torque [N m] while the hands hold something (the weight above
+    the waist and the palm wrenches, base fixed: ``G1Symbolic.gravity_torques`` less ``J^T w``); inf (default):
+    unbounded (the G1's limit is 50 N m; in a diagnostic run, the pick-up with the eq. (3) grip and no waist bound
+    exceeded it in inverse dynamics). ``arm_torque_ratio``: the same for each holding arm's shoulder, elbow and
+    wrist roll (its links' weight and its palm's wrench), as a fraction of their 25 N m motors
+    (:data:`ARM_TORQUE_JOINTS`); inf (default): unbounded (the tracker holds the arms within 0.9 of their limits and
+    needs room to correct: the S2 carry's shoulder pitch needed 0.88-0.90 by inverse dynamics, and a tracked carry
+    sank the box 14 cm while a shoulder stayed at that bound). ``upright``: the plan never meets the envs' fall
+    predicate: at every node the pelvis at least :data:`UPRIGHT_HEIGHT_MARGIN` above
+    ``constants.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT`` over the floor and the torso's tilt :data:`UPRIGHT_TILT_MARGIN`
+    within ``constants.MAX_TORSO_TILT`` (off by default: the walks and the pick-up stay far from it; the S2 place
+    lowering the box to the trolley's deck bowed the torso 1.5 rad or squatted the pelvis to 0.26 m, a fall by the
+    env's own termination however well it was tracked).
 
     Collisions: ``leg_self_collision``: the two shins apart (:data:`collision.LEG_SPHERE_PAIRS`);
     ``wrist_thigh_collision``: each wrist out of its thigh (:data:`collision.WRIST_THIGH_PAIRS`, off by default);
@@ -255,8 +278,11 @@ class WholeBodyProblem:
     grip_mu: float = 0.5
     grip_patch: float | None = None
     grip_spin: bool = False
+    grip_roll: bool = False
     wrist_torque_max: float = 2.5
     waist_torque_max: float = np.inf
+    arm_torque_ratio: float = np.inf
+    upright: bool = False
     keep_out_midpoints: bool | int = False
     midpoint_phases: tuple[str, ...] | None = None
     release_slip: float | None = None
@@ -280,6 +306,8 @@ class WholeBodyProblem:
             )
         if self.release_slip is not None and not self.release_slip >= 0:
             raise ValueError(f"release_slip is a distance >= 0 [m] or None, got {self.release_slip!r}")
+        if not self.arm_torque_ratio > 0:
+            raise ValueError(f"arm_torque_ratio is a fraction > 0 of the motor limits, got {self.arm_torque_ratio!r}")
         if self.grip_patch is not None and not self.grip_patch >= 0:
             raise ValueError(f"grip_patch is a half side >= 0 [m] (0: a point) or None, got {self.grip_patch!r}")
         names = [o.name for o in self.objects] + [t.name for t in self.trolleys]
@@ -349,8 +377,11 @@ class _Structure:
     grip_mu: float
     grip_patch: float | None
     grip_spin: bool
+    grip_roll: bool
     wrist_torque_max: float
     waist_torque_max: float
+    arm_torque_ratio: float
+    upright: bool
     keep_out_midpoints: int
     release_slip: float | None
     leg_self_collision: bool
@@ -375,8 +406,11 @@ class _Structure:
             prob.grip_mu,
             prob.grip_patch,
             prob.grip_spin,
+            prob.grip_roll,
             prob.wrist_torque_max,
             prob.waist_torque_max,
+            prob.arm_torque_ratio,
+            prob.upright,
             int(prob.keep_out_midpoints),
             prob.release_slip,
             prob.leg_self_collision,
@@ -646,13 +680,16 @@ class TrajectoryOptimizer:
                 add(f"grip_{hnd}_{o}", cs.vertcat(*grip), 0.0, np.inf)
                 # Gripping a resting object: no drag along its support (the face's horizontal tangent).
                 add(f"slide_{hnd}_{o}", cs.dot(f_h, t1), -RESTING_GRIP_DRAG, RESTING_GRIP_DRAG)
-                if st.grip_spin:  # eq. (5b) about the face's normal: the palm does not spin on the face
-                    offset = par(f"offset_{hnd}_{o}")  # the normal in the box's frame, as ``n`` above
-                    n_o = offset / cs.norm_2(offset) if normal is None else np.asarray(normal)
+                if st.grip_spin or st.grip_roll:  # eq. (5b): the palm's attitude on the face
                     # the previous node by eq. (1)'s integration (rows are linear in the previous node's variables)
                     r_o = get(f"r_{o}")
                     spin = _spin(mdl, hnd, q, q - dt * v, r_o[0], r_o[0] - dt * r_o[1])
-                    add(f"spin_{hnd}_{o}", cs.dot(spin, n_o))
+                    if st.grip_roll:  # about every axis: the palm neither spins nor rolls on the face
+                        add(f"spin_{hnd}_{o}", spin)
+                    else:  # about the face's normal only: the palm does not spin on the face
+                        offset = par(f"offset_{hnd}_{o}")  # the normal in the box's frame, as ``n`` above
+                        n_o = offset / cs.norm_2(offset) if normal is None else np.asarray(normal)
+                        add(f"spin_{hnd}_{o}", cs.dot(spin, n_o))
         if np.isfinite(st.wrist_torque_max):
             for hnd in sorted({h_ for h_, _, _ in st.grasps}):
                 side = hnd.split("_")[0]
@@ -664,6 +701,16 @@ class TrajectoryOptimizer:
             for hnd in sorted({h_ for h_, _, _ in st.grasps}):
                 tau -= mdl.static_joint_torques(hnd, WAIST_TORQUE_JOINTS)(q, wrench[hnd][:3], wrench[hnd][3:])
             add("waist_torque", tau, -st.waist_torque_max, st.waist_torque_max)
+        if st.upright:  # the torso's tilt out of the envs' fall predicate (the pelvis height is a bound)
+            tilt_z = mdl.frame_rotation(c.TORSO_BODY)(q)[2, 2]  # world z of the torso's z axis
+            add("upright", tilt_z - np.cos(c.MAX_TORSO_TILT - UPRIGHT_TILT_MARGIN), 0.0, np.inf)
+        if np.isfinite(st.arm_torque_ratio):  # each holding arm carries its own weight and its palm's wrench
+            for hnd in sorted({h_ for h_, _, _ in st.grasps}):
+                joints = ARM_TORQUE_JOINTS[hnd]
+                limit = np.array([mdl.mj_model.jnt_actfrcrange[mdl.mj_model.joint(j).id, 1] for j in joints])
+                tau = mdl.gravity_torques(joints)(q)
+                tau -= mdl.static_joint_torques(hnd, joints)(q, wrench[hnd][:3], wrench[hnd][3:])
+                add(f"arm_torque_{hnd}", tau / limit, -st.arm_torque_ratio, st.arm_torque_ratio)
         for o in st.objects:  # Newton-Euler, discretized like eq. (1); the object turns about the vertical only
             m_o, (p_o, v_o, r_o, f_o) = par(f"mass_{o}"), (get(f"{k}_{o}") for k in ("p", "v", "r", "f"))
             f_net, torque = m_o * GRAVITY + f_o[:3], cs.vertcat(0, 0, f_o[3])
@@ -1023,6 +1070,8 @@ class TrajectoryOptimizer:
         qi, vi = WI["q"], WI["v"]
         q_lo, q_hi, v_max = self.model.state_bounds(base_rate=prob.base_rate)
         lbw[qi], ubw[qi] = q_lo[:, None], q_hi[:, None]
+        if prob.upright:
+            lbw[qi.start + 2] = c.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT + UPRIGHT_HEIGHT_MARGIN
         lbw[vi], ubw[vi] = -v_max[:, None], v_max[:, None]
         if prob.arm_range is not None:
             arms = np.asarray(prob.q0)[ARMS, None]
@@ -1067,7 +1116,8 @@ class TrajectoryOptimizer:
             lbw[WI["dt"], k], ubw[WI["dt"], k] = dt_nom * prob.dt_scale[0], dt_nom * prob.dt_scale[1]
             P[PI["dt_nominal"], k] = dt_nom
             P[PI["arm_ref"], k] = prob.q0[ARMS] if ph.arm_posture is None else ph.arm_posture
-            rows = [groups[g] for g in ("momentum", "self_collision", "obstacle_shins", "keep_out") if g in groups]
+            named = ("momentum", "self_collision", "obstacle_shins", "keep_out", "upright")
+            rows = [groups[g] for g in named if g in groups]
             midpoints_here = prob.midpoint_phases is None or ph.name in prob.midpoint_phases  # the interval into k
             if k > 0:
                 rows.append(groups["dynamics"])
@@ -1170,7 +1220,8 @@ class TrajectoryOptimizer:
                     P[PI[f"offset_{hnd}_{o.name}"], k] = s.pos
                     P[PI[f"grip_min_{hnd}_{o.name}"], k] = ramp * share / prob.grip_mu if s.kind == "grip" else 0.0
                     rows.append(groups[f"grasp_{hnd}_{o.name}"])
-                    rows += [groups[g] for g in (f"grip_{hnd}_{o.name}", f"wrist_torque_{hnd}") if g in groups]
+                    named = (f"grip_{hnd}_{o.name}", f"wrist_torque_{hnd}", f"arm_torque_{hnd}")
+                    rows += [groups[g] for g in named if g in groups]
                     if f"point_{hnd}_{o.name}" in groups and s.kind == "grip":
                         rows.append(groups[f"point_{hnd}_{o.name}"])
                     if f"spin_{hnd}_{o.name}" in groups and s.kind == "grip" and k > 0:
@@ -1218,7 +1269,11 @@ class TrajectoryOptimizer:
                     if s.kind != "prehensile":
                         raise ValueError(f"phase {ph.name!r}: a handle grasp is 'prehensile', got {s.kind!r}")
                     P[PI[f"on_{s.frame}_{t.name}"], k] = 1.0
-                    rows += [groups[g] for g in (f"grasp_{s.frame}_{t.name}", f"wrist_torque_{s.frame}") if g in groups]
+                    rows += [
+                        groups[g]
+                        for g in (f"grasp_{s.frame}_{t.name}", f"wrist_torque_{s.frame}", f"arm_torque_{s.frame}")
+                        if g in groups
+                    ]
                     if sup.mode == "resting":  # a parked trolley would roll: no horizontal push on it
                         w0 = WI[f"w_{s.frame}"].start
                         lbw[w0 : w0 + 2, k], ubw[w0 : w0 + 2, k] = -5.0, 5.0

@@ -116,6 +116,7 @@ class NLPResult(NamedTuple):
             len(self.g),
             t_solve - t_start,
             t_end - t_solve,
+            float(sum(v for k, v in st.items() if k.startswith("t_wall_nlp_"))),
         )
 
 

@@ -183,6 +183,7 @@ def plan_trolley_scenario(
     carry_step_duration: float | None = None,
     carry_turn: bool = False,
     place_waist_torque: float | None = None,
+    place_upright: bool = False,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -216,7 +217,11 @@ def plan_trolley_scenario(
     single supports of 1.15 s: ``benchmarks/execution.py --cases carry_short``); ``carry_step_duration`` [s]: the
     carry's nominal step duration (None: :data:`CARRY`'s 0.8 s); ``carry_turn``: the carry's weights changed by
     :data:`CARRY_TURN` (the box turns with the robot); ``place_waist_torque`` [N m]: the place's bound on the waist's
-    static torques (None: :data:`PLACE_WAIST_TORQUE`, or the grip's ``waist_torque_max`` where smaller)."""
+    static torques (None: :data:`PLACE_WAIST_TORQUE`, or the grip's ``waist_torque_max`` where smaller);
+    ``place_upright``: the place out of the envs' fall predicate (``WholeBodyProblem.upright``; off, the shipped
+    plans' place bows the torso beyond 1 rad or squats the pelvis below 0.45 m, which the env terminates as a fall
+    however well it is tracked; on, the shipped place stops at its iteration limit, while with the point grip,
+    ``grip_roll`` and ``arm_torque_ratio`` it converges: ``benchmarks/execution.py --cases s2_upright``)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -371,6 +376,7 @@ def plan_trolley_scenario(
         # the wrists out of the thighs: letting go low beside the legs, the right wrist swept 1.9 cm into its hip
         # between the nodes (the 100 Hz replay; on another CPU the same problem's iterates had kept it out)
         wrist_thigh_collision=True,
+        upright=place_upright,
         cop_margin=0.6,
         base_rate=5.0,
         name="place",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium
 import numpy as np
 import pytest
@@ -16,10 +18,11 @@ from locoman.planner_agent.consistency import (  # noqa: E402
     dynamics_residual,
     inverse_dynamics,
     kinematic_replay,
+    sample_times,
 )
 from locoman.planner_agent.model import G1Symbolic, rpy_matrix  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, with_object_mass  # noqa: E402
-from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
+from locoman.planner_agent.problem import ARM_TORQUE_JOINTS, TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.tracking import TrackingGains, track, tracking_env  # noqa: E402
 from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
 
@@ -196,8 +199,9 @@ def test_pickup_is_tracked_in_physics_without_a_fall(solved):
     assert max(tilt) < 5.0, max(tilt)
 
 
-def _palm_spin_deg(plan, problem, model, hand) -> float:
-    """Largest rotation [deg] of ``hand`` relative to the box about the gripped face's normal since the grasp."""
+def _palm_turn_deg(plan, problem, model, hand, about_normal: bool = True) -> float:
+    """Largest rotation [deg] of ``hand`` relative to the box since the grasp: about the gripped face's normal, or
+    (``about_normal`` False) its whole angle."""
     n_box = np.asarray(problem.schedule.phases[-1].contact(hand).pos)
     n_box = n_box / np.linalg.norm(n_box)
     R_hand = model.frame_rotation(hand)
@@ -207,7 +211,11 @@ def _palm_spin_deg(plan, problem, model, hand) -> float:
         R0 = R if R0 is None else R0
         dR = R @ R0.T
         axial = 0.5 * np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])
-        worst = max(worst, float(np.degrees(np.arcsin(min(1.0, abs(axial @ n_box))))))
+        if about_normal:
+            angle = np.arcsin(min(1.0, abs(axial @ n_box)))
+        else:
+            angle = np.arccos(np.clip((np.trace(dR) - 1.0) / 2.0, -1.0, 1.0))
+        worst = max(worst, float(np.degrees(angle)))
     return worst
 
 
@@ -228,8 +236,8 @@ def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_phy
     point_problem, point = point_solved
     carried = np.concatenate([problem.phase_nodes("lift"), problem.phase_nodes("hold")])
     for hand in ("left_hand", "right_hand"):
-        assert _palm_spin_deg(point, point_problem, model, hand) < 0.5
-        assert _palm_spin_deg(plan, problem, model, hand) > 10.0
+        assert _palm_turn_deg(point, point_problem, model, hand) < 0.5
+        assert _palm_turn_deg(plan, problem, model, hand) > 10.0
         n_box = np.asarray(point_problem.schedule.phases[-1].contact(hand).pos)
         for k in carried:
             n = rpy_matrix(point.objects["box"][k, 3:6] * [0, 0, 1]) @ n_box / np.linalg.norm(n_box)
@@ -248,6 +256,74 @@ def test_point_grip_keeps_the_palms_on_the_box_as_spheres_do_and_lifts_it_in_phy
     z = r.object_positions["box"][:, 2]
     assert z[-1] - z[0] >= LIFT - 0.01, z[-1] - z[0]
     assert np.max(wrist_torque) <= 4.0, np.max(wrist_torque, axis=0)
+
+
+ARM_RATIO = 0.6  # the arm torque bound of the test below, of the motors' limits
+
+
+@pytest.fixture(scope="module")
+def attitude_solved(solved):
+    """The pick-up planned with ``POINT_GRIP``, the palms' whole attitude fixed on the box (``grip_roll``) and the
+    holding arms' static torques within :data:`ARM_RATIO` of their limits: (problem, plan)."""
+    return _solve_grip(solved, POINT_GRIP | {"grip_roll": True, "arm_torque_ratio": ARM_RATIO})
+
+
+def test_palms_neither_roll_nor_spin_on_the_box_and_the_arms_keep_torque_in_reserve(
+    solved, point_solved, attitude_solved
+):
+    """With ``grip_roll`` (eq. (5b) about every axis) each palm's attitude on the box stays what it was at the grasp
+    within 0.5 deg; with ``POINT_GRIP`` alone (the spin about the normal fixed) the palms turn about the face's
+    tangents by more than 5 deg, which a palm sphere can only do by rolling along the face. With
+    ``arm_torque_ratio``, every holding arm's shoulder, elbow and wrist roll torque by inverse dynamics (the
+    consistency report's, not the planner's static rows) stays within ARM_RATIO of its limit plus 2 % for the
+    motion, where POINT_GRIP's plan uses more than 0.7."""
+    model = solved[2]
+    point_problem, point = point_solved
+    problem, plan = attitude_solved
+    joints = [j for h in ("left_hand", "right_hand") for j in ARM_TORQUE_JOINTS[h]]
+    arms = [c.JOINT_NAMES.index(j) for j in joints]
+    limits = np.array([model.mj_model.jnt_actfrcrange[model.mj_model.joint(j).id, 1] for j in joints])
+    held = np.concatenate([problem.phase_nodes(ph) for ph in ("grasp", "lift", "hold")])[1:]
+    for hand in ("left_hand", "right_hand"):
+        assert _palm_turn_deg(plan, problem, model, hand, about_normal=False) < 0.5
+        assert _palm_turn_deg(point, point_problem, model, hand, about_normal=False) > 5.0
+    use = np.abs(inverse_dynamics(plan).joint_torques[held][:, arms]) / limits
+    use_point = np.abs(inverse_dynamics(point).joint_torques[held][:, arms]) / limits
+    assert use.max() <= ARM_RATIO + 0.02, use.max(axis=0)
+    assert use_point.max() > 0.7, use_point.max(axis=0)
+
+
+def _pelvis_and_tilt(env, plan) -> tuple[float, float]:
+    """The lowest pelvis height [m] and the largest torso tilt [rad] (the envs' fall predicate's two quantities)
+    along ``plan`` replayed at 100 Hz."""
+    m, d = env.model, env.data
+    pelvis, torso = m.body(c.PELVIS_BODY).id, m.body(c.TORSO_BODY).id
+    low, tilt = np.inf, 0.0
+    for t in sample_times(plan.t, 100.0):
+        q = np.array([np.interp(t, plan.t, plan.q[:, j]) for j in range(plan.q.shape[1])])
+        env.set_robot_configuration(G1Symbolic.to_mujoco(q)[0])
+        low = min(low, float(d.xpos[pelvis][2]))
+        tilt = max(tilt, float(np.arccos(np.clip(d.xmat[torso][8], -1.0, 1.0))))
+    return low, tilt
+
+
+def test_upright_keeps_pelvis_and_torso_out_of_the_fall_predicate_between_the_nodes(solved, monkeypatch):
+    """``WholeBodyProblem.upright`` bounds the pelvis height and the torso's tilt at the nodes, with margins for the
+    interpolation. The pick-up stays far from the envs' thresholds (0.45 m, 1 rad), so the margins are widened here
+    until they bind: pelvis >= 0.75 m and tilt <= 0.25 rad, where the pick-up as planned tilts the torso by more
+    than 0.3 rad. Replayed at 100 Hz the upright plan keeps both within 1 cm / 0.02 rad of them."""
+    import locoman.planner_agent.problem as problem_module
+
+    env, problem, model, plan, optimizer = solved
+    low, tilt = _pelvis_and_tilt(env, plan)
+    assert tilt > 0.3, tilt
+    monkeypatch.setattr(problem_module, "UPRIGHT_HEIGHT_MARGIN", 0.75 - c.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT)
+    monkeypatch.setattr(problem_module, "UPRIGHT_TILT_MARGIN", c.MAX_TORSO_TILT - 0.25)
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    upright = optimizer.solve(dataclasses.replace(problem, upright=True))
+    assert upright.solver.status == "Solve_Succeeded", upright.solver
+    low, tilt = _pelvis_and_tilt(env, upright)
+    assert low >= 0.75 - 0.01 and tilt <= 0.25 + 0.02, (low, tilt)
 
 
 def test_tracker_rights_a_box_twisted_in_the_palms_when_their_spin_is_tied_to_it(point_solved):

@@ -161,6 +161,27 @@ def run_s2(model: G1Symbolic, mass: float, yaw: float, seed: int) -> dict:
     return row
 
 
+def markdown_rows(rows: list[dict]) -> list[str]:
+    """The README's table rows of :func:`run`'s rows: per engine wall time (build / IPOPT), iterations, seconds per
+    iteration; the compiled engine's speed-ups per iteration over vm (whole, evaluations only) and the bound."""
+
+    def cell(e: dict) -> str:
+        return (
+            f"{e['wall_s']:.1f} ({e['build_s']:.1f} / {e['ipopt_s']:.1f}), {e['iterations']} it, "
+            f"{e['s_per_iteration']:.3f} s ({e['eval_s_per_iteration']:.3f} evaluating)"
+        )
+
+    out = []
+    for r in rows:
+        engines = (r[k] for k in ("baseline", "vm", "compiled_cold", "compiled_warm"))
+        out.append(
+            f"| {r['primitive']} | " + " | ".join(cell(e) for e in engines) + f" | {r['speedup_per_iteration']:.2f}x"
+            f" / {r['eval_speedup_per_iteration']:.2f}x / {r['speedup_bound_per_iteration']:.2f}x"
+            f" | {r['speedup_per_iteration_vs_baseline']:.2f}x |"
+        )
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--primitives", nargs="+", default=list(PRIMITIVES), choices=PRIMITIVES)

@@ -161,7 +161,8 @@ class AgentConfig:
     until: the trolley task's last subtask (``trolley_scenario.SUBTASKS``);
     grip: the trolley task's grip settings, as (name, value) pairs (``plan_trolley_scenario``'s ``grip``, e.g.
     ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum,
-    carry_max_step [m], carry_step_duration [s], carry_turn, place_waist_torque [N m], place_upright: the trolley task's
+    carry_max_step [m], carry_step_duration [s], carry_turn, place_waist_torque [N m], place_upright,
+    place_standoff [m], deck_inset [m]: the trolley task's
     ``plan_trolley_scenario`` settings of those names (0 and False: the shipped plans);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
@@ -181,6 +182,8 @@ class AgentConfig:
     carry_turn: bool = False
     place_waist_torque: float = 0.0
     place_upright: bool = False
+    place_standoff: float = 0.0
+    deck_inset: float = 0.0
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -297,6 +300,10 @@ class PlannerAgent:
                 settings["place_waist_torque"] = cfg.place_waist_torque
             if cfg.place_upright:
                 settings["place_upright"] = True
+            if cfg.place_standoff:
+                settings["place_standoff"] = cfg.place_standoff
+            if cfg.deck_inset:
+                settings["deck_inset"] = cfg.deck_inset
         state = {
             "task": self.task,
             "planner": planner_fingerprint(),
@@ -337,7 +344,7 @@ class PlannerAgent:
             problem = walk_problem(opt.model, distance=cfg.distance, turn=cfg.turn, q0=q0, **settings)
             plan = opt.solve(problem, max_iter=cfg.max_iter)
         else:
-            from locoman.planner_agent.trolley_scenario import SUBTASKS, chain, plan_trolley_scenario
+            from locoman.planner_agent.trolley_scenario import DECK_EDGE_INSET, SUBTASKS, chain, plan_trolley_scenario
 
             subtasks = SUBTASKS[: SUBTASKS.index(cfg.until) + 1]
             results = plan_trolley_scenario(
@@ -354,6 +361,8 @@ class PlannerAgent:
                 carry_turn=cfg.carry_turn,
                 place_waist_torque=cfg.place_waist_torque or None,
                 place_upright=cfg.place_upright,
+                place_standoff=cfg.place_standoff or None,
+                deck_inset=cfg.deck_inset or DECK_EDGE_INSET,
             )
             plan = chain(results)
         plan.scenario = env.scenario.name

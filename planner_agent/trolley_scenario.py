@@ -103,6 +103,10 @@ PATCH_GRIP = {
 POINT_GRIP = {"grip_patch": 0.0, "grip_spin": True, "waist_torque_max": 45.0}
 
 
+# Where the box is set down by default: its near face this far inside the deck's edge [m]
+# (``plan_trolley_scenario(deck_inset=)``).
+DECK_EDGE_INSET = 0.03
+
 # Carrying keeps the waist near its neutral posture (Table I's posture term; the pick-up frees it to bend): without
 # it the carry twisted the waist to its limits and lifted the box through the head (found in the kinematic replay).
 CARRY_WEIGHTS = dataclasses.replace(PICKUP_WEIGHTS, waist_posture=WholeBodyWeights().waist_posture)
@@ -184,6 +188,8 @@ def plan_trolley_scenario(
     carry_turn: bool = False,
     place_waist_torque: float | None = None,
     place_upright: bool = False,
+    place_standoff: float | None = None,
+    deck_inset: float = DECK_EDGE_INSET,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -221,7 +227,11 @@ def plan_trolley_scenario(
     ``place_upright``: the place out of the envs' fall predicate (``WholeBodyProblem.upright``; off, the shipped
     plans' place bows the torso beyond 1 rad or squats the pelvis below 0.45 m, which the env terminates as a fall
     however well it is tracked; on, the shipped place stops at its iteration limit, while with the point grip,
-    ``grip_roll`` and ``arm_torque_ratio`` it converges: ``benchmarks/execution.py --cases s2_upright``)."""
+    ``grip_roll`` and ``arm_torque_ratio`` it converges: ``benchmarks/execution.py --cases s2_upright``);
+    ``place_standoff`` [m]: the placing stance's sole midpoint this far from the box's centre on the deck (None:
+    ``standoff``, the pick-up's); ``deck_inset`` [m]: the box's near face this far inside the deck's edge. A nearer
+    box and stance shorten the lever of the box about the waist as it is set down (the waist pitch motor is what
+    saturates there)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -248,6 +258,10 @@ def plan_trolley_scenario(
         if carry_step_duration <= 0:
             raise ValueError(f"carry_step_duration must be a positive duration [s], got {carry_step_duration}")
         carrying["step_duration"] = float(carry_step_duration)
+    if place_standoff is not None and not 0.2 <= place_standoff <= 0.5:
+        raise ValueError(f"place_standoff must be in [0.2, 0.5] m, got {place_standoff}")
+    if not 0.0 <= deck_inset <= 0.1:
+        raise ValueError(f"deck_inset must be in [0, 0.1] m, got {deck_inset}")
     if place_waist_torque is not None and not 0 < place_waist_torque <= PLACE_WAIST_TORQUE:
         raise ValueError(f"place_waist_torque must be in (0, {PLACE_WAIST_TORQUE}] N m, got {place_waist_torque}")
     unknown = [s for s in subtasks if s not in SUBTASKS]
@@ -312,9 +326,9 @@ def plan_trolley_scenario(
     common = {"weights": PICKUP_WEIGHTS, "arm_range": None, "mu": 0.4}
     # Placing stance: beside the trolley's right side, facing it (a quarter turn left from the pick-up).
     place_yaw = t_yaw + math.pi / 2
-    box_local_y = -trolley.platform_size[1] / 2 + box.size[0] / 2 + 0.03  # the turned box's near face inside
+    box_local_y = -trolley.platform_size[1] / 2 + box.size[0] / 2 + deck_inset  # the turned box's near face inside
     place_xy = t_pos + R_t @ [0.0, box_local_y]
-    stance = place_xy + R_t @ [0.0, -standoff]
+    stance = place_xy + R_t @ [0.0, -(place_standoff or standoff)]
     if "carry" in subtasks:
         carry_weights = CARRY_MOMENTUM_WEIGHTS if carry_momentum else CARRY_WEIGHTS
         if carry_turn:
@@ -679,6 +693,7 @@ def chain(results: list[SubtaskResult]) -> Plan:
             sum(r.plan.solver.n_constraints for r in results),
             once(r.plan.solver.build_s for r in results),
             once(r.plan.solver.solve_s for r in results),
+            once(r.plan.solver.eval_s for r in results),
         ),
         parameters={
             "subtasks": [[r.name, r.plan.solver.status, r.plan.solver.iterations] for r in results],

@@ -35,7 +35,7 @@ class SolverStats:
     n_constraints: int = 0
     build_s: float = 0.0  # building the NLP and its derivatives [s]
     solve_s: float = 0.0  # IPOPT itself [s]
-    eval_s: float = 0.0  # of solve_s, evaluating the NLP's functions and derivatives (casadi's timers; 0: not timed) [s]
+    eval_s: float = 0.0  # of solve_s, evaluating the NLP's functions and derivatives (casadi's timers; 0: untimed) [s]
 
 
 @dataclass(frozen=True)

@@ -690,27 +690,31 @@ class TrajectoryOptimizer:
                         offset = par(f"offset_{hnd}_{o}")  # the normal in the box's frame, as ``n`` above
                         n_o = offset / cs.norm_2(offset) if normal is None else np.asarray(normal)
                         add(f"spin_{hnd}_{o}", cs.dot(spin, n_o))
+        holding = sorted({h_ for h_, _, _ in st.grasps})
+
+        def held_torques(joints, hands):
+            """Static torques at ``joints`` holding the robot's weight and the palm wrenches of ``hands``."""
+            tau = mdl.gravity_torques(joints)(q)
+            for hnd in hands:
+                tau -= mdl.static_joint_torques(hnd, joints)(q, wrench[hnd][:3], wrench[hnd][3:])
+            return tau
+
         if np.isfinite(st.wrist_torque_max):
-            for hnd in sorted({h_ for h_, _, _ in st.grasps}):
+            for hnd in holding:
                 side = hnd.split("_")[0]
                 joints = (f"{side}_wrist_pitch_joint", f"{side}_wrist_yaw_joint")
                 tau = mdl.static_joint_torques(hnd, joints)(q, wrench[hnd][:3], wrench[hnd][3:])
                 add(f"wrist_torque_{hnd}", tau, -st.wrist_torque_max, st.wrist_torque_max)
-        if st.grasps and np.isfinite(st.waist_torque_max):  # the waist carries the torso, the arms and the load
-            tau = mdl.gravity_torques(WAIST_TORQUE_JOINTS)(q)
-            for hnd in sorted({h_ for h_, _, _ in st.grasps}):
-                tau -= mdl.static_joint_torques(hnd, WAIST_TORQUE_JOINTS)(q, wrench[hnd][:3], wrench[hnd][3:])
-            add("waist_torque", tau, -st.waist_torque_max, st.waist_torque_max)
+        if holding and np.isfinite(st.waist_torque_max):  # the waist carries the torso, the arms and the load
+            add("waist_torque", held_torques(WAIST_TORQUE_JOINTS, holding), -st.waist_torque_max, st.waist_torque_max)
         if st.upright:  # the torso's tilt out of the envs' fall predicate (the pelvis height is a bound)
             tilt_z = mdl.frame_rotation(c.TORSO_BODY)(q)[2, 2]  # world z of the torso's z axis
             add("upright", tilt_z - np.cos(c.MAX_TORSO_TILT - UPRIGHT_TILT_MARGIN), 0.0, np.inf)
         if np.isfinite(st.arm_torque_ratio):  # each holding arm carries its own weight and its palm's wrench
-            for hnd in sorted({h_ for h_, _, _ in st.grasps}):
+            for hnd in holding:
                 joints = ARM_TORQUE_JOINTS[hnd]
                 limit = np.array([mdl.mj_model.jnt_actfrcrange[mdl.mj_model.joint(j).id, 1] for j in joints])
-                tau = mdl.gravity_torques(joints)(q)
-                tau -= mdl.static_joint_torques(hnd, joints)(q, wrench[hnd][:3], wrench[hnd][3:])
-                add(f"arm_torque_{hnd}", tau / limit, -st.arm_torque_ratio, st.arm_torque_ratio)
+                add(f"arm_torque_{hnd}", held_torques(joints, [hnd]) / limit, -st.arm_torque_ratio, st.arm_torque_ratio)
         for o in st.objects:  # Newton-Euler, discretized like eq. (1); the object turns about the vertical only
             m_o, (p_o, v_o, r_o, f_o) = par(f"mass_{o}"), (get(f"{k}_{o}") for k in ("p", "v", "r", "f"))
             f_net, torque = m_o * GRAVITY + f_o[:3], cs.vertcat(0, 0, f_o[3])

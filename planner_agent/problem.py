@@ -111,6 +111,12 @@ ARM_TORQUE_JOINTS = {
     + (f"{hand.split('_')[0]}_wrist_roll_joint",)
     for hand in ("left_hand", "right_hand")
 }
+# The leg joints of each sole (hip pitch / yaw 88 N m, hip roll and knee 139, ankle 50), for ``leg_torque_ratio``.
+LEG_TORQUE_JOINTS = {
+    sole: tuple(f"{sole.split('_')[0]}_{j}_joint" for j in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch"))
+    + (f"{sole.split('_')[0]}_ankle_roll_joint",)
+    for sole in ("left_sole", "right_sole")
+}
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
 LEG_ROLL = (7, 13)  # q indices of the hip roll joints
 WALK_BASE_HEIGHT = 0.742  # pelvis height above the soles in the bent-knee posture [m]
@@ -232,7 +238,10 @@ class WholeBodyProblem:
     wrist roll (its links' weight and its palm's wrench), as a fraction of their 25 N m motors
     (:data:`ARM_TORQUE_JOINTS`); inf (default): unbounded (the tracker holds the arms within 0.9 of their limits and
     needs room to correct: the S2 carry's shoulder pitch needed 0.88-0.90 by inverse dynamics, and a tracked carry
-    sank the box 14 cm while a shoulder stayed at that bound). ``upright``: the plan never meets the envs' fall
+    sank the box 14 cm while a shoulder stayed at that bound). ``leg_torque_ratio``: the same for each stance leg's
+    six joints (the leg's links and its sole's ground wrench, :data:`LEG_TORQUE_JOINTS`), as a fraction of their
+    motors; inf (default): unbounded (the S2 place lowering a 5 kg box to the deck asked 1.02 times the left hip
+    pitch's 88 N m by inverse dynamics in three cells of the grid). ``upright``: the plan never meets the envs' fall
     predicate: at every node the pelvis at least :data:`UPRIGHT_HEIGHT_MARGIN` above
     ``constants.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT`` over the floor and the torso's tilt :data:`UPRIGHT_TILT_MARGIN`
     within ``constants.MAX_TORSO_TILT`` (off by default: the walks and the pick-up stay far from it; the S2 place
@@ -282,6 +291,7 @@ class WholeBodyProblem:
     wrist_torque_max: float = 2.5
     waist_torque_max: float = np.inf
     arm_torque_ratio: float = np.inf
+    leg_torque_ratio: float = np.inf
     upright: bool = False
     keep_out_midpoints: bool | int = False
     midpoint_phases: tuple[str, ...] | None = None
@@ -306,8 +316,9 @@ class WholeBodyProblem:
             )
         if self.release_slip is not None and not self.release_slip >= 0:
             raise ValueError(f"release_slip is a distance >= 0 [m] or None, got {self.release_slip!r}")
-        if not self.arm_torque_ratio > 0:
-            raise ValueError(f"arm_torque_ratio is a fraction > 0 of the motor limits, got {self.arm_torque_ratio!r}")
+        for name in ("arm_torque_ratio", "leg_torque_ratio"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} is a fraction > 0 of the motor limits, got {getattr(self, name)!r}")
         if self.grip_patch is not None and not self.grip_patch >= 0:
             raise ValueError(f"grip_patch is a half side >= 0 [m] (0: a point) or None, got {self.grip_patch!r}")
         names = [o.name for o in self.objects] + [t.name for t in self.trolleys]
@@ -381,6 +392,7 @@ class _Structure:
     wrist_torque_max: float
     waist_torque_max: float
     arm_torque_ratio: float
+    leg_torque_ratio: float
     upright: bool
     keep_out_midpoints: int
     release_slip: float | None
@@ -410,6 +422,7 @@ class _Structure:
             prob.wrist_torque_max,
             prob.waist_torque_max,
             prob.arm_torque_ratio,
+            prob.leg_torque_ratio,
             prob.upright,
             int(prob.keep_out_midpoints),
             prob.release_slip,
@@ -692,12 +705,15 @@ class TrajectoryOptimizer:
                         add(f"spin_{hnd}_{o}", cs.dot(spin, n_o))
         holding = sorted({h_ for h_, _, _ in st.grasps})
 
-        def held_torques(joints, hands):
-            """Static torques at ``joints`` holding the robot's weight and the palm wrenches of ``hands``."""
+        def static_torques(joints, frames):
+            """Static torques at ``joints`` holding the robot's weight and the wrenches on ``frames`` (palms, soles)."""
             tau = mdl.gravity_torques(joints)(q)
-            for hnd in hands:
-                tau -= mdl.static_joint_torques(hnd, joints)(q, wrench[hnd][:3], wrench[hnd][3:])
+            for fr in frames:
+                tau -= mdl.static_joint_torques(fr, joints)(q, wrench[fr][:3], wrench[fr][3:])
             return tau
+
+        def motor_limits(joints):
+            return np.array([mdl.mj_model.jnt_actfrcrange[mdl.mj_model.joint(j).id, 1] for j in joints])
 
         if np.isfinite(st.wrist_torque_max):
             for hnd in holding:
@@ -706,15 +722,21 @@ class TrajectoryOptimizer:
                 tau = mdl.static_joint_torques(hnd, joints)(q, wrench[hnd][:3], wrench[hnd][3:])
                 add(f"wrist_torque_{hnd}", tau, -st.wrist_torque_max, st.wrist_torque_max)
         if holding and np.isfinite(st.waist_torque_max):  # the waist carries the torso, the arms and the load
-            add("waist_torque", held_torques(WAIST_TORQUE_JOINTS, holding), -st.waist_torque_max, st.waist_torque_max)
+            add("waist_torque", static_torques(WAIST_TORQUE_JOINTS, holding), -st.waist_torque_max, st.waist_torque_max)
         if st.upright:  # the torso's tilt out of the envs' fall predicate (the pelvis height is a bound)
             tilt_z = mdl.frame_rotation(c.TORSO_BODY)(q)[2, 2]  # world z of the torso's z axis
             add("upright", tilt_z - np.cos(c.MAX_TORSO_TILT - UPRIGHT_TILT_MARGIN), 0.0, np.inf)
         if np.isfinite(st.arm_torque_ratio):  # each holding arm carries its own weight and its palm's wrench
             for hnd in holding:
                 joints = ARM_TORQUE_JOINTS[hnd]
-                limit = np.array([mdl.mj_model.jnt_actfrcrange[mdl.mj_model.joint(j).id, 1] for j in joints])
-                add(f"arm_torque_{hnd}", held_torques(joints, [hnd]) / limit, -st.arm_torque_ratio, st.arm_torque_ratio)
+                tau = static_torques(joints, [hnd]) / motor_limits(joints)
+                add(f"arm_torque_{hnd}", tau, -st.arm_torque_ratio, st.arm_torque_ratio)
+        if np.isfinite(st.leg_torque_ratio):  # each stance leg carries its own links and its sole's ground wrench
+            for f in SOLES:
+                if f in st.frames:
+                    joints = LEG_TORQUE_JOINTS[f]
+                    tau = static_torques(joints, [f]) / motor_limits(joints)
+                    add(f"leg_torque_{f}", tau, -st.leg_torque_ratio, st.leg_torque_ratio)
         for o in st.objects:  # Newton-Euler, discretized like eq. (1); the object turns about the vertical only
             m_o, (p_o, v_o, r_o, f_o) = par(f"mass_{o}"), (get(f"{k}_{o}") for k in ("p", "v", "r", "f"))
             f_net, torque = m_o * GRAVITY + f_o[:3], cs.vertcat(0, 0, f_o[3])
@@ -1144,7 +1166,7 @@ class TrajectoryOptimizer:
                     lbw[WI[f"fs_{f}"], 0] = ubw[WI[f"fs_{f}"], 0] = fs.pos[:2]
                 if ref is None:  # node 0's configuration is given: its patch rows are the start's (only its cone)
                     patch = ("position", "height", "flat", "yaw", "cone") if k > 0 else ("cone",)
-                    rows += [groups[f"{g}_{f}"] for g in patch]
+                    rows += [groups[f"{g}_{f}"] for g in patch + ("leg_torque",) if f"{g}_{f}" in groups]
                     support.append(fs.pos[2])
                     P[PI[f"ref_{f}"], k] = [*fs.pos, -1e3]
                     continue

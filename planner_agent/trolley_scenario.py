@@ -134,6 +134,9 @@ PLACE_WEIGHTS = dataclasses.replace(CARRY_WEIGHTS, base_lin_vel=1.0, base_ang_ve
 # 50 N m): bowing over the deck without it, the set-down's waist pitch needed 1.25 times its limit by inverse
 # dynamics; with it, 0.94.
 PLACE_WAIST_TORQUE = 45.0  # [N m]
+# The place bounds each stance leg's static joint torques too (WholeBodyProblem.leg_torque_ratio): lowering the 5 kg
+# box to the deck, three cells of the grid asked 1.02 times the left hip pitch's 88 N m by inverse dynamics.
+PLACE_LEG_TORQUE = 0.95  # [fraction of the motors' limits]
 # Letting go of the box, the palms leave its faces and slide at most this far along them over the first interval
 # (WholeBodyProblem.release_slip): without it a palm swept 5.5 cm deep through its top edge there.
 RELEASE_SLIP = 0.03  # [m]
@@ -391,6 +394,7 @@ def plan_trolley_scenario(
         # between the nodes (the 100 Hz replay; on another CPU the same problem's iterates had kept it out)
         wrist_thigh_collision=True,
         upright=place_upright,
+        leg_torque_ratio=PLACE_LEG_TORQUE,
         cop_margin=0.6,
         base_rate=5.0,
         name="place",

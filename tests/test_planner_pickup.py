@@ -22,7 +22,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
 )
 from locoman.planner_agent.model import G1Symbolic, rpy_matrix  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, with_object_mass  # noqa: E402
-from locoman.planner_agent.problem import ARM_TORQUE_JOINTS, TrajectoryOptimizer  # noqa: E402
+from locoman.planner_agent.problem import ARM_TORQUE_JOINTS, LEG_TORQUE_JOINTS, TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.tracking import TrackingGains, track, tracking_env  # noqa: E402
 from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
 
@@ -291,6 +291,23 @@ def test_palms_neither_roll_nor_spin_on_the_box_and_the_arms_keep_torque_in_rese
     use_point = np.abs(inverse_dynamics(point).joint_torques[held][:, arms]) / limits
     assert use.max() <= ARM_RATIO + 0.02, use.max(axis=0)
     assert use_point.max() > 0.7, use_point.max(axis=0)
+
+
+def test_leg_torque_ratio_keeps_the_stance_legs_torques_by_inverse_dynamics_within_it(solved):
+    """``WholeBodyProblem.leg_torque_ratio`` bounds each stance leg's static joint torques (its links and its sole's
+    ground wrench) as a fraction of the motors. The pick-up as planned bends over with its hip and ankle pitch at more
+    than 0.25 of their limits by inverse dynamics (the consistency report's, measured 0.27); with the ratio at 0.2
+    every leg joint's inverse-dynamics torque stays within 0.2 plus 1 % for the motion (measured 0.200)."""
+    env, problem, model, plan, optimizer = solved
+    joints = [j for f in LEG_TORQUE_JOINTS for j in LEG_TORQUE_JOINTS[f]]
+    legs = [c.JOINT_NAMES.index(j) for j in joints]
+    limits = np.array([model.mj_model.jnt_actfrcrange[model.mj_model.joint(j).id, 1] for j in joints])
+    bounded = optimizer.solve(dataclasses.replace(problem, leg_torque_ratio=0.2))
+    assert bounded.solver.status == "Solve_Succeeded", bounded.solver
+    use = np.nanmax(np.abs(inverse_dynamics(plan).joint_torques[:, legs]) / limits, axis=0)  # the last node: NaN
+    use_bounded = np.nanmax(np.abs(inverse_dynamics(bounded).joint_torques[:, legs]) / limits, axis=0)
+    assert use.max() > 0.25, dict(zip(joints, use, strict=True))
+    assert use_bounded.max() <= 0.2 + 0.01, dict(zip(joints, use_bounded, strict=True))
 
 
 def _pelvis_and_tilt(env, plan) -> tuple[float, float]:

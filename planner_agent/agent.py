@@ -162,7 +162,7 @@ class AgentConfig:
     grip: the trolley task's grip settings, as (name, value) pairs (``plan_trolley_scenario``'s ``grip``, e.g.
     ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum,
     carry_max_step [m], carry_step_duration [s], carry_turn, place_waist_torque [N m], place_upright,
-    place_standoff [m], deck_inset [m]: the trolley task's
+    place_standoff [m], deck_inset [m], legs_under_deck: the trolley task's
     ``plan_trolley_scenario`` settings of those names (0 and False: the shipped plans);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
@@ -184,6 +184,7 @@ class AgentConfig:
     place_upright: bool = False
     place_standoff: float = 0.0
     deck_inset: float = 0.0
+    legs_under_deck: bool = False
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -304,6 +305,8 @@ class PlannerAgent:
                 settings["place_standoff"] = cfg.place_standoff
             if cfg.deck_inset:
                 settings["deck_inset"] = cfg.deck_inset
+            if cfg.legs_under_deck:
+                settings["legs_under_deck"] = True
         state = {
             "task": self.task,
             "planner": planner_fingerprint(),
@@ -363,6 +366,7 @@ class PlannerAgent:
                 place_upright=cfg.place_upright,
                 place_standoff=cfg.place_standoff or None,
                 deck_inset=cfg.deck_inset or DECK_EDGE_INSET,
+                legs_under_deck=cfg.legs_under_deck,
             )
             plan = chain(results)
         plan.scenario = env.scenario.name

@@ -193,6 +193,7 @@ def plan_trolley_scenario(
     place_upright: bool = False,
     place_standoff: float | None = None,
     deck_inset: float = DECK_EDGE_INSET,
+    legs_under_deck: bool = False,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -234,7 +235,9 @@ def plan_trolley_scenario(
     ``place_standoff`` [m]: the placing stance's sole midpoint this far from the box's centre on the deck (None:
     ``standoff``, the pick-up's); ``deck_inset`` [m]: the box's near face this far inside the deck's edge. A nearer
     box and stance shorten the lever of the box about the waist as it is set down (the waist pitch motor is what
-    saturates there)."""
+    saturates there). ``legs_under_deck``: the legs kept out of the trolley's deck slab and its wheels
+    (:func:`_platform_obstacles`) instead of the platform's whole volume down to the floor, so the toes may stand
+    under the deck's edge and the stance come nearer the box."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -297,11 +300,8 @@ def plan_trolley_scenario(
         q = plan.q[-1]
         return plan.solver.success
 
-    # The trolley's platform (fixed while parked) for the legs: its box grown by 3 cm (yaw noise, swing segments).
-    half = np.array([trolley.platform_size[0] / 2, trolley.platform_size[1] / 2, trolley.platform_height / 2])
-    platform = Obstacle(
-        f"{trolley.name}_platform", (*t_pos, trolley.platform_height / 2), tuple(half + 0.03), ("feet", "shins")
-    )
+    platform_legs = _platform_obstacles(trolley, t_pos, t_yaw, legs_under_deck)
+    platform = platform_legs[0]
     tables = table_obstacles(env)  # tops for the arms and torso, volumes for the legs
     if "approach" in subtasks:
         goal = Pose2D(float(box_pos[0] - standoff), float(box_pos[1]), _yaw(env, box_body.name))
@@ -349,7 +349,7 @@ def plan_trolley_scenario(
             hands=grips,
             supports=carried,
             objects=(box,),
-            obstacles=(*keep_out, *(t for t in tables if "feet" in t.parts), platform),
+            obstacles=(*keep_out, *(t for t in tables if "feet" in t.parts), *platform_legs),
             name="carry",
             **(CARRY | held | carrying),
             **{**common, "weights": carry_weights},
@@ -386,7 +386,7 @@ def plan_trolley_scenario(
         sched,
         q,
         objects=(box,),
-        obstacles=(box_obstacle, deck_box, platform),
+        obstacles=(box_obstacle, deck_box, *platform_legs),
         q_guess=np.tile(q, (sched.n_nodes, 1)),
         keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
         release_slip=RELEASE_SLIP,
@@ -411,7 +411,7 @@ def plan_trolley_scenario(
         behind = t_pos + R_t @ [handle - 0.30, 0.0]
         corner = t_pos + R_t @ [handle - 0.35, -trolley.platform_size[1] / 2 - 0.30]
         obstacles = (
-            platform,
+            *platform_legs,
             # The legs out of the box grown by 2 cm (the first step back had a knee 2.9 cm and a hip 1.9 cm in it with
             # the feet and shins alone), the arms and palms out of the box itself (they start at its faces, where the
             # place let go).
@@ -440,6 +440,9 @@ def plan_trolley_scenario(
             # palm swept 2.8 cm through the box there in the 100 Hz replay of the 2.5 kg, -0.6 rad cell).
             keep_out_midpoints=3,
             midpoint_phases=("start",),
+            # the wrists out of the thighs: leaving the box from the place's crouch, the right wrist swept 1.9 cm into
+            # its hip (the 100 Hz replay of the 5 kg, +0.6 rad cell once the place bounded the legs' torques)
+            wrist_thigh_collision=True,
             name="to_handle",
             **walking,
         )
@@ -469,6 +472,34 @@ S2_KEYFRAMES = {
 
 
 COLLISION_SETS = ("hard", "paper")
+
+
+def _platform_obstacles(trolley: TrolleyObject, t_pos, t_yaw: float, under_deck: bool) -> tuple[Obstacle, ...]:
+    """The parked trolley for the legs (the swinging feet and the shins), each box grown by 3 cm (the reset's yaw
+    noise, the swing's segments between nodes). ``under_deck`` False: the platform's whole volume, from the floor to
+    the deck, axis-aligned. True: the deck slab (the first, named as the platform) and the four wheels (each caster's
+    swivel circle), turned with the trolley: the space under the deck between the wheels is free, so the toes can
+    stand under the deck's edge (its underside is 0.23 m up; the lowest shin sphere reaches 0.12 m)."""
+    px, py, pz = (s / 2 for s in trolley.platform_size)
+    grow = 0.03
+    name = f"{trolley.name}_platform"
+    if not under_deck:
+        half = (px + grow, py + grow, trolley.platform_height / 2 + grow)
+        return (Obstacle(name, (*t_pos, trolley.platform_height / 2), half, ("feet", "shins")),)
+    R = np.array([[math.cos(t_yaw), -math.sin(t_yaw)], [math.sin(t_yaw), math.cos(t_yaw)]])
+    slab = (*t_pos, trolley.platform_height - pz)
+    out = [Obstacle(name, slab, (px + grow, py + grow, pz + grow), ("feet", "shins"), yaw=t_yaw)]
+    r, wx, wy = trolley.wheel_radius, px - trolley.wheel_inset, py - trolley.wheel_inset
+    for tag, x, y, trail in (
+        ("rear_left", -wx, wy, 0.0),
+        ("rear_right", -wx, -wy, 0.0),
+        ("front_left", wx, wy, trolley.caster_trail),
+        ("front_right", wx, -wy, trolley.caster_trail),
+    ):  # a caster's wheel trails its swivel axis (at x + trail) in any direction
+        centre = (*(np.asarray(t_pos) + R @ [x + trail, y]), r)
+        half = (r + trail + grow, r + trail + grow, r + grow)  # the tyre is a sphere of radius r
+        out.append(Obstacle(f"{trolley.name}_{tag}_wheel", centre, half, ("feet", "shins"), yaw=t_yaw))
+    return tuple(out)
 
 
 def _paper_collisions(problem: WholeBodyProblem, box: str, platform: str) -> WholeBodyProblem:

@@ -85,3 +85,49 @@ def test_the_handle_obstacle_holds_the_handle_and_its_posts():
         for end in (d.geom_xpos[g] + half_length * axis, d.geom_xpos[g] - half_length * axis):
             assert np.all(end - radius >= lo) and np.all(end + radius <= hi), (part, end, lo, hi)
     assert "arms" in ob.parts and "palms" in ob.parts
+
+
+def test_the_legs_keep_out_of_the_deck_and_wheels_but_may_reach_under_the_deck():
+    """``legs_under_deck``: the deck slab's keep-out (the planner's measure) holds the platform geom's corners and each wheel's holds its
+    tyre sphere wherever its caster swivels (the wheel trails its swivel axis); a toe sphere (radius 2 cm, on the
+    floor) 8 cm under the deck's edge, midway along the trolley's side, is clear of all of them, where the platform's
+    whole volume (the default) holds it."""
+    import mujoco
+
+    from locoman.planner_agent.trolley_scenario import _platform_obstacles, _yaw
+    from locoman.tasks.spec import TrolleyObject
+
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=3, options={"box_mass": 5.0, "robot_yaw": YAW})
+    trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
+    m, d = env.model, env.data
+    mujoco.mj_forward(m, d)
+    t_pos, t_yaw = d.xpos[m.body(trolley.name).id][:2], _yaw(env, trolley.name)
+    slab, *wheels = _platform_obstacles(trolley, t_pos, t_yaw, under_deck=True)
+    (volume,) = _platform_obstacles(trolley, t_pos, t_yaw, under_deck=False)
+
+    def inside(ob, point, radius=0.0) -> bool:  # by the planner's own keep-out measure (< 0: penetrating)
+        return float(ob.penetration(*ob.local(np.asarray(point, float)), radius)) < 0.0
+
+    g = m.geom(f"{trolley.name}_platform").id
+    R, size = d.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+    for signs in np.ndindex(2, 2, 2):
+        corner = d.geom_xpos[g] + R @ ((2 * np.array(signs) - 1) * size)
+        assert inside(slab, corner), corner
+    assert len(wheels) == 4
+    for name in ("rear_left", "rear_right", "front_left", "front_right"):
+        tyre = m.geom(f"{trolley.name}_{name}_tyre").id
+        radius = m.geom_size[tyre][0]
+        axis_body = m.body(f"{trolley.name}_{name}_caster").id if "front" in name else None
+        if axis_body is None:
+            positions = [d.geom_xpos[tyre]]
+        else:  # the wheel at any swivel angle about the caster's vertical axis
+            axis, trail = d.xpos[axis_body], np.linalg.norm(d.geom_xpos[tyre][:2] - d.xpos[axis_body][:2])
+            positions = [axis + [trail * np.cos(a), trail * np.sin(a), d.geom_xpos[tyre][2] - axis[2]] for a in
+                         np.linspace(0, 2 * np.pi, 12, endpoint=False)]  # fmt: skip
+        assert all(any(inside(w, p, radius) for w in wheels) for p in positions), name
+    side = np.array([-np.sin(t_yaw), np.cos(t_yaw), 0.0])  # the trolley's left, in the world
+    edge = np.array([*t_pos, 0.0]) - (trolley.platform_size[1] / 2) * side  # midway along its right side
+    toe = edge + 0.08 * side + [0.0, 0.0, 0.02]
+    assert not any(inside(ob, toe, 0.02) for ob in (slab, *wheels))
+    assert inside(volume, toe, 0.02)

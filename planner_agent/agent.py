@@ -162,7 +162,7 @@ class AgentConfig:
     grip: the trolley task's grip settings, as (name, value) pairs (``plan_trolley_scenario``'s ``grip``, e.g.
     ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum,
     carry_max_step [m], carry_step_duration [s], carry_turn, place_waist_torque [N m], place_upright,
-    place_standoff [m], deck_inset [m], legs_under_deck: the trolley task's
+    place_standoff [m], deck_inset [m], legs_under_deck, place_lower_s [s], place_ramp: the trolley task's
     ``plan_trolley_scenario`` settings of those names (0 and False: the shipped plans);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
@@ -185,6 +185,8 @@ class AgentConfig:
     place_standoff: float = 0.0
     deck_inset: float = 0.0
     legs_under_deck: bool = False
+    place_lower_s: float = 0.0
+    place_ramp: bool = False
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -307,6 +309,10 @@ class PlannerAgent:
                 settings["deck_inset"] = cfg.deck_inset
             if cfg.legs_under_deck:
                 settings["legs_under_deck"] = True
+            if cfg.place_lower_s:
+                settings["place_lower_s"] = cfg.place_lower_s
+            if cfg.place_ramp:
+                settings["place_ramp"] = True
         state = {
             "task": self.task,
             "planner": planner_fingerprint(),
@@ -367,6 +373,8 @@ class PlannerAgent:
                 place_standoff=cfg.place_standoff or None,
                 deck_inset=cfg.deck_inset or DECK_EDGE_INSET,
                 legs_under_deck=cfg.legs_under_deck,
+                place_lower_s=cfg.place_lower_s or None,
+                place_ramp=cfg.place_ramp,
             )
             plan = chain(results)
         plan.scenario = env.scenario.name

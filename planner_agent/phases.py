@@ -79,7 +79,11 @@ class ObjectSupport:
     trolley on its wheels); ``target_z``: hold a carried object's centre at this height [m] (a cost over the
     phase, and ``>=`` at the phase's last node); ``push``: a rolling trolley's displacement along its start
     heading at the phase's last node is at least this [m]; ``pos`` (centre, world [m]) and ``yaw`` [rad]: where a
-    resting object rests (None: its start pose), e.g. placed on a trolley."""
+    resting object rests (None: its start pose), e.g. placed on a trolley. ``ramp``: the cost's reference height
+    moves from where the object was at the phase's start (the previous phase's ``target_z``, or its start pose) to
+    ``target_z`` over the phase by a minimum-jerk profile (:func:`min_jerk`) instead of being ``target_z`` at every
+    node: with the fixed reference the S2 place dropped the box 0.2 m in the lowering's first 0.25 s interval, faster
+    than the tracker follows (its waist then saturated)."""
 
     obj: str
     mode: SupportMode = "resting"
@@ -87,6 +91,7 @@ class ObjectSupport:
     push: float | None = None
     pos: tuple[float, float, float] | None = None
     yaw: float | None = None
+    ramp: bool = False
 
     def __post_init__(self):
         if self.mode not in SUPPORT_MODES:
@@ -200,6 +205,13 @@ class Schedule:
                     raise ValueError(f"phase {ph.name!r}: sole {f} is neither in contact nor swinging")
                 out[f].append((sw.end, swing_reference(sw, (k - starts[i] + 1) / (ph.n_nodes + 1))))
         return out
+
+
+def min_jerk(s: float) -> float:
+    """The minimum-jerk profile 10 s^3 - 15 s^4 + 6 s^5 at phase fraction ``s`` in [0, 1] (zero velocity and
+    acceleration at both ends)."""
+    s = float(np.clip(s, 0.0, 1.0))
+    return s**3 * (10 - 15 * s + 6 * s * s)
 
 
 def swing_progress(s: float) -> float:

@@ -81,7 +81,7 @@ from locoman.planner_agent.contacts import patch_cone
 from locoman.planner_agent.costs import TableIWeights
 from locoman.planner_agent.keyframes import KeyframeTarget
 from locoman.planner_agent.model import GRAVITY, NQ, NV, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
-from locoman.planner_agent.phases import FOOT_OF, Schedule, swing_progress
+from locoman.planner_agent.phases import FOOT_OF, Schedule, min_jerk, swing_progress
 from locoman.planner_agent.plan import Iterate, Plan, SolverStats
 from locoman.planner_agent.transcription import (
     ChainedNLP,
@@ -1220,7 +1220,12 @@ class TrajectoryOptimizer:
                     raise ValueError(f"phase {ph.name!r}: {o.name!r} is carried but no hand holds it")
                 P[PI[f"carried_{o.name}"], k] = float(carried)
                 if sup.target_z is not None:
-                    P[PI[f"target_{o.name}"], k], P[PI[f"hold_{o.name}"], k] = sup.target_z, 1.0
+                    z_ref = sup.target_z
+                    if sup.ramp:  # from the height at the phase's start, by a minimum-jerk profile
+                        before = supports[i - 1][o.name].target_z if i > 0 else None
+                        z0 = o.centre[2] if before is None else before
+                        z_ref = z0 + (sup.target_z - z0) * min_jerk((k - starts[i] + 1) / ph.n_nodes)
+                    P[PI[f"target_{o.name}"], k], P[PI[f"hold_{o.name}"], k] = z_ref, 1.0
                     if last:
                         lbw[pi_.start + 2, k] = sup.target_z
                 if carried:

@@ -134,6 +134,13 @@ PLACE_WEIGHTS = dataclasses.replace(CARRY_WEIGHTS, base_lin_vel=1.0, base_ang_ve
 # 50 N m): bowing over the deck without it, the set-down's waist pitch needed 1.25 times its limit by inverse
 # dynamics; with it, 0.94.
 PLACE_WAIST_TORQUE = 45.0  # [N m]
+# The push bounds the arms' static torques on the handle (WholeBodyProblem.arm_torque_ratio): without it the 5 kg,
+# +0.6 rad cell's push asked 1.002 times the left shoulder pitch's 25 N m by inverse dynamics.
+PUSH_ARM_TORQUE = 0.95  # [fraction of the motors' limits]
+# The place's lowering of the box to the deck: its duration [s] (``plan_trolley_scenario(place_lower_s=)``), one
+# node per PLACE_LOWER_NODE_S.
+PLACE_LOWER_S = 2.0
+PLACE_LOWER_NODE_S = 0.25
 # The place bounds each stance leg's static joint torques too (WholeBodyProblem.leg_torque_ratio): lowering the 5 kg
 # box to the deck, three cells of the grid asked 1.02 times the left hip pitch's 88 N m by inverse dynamics.
 PLACE_LEG_TORQUE = 0.95  # [fraction of the motors' limits]
@@ -194,6 +201,8 @@ def plan_trolley_scenario(
     place_standoff: float | None = None,
     deck_inset: float = DECK_EDGE_INSET,
     legs_under_deck: bool = False,
+    place_lower_s: float | None = None,
+    place_ramp: bool = False,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -237,7 +246,10 @@ def plan_trolley_scenario(
     box and stance shorten the lever of the box about the waist as it is set down (the waist pitch motor is what
     saturates there). ``legs_under_deck``: the legs kept out of the trolley's deck slab and its wheels
     (:func:`_platform_obstacles`) instead of the platform's whole volume down to the floor, so the toes may stand
-    under the deck's edge and the stance come nearer the box."""
+    under the deck's edge and the stance come nearer the box. ``place_lower_s`` [s]: the lowering's duration (None:
+    :data:`PLACE_LOWER_S`); ``place_ramp``: the box's reference height moves to the deck by a minimum-jerk profile over
+    the lowering (``ObjectSupport.ramp``) instead of being the deck's height at every node (the plan then drops the
+    box 0.2 m in the first 0.25 s; tracked, the waist saturates: ``benchmarks/execution.py --cases s2_upright``)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -268,6 +280,8 @@ def plan_trolley_scenario(
         raise ValueError(f"place_standoff must be in [0.2, 0.5] m, got {place_standoff}")
     if not 0.0 <= deck_inset <= 0.1:
         raise ValueError(f"deck_inset must be in [0, 0.1] m, got {deck_inset}")
+    if place_lower_s is not None and not 1.0 <= place_lower_s <= 6.0:
+        raise ValueError(f"place_lower_s must be in [1, 6] s, got {place_lower_s}")
     if place_waist_torque is not None and not 0 < place_waist_torque <= PLACE_WAIST_TORQUE:
         raise ValueError(f"place_waist_torque must be in (0, {PLACE_WAIST_TORQUE}] N m, got {place_waist_torque}")
     unknown = [s for s in subtasks if s not in SUBTASKS]
@@ -374,9 +388,12 @@ def plan_trolley_scenario(
     # The shins out of where the box comes to rest (the shin rows keep out of a fixed box only): a knee in the squat
     # went 1 cm into it.
     deck_box = Obstacle(f"{box.name}_on_deck", deck, tuple(np.asarray(box.size) / 2 + 0.02), ("shins",), yaw=box.yaw)
+    lower_s = place_lower_s or PLACE_LOWER_S
+    lower_n = max(1, round(lower_s / PLACE_LOWER_NODE_S))
+    lowered = ObjectSupport(box.name, "carried", deck[2], ramp=place_ramp)
     sched = Schedule(
         (
-            double_support(8 * 0.25, 8, left, right, "lower", grips, (ObjectSupport(box.name, "carried", deck[2]),)),
+            double_support(lower_s, lower_n, left, right, "lower", grips, (lowered,)),
             double_support(3 * 0.2, 3, left, right, "set_down", grips, (on_deck,)),
             double_support(4 * 0.2, 4, left, right, "release", (), (on_deck,)),
         )
@@ -388,7 +405,9 @@ def plan_trolley_scenario(
         objects=(box,),
         obstacles=(box_obstacle, deck_box, *platform_legs),
         q_guess=np.tile(q, (sched.n_nodes, 1)),
-        keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
+        # at the eighths of each interval: a palm leaving the box sweeps fast (at the quarters, the 5 kg, +1.2 rad
+        # cell's right palm swept 4.9 cm into the box's top edge between them as the robot stood up in the release)
+        keep_out_midpoints=7,
         release_slip=RELEASE_SLIP,
         # the wrists out of the thighs: letting go low beside the legs, the right wrist swept 1.9 cm into its hip
         # between the nodes (the 100 Hz replay; on another CPU the same problem's iterates had kept it out)
@@ -453,7 +472,9 @@ def plan_trolley_scenario(
         points = guides["trolley_grasped"].contacts  # on the handle (checked by _keyframe_guides)
         ys = [float(np.clip(points[h][1], -trolley.handle_width / 2, trolley.handle_width / 2)) for h in HANDS]
         handle = {"grasp_y": tuple(ys)}
-    if "push" in subtasks and solve("push", push_from_scenario(env, model, distance=distance, q_start=q, **handle)):
+    if "push" in subtasks and solve(
+        "push", push_from_scenario(env, model, distance=distance, q_start=q, arm_torque_ratio=PUSH_ARM_TORQUE, **handle)
+    ):
         # The push plans the trolley, not the box on its deck: the chained plan carries the box with the deck
         # (:func:`chain`'s riders; its friction on the deck during the push is not part of the TO).
         out[-1].plan.parameters["riders"] = {box.name: trolley.name}

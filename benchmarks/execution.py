@@ -40,7 +40,9 @@ the agent's cache):
   ``TrackingGains.grip_cone_coupled``, as in MuJoCo's elliptic cone); ``s2_upright``: ``s2_turn`` with the palms'
   whole attitude fixed on the box (``WholeBodyProblem.grip_roll``) and the holding arms' static torques within 0.75
   of their limits (``arm_torque_ratio``) and the place out of the env's fall predicate (``AgentConfig.place_upright``,
-  ``WholeBodyProblem.upright``), tracked with ``SPIN_CARRY_GAINS``.
+  ``WholeBodyProblem.upright``), tracked with ``SPIN_CARRY_GAINS``; ``s2_lowered``: ``s2_upright`` with the toes
+  allowed under the deck (``AgentConfig.legs_under_deck``), the placing stance nearer the box (``place_standoff``
+  0.27 m) and the box lowered over 3 s along a minimum-jerk reference height (``place_lower_s``, ``place_ramp``).
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -50,7 +52,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
 
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
-        s2_turn s2_place s2_upright] [--seeds 3] [--out FILE.json]
+        s2_turn s2_place s2_upright s2_lowered] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -100,6 +102,7 @@ CASES = (
     "s2_turn",
     "s2_place",
     "s2_upright",
+    "s2_lowered",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -122,6 +125,16 @@ CONE_CARRY_GAINS = dataclasses.replace(SPIN_CARRY_GAINS, grip_cone_coupled=True)
 # the tracker holds the arms within 0.9); the place out of the env's fall predicate (``place_upright``).
 UPRIGHT_GRIP = POINT_CARRY_GRIP | {"grip_roll": True, "arm_torque_ratio": 0.75}
 UPRIGHT_CARRY = TURN_CARRY | {"place_upright": True}
+# s2_lowered: s2_upright with the toes allowed under the deck's edge (the legs kept out of the deck slab and wheels,
+# ``legs_under_deck``), the placing stance 0.27 m from the box (0.35: the pick-up's), and the box lowered over 3 s
+# along a minimum-jerk reference height (``place_lower_s``, ``place_ramp``; with the deck's height as the reference
+# at every node the plan drops the box 0.2 m in the first 0.25 s and the tracked waist pitch saturates).
+LOWERED_CARRY = UPRIGHT_CARRY | {
+    "legs_under_deck": True,
+    "place_standoff": 0.27,
+    "place_lower_s": 3.0,
+    "place_ramp": True,
+}
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -377,6 +390,9 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_upright": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **UPRIGHT_CARRY)
+        ],
+        "s2_lowered": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **LOWERED_CARRY)
         ],
         "s2_brisk": lambda: [
             _scenario_episode(mode, "push", args.cache, POINT_CARRY_GRIP, SPIN_CARRY_GAINS, **BRISK_CARRY)

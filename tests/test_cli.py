@@ -204,8 +204,12 @@ def test_grip_option_and_bad_grip_settings(capsys):
         plan_trolley_scenario(env, place_standoff=0.1)
     with pytest.raises(ValueError, match=r"deck_inset must be in \[0, 0.1\] m, got -0.01"):
         plan_trolley_scenario(env, deck_inset=-0.01)
+    with pytest.raises(ValueError, match=r"place_lower_s must be in \[1, 6\] s, got 0.5"):
+        plan_trolley_scenario(env, place_lower_s=0.5)
     with pytest.raises(ValueError, match="arm_torque_ratio is a fraction > 0"):
         pickup_from_scenario(env, arm_torque_ratio=0.0)
+    with pytest.raises(ValueError, match="leg_torque_ratio is a fraction > 0"):
+        pickup_from_scenario(env, leg_torque_ratio=-1.0)
     # the palms above the side faces' centres, in the box frame from its bottom (its body origin)
     size = env.scenario.object(env.scenario.manipulated_box).size
     up = pickup_from_scenario(env, grasp_height=0.05).schedule.phases[-1].contact("left_hand").pos

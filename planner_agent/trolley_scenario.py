@@ -395,7 +395,10 @@ def plan_trolley_scenario(
         (
             double_support(lower_s, lower_n, left, right, "lower", grips, (lowered,)),
             double_support(3 * 0.2, 3, left, right, "set_down", grips, (on_deck,)),
-            double_support(4 * 0.2, 4, left, right, "release", (), (on_deck,)),
+            # 0.1 s intervals: with 0.2 s ones (keep-out at their quarters) the 5 kg, +1.2 rad cell's right palm swept
+            # 4.9 cm into the box's top edge between the checked points as the robot stood up (at their eighths
+            # instead, the place stopped at its iteration limit in two cells)
+            double_support(8 * 0.1, 8, left, right, "release", (), (on_deck,)),
         )
     )
     waist = place_waist_torque or min(PLACE_WAIST_TORQUE, held.get("waist_torque_max", math.inf))
@@ -405,9 +408,7 @@ def plan_trolley_scenario(
         objects=(box,),
         obstacles=(box_obstacle, deck_box, *platform_legs),
         q_guess=np.tile(q, (sched.n_nodes, 1)),
-        # at the eighths of each interval: a palm leaving the box sweeps fast (at the quarters, the 5 kg, +1.2 rad
-        # cell's right palm swept 4.9 cm into the box's top edge between them as the robot stood up in the release)
-        keep_out_midpoints=7,
+        keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
         release_slip=RELEASE_SLIP,
         # the wrists out of the thighs: letting go low beside the legs, the right wrist swept 1.9 cm into its hip
         # between the nodes (the 100 Hz replay; on another CPU the same problem's iterates had kept it out)

@@ -196,6 +196,21 @@ class AgentConfig:
         return {"step_duration": self.step_duration, "max_step": self.max_step, "cop_margin": self.cop_margin}
 
 
+# AgentConfig fields passed to plan_trolley_scenario under the same names (0 and False: its defaults).
+_TROLLEY_OPTIONS = (
+    "carry_max_step",
+    "carry_step_duration",
+    "carry_turn",
+    "place_waist_torque",
+    "place_upright",
+    "place_standoff",
+    "deck_inset",
+    "legs_under_deck",
+    "place_lower_s",
+    "place_ramp",
+)
+
+
 class PlannerAgent:
     """The keyframe-guided TO planner as an agent (see the module docstring)."""
 
@@ -293,26 +308,9 @@ class PlannerAgent:
                 settings["grip"] = [list(p) for p in cfg.grip]
             if cfg.grasp_height or cfg.carry_momentum:
                 settings |= {"grasp_height": cfg.grasp_height, "carry_momentum": cfg.carry_momentum}
-            if cfg.carry_max_step:
-                settings["carry_max_step"] = cfg.carry_max_step
-            if cfg.carry_step_duration:
-                settings["carry_step_duration"] = cfg.carry_step_duration
-            if cfg.carry_turn:
-                settings["carry_turn"] = True
-            if cfg.place_waist_torque:
-                settings["place_waist_torque"] = cfg.place_waist_torque
-            if cfg.place_upright:
-                settings["place_upright"] = True
-            if cfg.place_standoff:
-                settings["place_standoff"] = cfg.place_standoff
-            if cfg.deck_inset:
-                settings["deck_inset"] = cfg.deck_inset
-            if cfg.legs_under_deck:
-                settings["legs_under_deck"] = True
-            if cfg.place_lower_s:
-                settings["place_lower_s"] = cfg.place_lower_s
-            if cfg.place_ramp:
-                settings["place_ramp"] = True
+            for name in _TROLLEY_OPTIONS:  # each only when set, as the grip
+                if getattr(cfg, name):
+                    settings[name] = getattr(cfg, name)
         state = {
             "task": self.task,
             "planner": planner_fingerprint(),

@@ -88,10 +88,10 @@ def test_the_handle_obstacle_holds_the_handle_and_its_posts():
 
 
 def test_the_legs_keep_out_of_the_deck_and_wheels_but_may_reach_under_the_deck():
-    """``legs_under_deck``: the deck slab's keep-out (the planner's measure) holds the platform geom's corners and each wheel's holds its
-    tyre sphere wherever its caster swivels (the wheel trails its swivel axis); a toe sphere (radius 2 cm, on the
-    floor) 8 cm under the deck's edge, midway along the trolley's side, is clear of all of them, where the platform's
-    whole volume (the default) holds it."""
+    """``legs_under_deck``: the deck slab's keep-out (the planner's measure) holds the platform geom's corners and
+    each wheel's holds its tyre sphere wherever its caster swivels (the wheel trails its swivel axis); a toe sphere
+    (radius 2 cm, on the floor) 8 cm under the deck's edge, midway along the trolley's side, is clear of all of
+    them, where the platform's whole volume (the default) holds it."""
     import mujoco
 
     from locoman.planner_agent.trolley_scenario import _platform_obstacles, _yaw

@@ -249,7 +249,7 @@ def plan_trolley_scenario(
     under the deck's edge and the stance come nearer the box. ``place_lower_s`` [s]: the lowering's duration (None:
     :data:`PLACE_LOWER_S`); ``place_ramp``: the box's reference height moves to the deck by a minimum-jerk profile over
     the lowering (``ObjectSupport.ramp``) instead of being the deck's height at every node (the plan then drops the
-    box 0.2 m in the first 0.25 s; tracked, the waist saturates: ``benchmarks/execution.py --cases s2_upright``)."""
+    box 0.2 m in the first 0.25 s; tracked, the waist saturates: ``benchmarks/execution.py --cases s2_lowered``)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:

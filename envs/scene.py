@@ -129,13 +129,7 @@ def _build_trolley(world, o: TrolleyObject) -> None:
         friction=[1.2, 0.02, 0.001],
     )
     # Wheels: spheres for contact (robust rolling), cylinders for looks; each spins about its own hinge only.
-    wx, wy = px - o.wheel_inset, py - o.wheel_inset
-    for name, x, y, caster in (
-        ("rear_left", -wx, wy, False),
-        ("rear_right", -wx, -wy, False),
-        ("front_left", wx, wy, True),
-        ("front_right", wx, -wy, True),
-    ):
+    for name, x, y, caster in o.wheels():
         parent = body
         wheel_pos = [x, y, r]
         if caster:  # a caster fork swivelling about a vertical axis; the wheel trails behind it

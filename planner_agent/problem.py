@@ -112,11 +112,8 @@ ARM_TORQUE_JOINTS = {
     for hand in ("left_hand", "right_hand")
 }
 # The leg joints of each sole (hip pitch / yaw 88 N m, hip roll and knee 139, ankle 50), for ``leg_torque_ratio``.
-LEG_TORQUE_JOINTS = {
-    sole: tuple(f"{sole.split('_')[0]}_{j}_joint" for j in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch"))
-    + (f"{sole.split('_')[0]}_ankle_roll_joint",)
-    for sole in ("left_sole", "right_sole")
-}
+LEG_JOINTS = ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
+LEG_TORQUE_JOINTS = {sole: tuple(f"{sole.split('_')[0]}_{j}_joint" for j in LEG_JOINTS) for sole in SOLES}
 LEG, WAIST, ARMS = slice(6, 18), slice(18, 21), slice(21, 35)
 LEG_ROLL = (7, 13)  # q indices of the hip roll joints
 WALK_BASE_HEIGHT = 0.742  # pelvis height above the soles in the bent-knee posture [m]

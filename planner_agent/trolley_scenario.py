@@ -511,13 +511,9 @@ def _platform_obstacles(trolley: TrolleyObject, t_pos, t_yaw: float, under_deck:
     R = np.array([[math.cos(t_yaw), -math.sin(t_yaw)], [math.sin(t_yaw), math.cos(t_yaw)]])
     slab = (*t_pos, trolley.platform_height - pz)
     out = [Obstacle(name, slab, (px + grow, py + grow, pz + grow), ("feet", "shins"), yaw=t_yaw)]
-    r, wx, wy = trolley.wheel_radius, px - trolley.wheel_inset, py - trolley.wheel_inset
-    for tag, x, y, trail in (
-        ("rear_left", -wx, wy, 0.0),
-        ("rear_right", -wx, -wy, 0.0),
-        ("front_left", wx, wy, trolley.caster_trail),
-        ("front_right", wx, -wy, trolley.caster_trail),
-    ):  # a caster's wheel trails its swivel axis (at x + trail) in any direction
+    r = trolley.wheel_radius
+    for tag, x, y, caster in trolley.wheels():  # a caster's wheel trails its swivel axis (at x + trail) any way
+        trail = trolley.caster_trail if caster else 0.0
         centre = (*(np.asarray(t_pos) + R @ [x + trail, y]), r)
         half = (r + trail + grow, r + trail + grow, r + grow)  # the tyre is a sphere of radius r
         out.append(Obstacle(f"{trolley.name}_{tag}_wheel", centre, half, ("feet", "shins"), yaw=t_yaw))

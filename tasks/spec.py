@@ -131,6 +131,17 @@ class TrolleyObject:
     friction: float = 0.8
     rgba: tuple[float, float, float, float] = (0.3, 0.3, 0.35, 1.0)
 
+    def wheels(self) -> tuple[tuple[str, float, float, bool], ...]:
+        """(name, x, y, caster) of the four wheels: each wheel's centre (a caster's at its neutral swivel, trailing
+        its swivel axis at x + ``caster_trail``) in the chassis frame [m], inset from the platform's corners."""
+        wx, wy = self.platform_size[0] / 2 - self.wheel_inset, self.platform_size[1] / 2 - self.wheel_inset
+        return (
+            ("rear_left", -wx, wy, False),
+            ("rear_right", -wx, -wy, False),
+            ("front_left", wx, wy, True),
+            ("front_right", wx, -wy, True),
+        )
+
     def handle_grasp_points(self) -> np.ndarray:
         """Left and right hand grasp points on the handle in the chassis frame [m], shape (2, 3)."""
         x = -self.platform_size[0] / 2 - self.handle_offset

@@ -238,7 +238,8 @@ class WholeBodyProblem:
     sank the box 14 cm while a shoulder stayed at that bound). ``leg_torque_ratio``: the same for each stance leg's
     six joints (the leg's links and its sole's ground wrench, :data:`LEG_TORQUE_JOINTS`), as a fraction of their
     motors; inf (default): unbounded (the S2 place lowering a 5 kg box to the deck asked 1.02 times the left hip
-    pitch's 88 N m by inverse dynamics in three cells of the grid). ``upright``: the plan never meets the envs' fall
+    pitch's 88 N m by inverse dynamics in three cells of the grid); ``leg_torque_phases`` (None: all) the phases
+    whose nodes it bounds. ``upright``: the plan never meets the envs' fall
     predicate: at every node the pelvis at least :data:`UPRIGHT_HEIGHT_MARGIN` above
     ``constants.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT`` over the floor and the torso's tilt :data:`UPRIGHT_TILT_MARGIN`
     within ``constants.MAX_TORSO_TILT`` (off by default: the walks and the pick-up stay far from it; the S2 place
@@ -289,6 +290,7 @@ class WholeBodyProblem:
     waist_torque_max: float = np.inf
     arm_torque_ratio: float = np.inf
     leg_torque_ratio: float = np.inf
+    leg_torque_phases: tuple[str, ...] | None = None
     upright: bool = False
     keep_out_midpoints: bool | int = False
     midpoint_phases: tuple[str, ...] | None = None
@@ -306,11 +308,11 @@ class WholeBodyProblem:
             raise ValueError(f"q0 has shape {np.shape(self.q0)}, expected ({NQ},)")
         if isinstance(self.keep_out_midpoints, float) or int(self.keep_out_midpoints) < 0:
             raise ValueError(f"keep_out_midpoints is a bool or a count >= 0, got {self.keep_out_midpoints!r}")
-        unknown = sorted(set(self.midpoint_phases or ()) - {ph.name for ph in self.schedule.phases})
-        if unknown:
-            raise ValueError(
-                f"midpoint_phases: {unknown} are not phases of the schedule {[ph.name for ph in self.schedule.phases]}"
-            )
+        phases = [ph.name for ph in self.schedule.phases]
+        for name in ("midpoint_phases", "leg_torque_phases"):
+            unknown = sorted(set(getattr(self, name) or ()) - set(phases))
+            if unknown:
+                raise ValueError(f"{name}: {unknown} are not phases of the schedule {phases}")
         if self.release_slip is not None and not self.release_slip >= 0:
             raise ValueError(f"release_slip is a distance >= 0 [m] or None, got {self.release_slip!r}")
         for name in ("arm_torque_ratio", "leg_torque_ratio"):
@@ -1142,6 +1144,7 @@ class TrajectoryOptimizer:
             named = ("momentum", "self_collision", "obstacle_shins", "keep_out", "upright")
             rows = [groups[g] for g in named if g in groups]
             midpoints_here = prob.midpoint_phases is None or ph.name in prob.midpoint_phases  # the interval into k
+            legs_bounded = prob.leg_torque_phases is None or ph.name in prob.leg_torque_phases
             if k > 0:
                 rows.append(groups["dynamics"])
                 rows += [groups[f"dynamics_{o.name}"] for o in prob.objects]
@@ -1163,7 +1166,8 @@ class TrajectoryOptimizer:
                     lbw[WI[f"fs_{f}"], 0] = ubw[WI[f"fs_{f}"], 0] = fs.pos[:2]
                 if ref is None:  # node 0's configuration is given: its patch rows are the start's (only its cone)
                     patch = ("position", "height", "flat", "yaw", "cone") if k > 0 else ("cone",)
-                    rows += [groups[f"{g}_{f}"] for g in patch + ("leg_torque",) if f"{g}_{f}" in groups]
+                    patch += ("leg_torque",) if legs_bounded else ()
+                    rows += [groups[f"{g}_{f}"] for g in patch if f"{g}_{f}" in groups]
                     support.append(fs.pos[2])
                     P[PI[f"ref_{f}"], k] = [*fs.pos, -1e3]
                     continue

@@ -82,6 +82,7 @@ _SCENARIO_SETTINGS = frozenset(
         "q_guess",
         "keep_out_midpoints",
         "midpoint_phases",
+        "leg_torque_phases",
         "release_slip",
         "base_rate",
         "base_height",
@@ -144,6 +145,9 @@ PLACE_LOWER_NODE_S = 0.25
 # The place bounds each stance leg's static joint torques too (WholeBodyProblem.leg_torque_ratio): lowering the 5 kg
 # box to the deck, three cells of the grid asked 1.02 times the left hip pitch's 88 N m by inverse dynamics.
 PLACE_LEG_TORQUE = 0.95  # [fraction of the motors' limits]
+# ... in the lowering and the set-down only (WholeBodyProblem.leg_torque_phases): bounded in the release as well,
+# the 2.5 kg, +0.6 rad cell's place stopped at its iteration limit (it converges in 142 without the bound).
+PLACE_LEG_TORQUE_PHASES = ("lower", "set_down")
 # Letting go of the box, the palms leave its faces and slide at most this far along them over the first interval
 # (WholeBodyProblem.release_slip): without it a palm swept 5.5 cm deep through its top edge there.
 RELEASE_SLIP = 0.03  # [m]
@@ -415,6 +419,7 @@ def plan_trolley_scenario(
         wrist_thigh_collision=True,
         upright=place_upright,
         leg_torque_ratio=PLACE_LEG_TORQUE,
+        leg_torque_phases=PLACE_LEG_TORQUE_PHASES,
         cop_margin=0.6,
         base_rate=5.0,
         name="place",

@@ -108,6 +108,21 @@ def test_keep_out_midpoints_in_the_named_phases_only(pickup):
         dataclasses.replace(prob, midpoint_phases=("walk",))
 
 
+def test_leg_torque_rows_in_the_named_phases_only(pickup):
+    """``leg_torque_phases``: each stance leg's torque rows at the nodes of those phases (the S2 place: the lowering
+    and the set-down, not the release), none elsewhere; an unknown phase is named."""
+    prob, opt = pickup
+    lift = dataclasses.replace(prob, leg_torque_ratio=0.9, leg_torque_phases=("lift",))
+    info, node_rows, _, _ = _transcribe(opt, lift)
+    legs = np.concatenate([info["rows"][g] for g in info["rows"] if g.startswith("leg_torque_")])
+    assert len(legs) == 2 * 6  # both soles' six joints
+    checked = [k for k in range(lift.n_nodes) if np.isin(legs, node_rows[k]).all()]
+    assert checked == list(lift.phase_nodes("lift"))
+    assert all(not np.isin(legs, node_rows[k]).any() for k in range(lift.n_nodes) if k not in checked)
+    with pytest.raises(ValueError, match=r"leg_torque_phases: \['walk'\] are not phases .*'reach'"):
+        dataclasses.replace(prob, leg_torque_phases=("walk",))
+
+
 @pytest.mark.parametrize(("part", "spheres"), [("thighs", 2 * len(THIGH_SPHERES)), ("arms", len(ARM_SPHERES))])
 def test_a_part_adds_its_spheres_keep_out_rows(pickup, part, spheres):
     prob, opt = pickup

@@ -50,6 +50,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
     dynamics_residual,
     inverse_dynamics,
     kinematic_replay,
+    support_report,
 )
 from locoman.planner_agent.keyframes import KeyframeTerms  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
@@ -202,6 +203,10 @@ def _figures(env, model, done: list, seed: int, reset: dict, series: bool = Fals
     if series:
         row["node_t_s"] = plan.t.tolist()
         row["penetration_per_node_m"] = {k: v.tolist() for k, v in pen.per_node.items()}
+    supports = [use for r in done for use in support_report(r.plan).values()]  # the box on the table, the deck
+    if supports:
+        row["box_support_friction_use"] = max(f for f, _ in supports)
+        row["box_support_cop_use"] = max(cop for _, cop in supports)
     push = [r for r in done if r.problem.trolleys]
     if push:
         t = push[-1].problem.trolleys[0]

@@ -218,3 +218,27 @@ def contact_report(plan: Plan, model, mu: float) -> ContactReport:
             fric = max(fric, abs(f[0]) / (mu * f[2]), abs(f[1]) / (mu * f[2]))
             cop = max(cop, abs(tau[1]) / (X * f[2]), abs(tau[0]) / (Y * f[2]))
     return ContactReport(drift, fric, cop, clearance if np.isfinite(clearance) else float("nan"))
+
+
+def support_report(plan: Plan) -> dict[str, tuple[float, float]]:
+    """Per object of ``plan``: (friction use, CoP use) of its support wrench on the bottom face over the nodes where
+    it rests (from node 1: eq. (1)'s dynamics start there), in the object's frame: max(|f_t| / (mu f_n)) with the
+    plan's support pyramid ``mu`` and max(|CoP| / half face), both <= 1 when eq. (3) holds on the face; (0, 0)
+    where it rests at its start only; a plan made before the support was eq. (3)'s patch has no entry."""
+    out = {}
+    stored = plan.parameters.get("support_force", {})
+    for name, patch in plan.parameters.get("support_patch", {}).items():
+        mu, X, Y = patch
+        wrench, resting = np.asarray(stored[name], float), plan.parameters["object_resting"][name]
+        fric = cop = 0.0
+        for k in range(1, plan.n_nodes):
+            if not resting[k] or wrench[k, 2] <= 1e-6:
+                continue
+            yaw = plan.objects[name][k, 5]
+            c_, s_ = np.cos(yaw), np.sin(yaw)
+            Rt = np.array([[c_, s_, 0.0], [-s_, c_, 0.0], [0.0, 0.0, 1.0]])
+            f, tau = Rt @ wrench[k, :3], Rt @ wrench[k, 3:]
+            fric = max(fric, max(abs(f[0]), abs(f[1])) / (mu * f[2]))
+            cop = max(cop, abs(tau[1]) / (X * f[2]), abs(tau[0]) / (Y * f[2]))
+        out[name] = (float(fric), float(cop))
+    return out

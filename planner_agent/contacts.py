@@ -23,6 +23,6 @@ def patch_cone(R, force, moment, mu: float, half_size=SOLE_HALF_SIZE) -> cs.SX:
         X * fl[2] + tl[1],
         Y * fl[2] - tl[0],
         Y * fl[2] + tl[0],
-        mu * max(X, Y) * fl[2] - tl[2],
-        mu * max(X, Y) * fl[2] + tl[2],
+        mu * cs.fmax(X, Y) * fl[2] - tl[2],
+        mu * cs.fmax(X, Y) * fl[2] + tl[2],
     )

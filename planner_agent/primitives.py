@@ -465,6 +465,7 @@ def push_from_scenario(
     q_start: np.ndarray | None = None,
     reach_nodes: int = 5,
     grasp_y: tuple[float, float] | None = None,
+    load: tuple[float, tuple[float, float], float] | None = None,
     **kw,
 ) -> WholeBodyProblem:
     """Push the S2 trolley ``distance`` [m] along its heading, from where the env placed it: the robot stands
@@ -481,7 +482,10 @@ def push_from_scenario(
     handle moved along with the soles' midpoint.
 
     ``grasp_y``: where the left and right palms hold the bar, along it (chassis y [m], e.g. a keyframe's contacts);
-    None: at +-0.35 of the handle's width."""
+    None: at +-0.35 of the handle's width.
+
+    ``load``: (mass [kg], world position (x, y) [m], yaw inertia [kg m^2]) of a rigid load on the deck (the placed
+    box): the trolley's dynamics carry it (:meth:`TrolleyModel.with_load`). None: the empty trolley."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
     from locoman.planner_agent.trolley import TrolleyModel
 
@@ -492,6 +496,10 @@ def push_from_scenario(
     R = env.data.xmat[b].reshape(3, 3)
     yaw = float(np.arctan2(R[1, 0], R[0, 0]))
     x0 = (float(env.data.xpos[b][0]), float(env.data.xpos[b][1]), yaw)
+    if load is not None:
+        m_load, xy, i_load = load
+        centre = R[:2, :2].T @ (np.asarray(xy, float) - x0[:2])
+        trolley = trolley.with_load(m_load, (float(centre[0]), float(centre[1])), i_load)
     heading = np.array([np.cos(yaw), np.sin(yaw)])
     R2 = np.array([[heading[0], -heading[1]], [heading[1], heading[0]]])
     back = spec.handle_radius + c.HAND_SPHERE_RADIUS  # palm centres behind the bar's axis [m]

@@ -23,11 +23,13 @@ phase). Rows of node ``k`` (nonlinear in node k, linear in node k-1):
 * swing feet: no wrench, the sole above the swing profile's ``z_lb`` and over its footstep at the last swing
   node (touchdown), its spheres above the ground half-way from the previous node; optionally the capture point
   in the stance patch (``capture_margin``);
-* boxes, Newton-Euler discretized like eq. (1), turning about the vertical only (the hands' horizontal moments
-  balance about the centre): ``m_o (v_o,k - v_o,k-1) = dt_k (m_o g + f_o - sum f_hands)``,
-  ``I_o (w_k - w_k-1) = dt_k (tau_o + sum (r_h - p_o) x (-f_h) - tau_h)_z``, positions and yaw integrated with the
-  new velocities; resting (at the phase's pose): no motion, an upward support force and a yaw moment; carried:
-  no support;
+* boxes, Newton-Euler discretized like eq. (1), turning about the vertical only:
+  ``m_o (v_o,k - v_o,k-1) = dt_k (m_o g + f_o - sum f_hands)``,
+  ``I_o (w_k - w_k-1) = dt_k (tau_o + r_b x f_o + sum (r_h - p_o) x (-f_h) - tau_h)_z`` (``f_o``, ``tau_o``: the
+  support's wrench at the bottom face's centre, ``r_b`` from the centre to it), positions and yaw integrated with the
+  new velocities, the hands' and the support's horizontal moments balancing about the centre; resting (at the
+  phase's pose): no motion, the support's wrench at the bottom face's centre within eq. (3)'s patch cone (friction
+  pyramid ``support_mu``, CoP within ``support_cop_margin`` of the face, torsional friction); carried: no support;
 * trolleys (:mod:`trolley`): planar pose and velocity, momentum ``h_t`` and the rear axle's lateral force as node
   variables; rolling: eq. (1) for the chassis under the palm forces and eq. (7a) (no lateral velocity of the rear
   axle); parked: at rest; a prehensile handle grasp puts each palm at its grasp point (eq. 4, no cone);
@@ -246,6 +248,12 @@ class WholeBodyProblem:
     lowering the box to the trolley's deck bowed the torso 1.5 rad or squatted the pelvis to 0.26 m, a fall by the
     env's own termination however well it was tracked).
 
+    A resting object's support (eq. (3) on its bottom face, in the object's frame): ``support_mu``, the friction
+    pyramid's coefficient (0.5: inscribed in the MJCF's elliptic cone of the box on the table or the deck, friction
+    0.8-0.9, whose pyramid's corners are at 0.57-0.64); ``support_cop_margin``, the CoP within this fraction of the
+    face's half sizes (1: the whole face, where a rigid box tips; the pick-up converged in 155 iterations at 0.8,
+    100 at 1).
+
     Collisions: ``leg_self_collision``: the two shins apart (:data:`collision.LEG_SPHERE_PAIRS`);
     ``wrist_thigh_collision``: each wrist out of its thigh (:data:`collision.WRIST_THIGH_PAIRS`, off by default);
     ``obstacles`` (eq. 11 for the parts each names) checked at the nodes and, with
@@ -291,6 +299,8 @@ class WholeBodyProblem:
     arm_torque_ratio: float = np.inf
     leg_torque_ratio: float = np.inf
     leg_torque_phases: tuple[str, ...] | None = None
+    support_mu: float = 0.5
+    support_cop_margin: float = 1.0
     upright: bool = False
     keep_out_midpoints: bool | int = False
     midpoint_phases: tuple[str, ...] | None = None
@@ -315,6 +325,11 @@ class WholeBodyProblem:
                 raise ValueError(f"{name}: {unknown} are not phases of the schedule {phases}")
         if self.release_slip is not None and not self.release_slip >= 0:
             raise ValueError(f"release_slip is a distance >= 0 [m] or None, got {self.release_slip!r}")
+        if not (self.support_mu > 0 and 0 < self.support_cop_margin <= 1):
+            raise ValueError(
+                f"support_mu must be > 0 and support_cop_margin in (0, 1], got {self.support_mu!r}, "
+                f"{self.support_cop_margin!r}"
+            )
         for name in ("arm_torque_ratio", "leg_torque_ratio"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} is a fraction > 0 of the motor limits, got {getattr(self, name)!r}")
@@ -465,7 +480,8 @@ class _Structure:
         if self.free_footsteps:
             W.update({f"fs_{f}": 2 for f in SOLES})  # footstep (x, y) of each sole
         for o in self.objects:
-            W.update({f"p_{o}": 3, f"v_{o}": 3, f"r_{o}": 2, f"f_{o}": 4})  # r: yaw, yaw rate; f: force, yaw moment
+            # r: yaw, yaw rate; f: the support's wrench (force, moment) at the bottom face's centre, world frame
+            W.update({f"p_{o}": 3, f"v_{o}": 3, f"r_{o}": 2, f"f_{o}": 6})
         for t in self.trolleys:
             W.update({f"x_{t.name}": 6, f"h_{t.name}": 3, f"f_{t.name}": 1})  # planar state, momentum, f_lat
         W["dt"] = 1
@@ -478,6 +494,7 @@ class _Structure:
         P.update({"kf_base": 5, "kf_feet": 3})  # eq. (9): on, z, roll, pitch, yaw; eq. (10): on, x, y
         for o in self.objects:
             P.update({f"mass_{o}": 1, f"inertia_{o}": 1, f"carried_{o}": 1, f"target_{o}": 1, f"hold_{o}": 1})
+            P[f"support_{o}"] = 4  # eq. (3) on the bottom face: mu, half sizes X, Y (CoP), half height [m]
         for t in self.trolleys:
             P[f"start_{t.name}"] = 5  # start position (x, y), heading (cos, sin), distance to push by [m]
         for h, o, _ in self.grasps:
@@ -511,6 +528,13 @@ def _spin(mdl: G1Symbolic, frame: str, q, q_prev, yaw, yaw_prev):
     R_prev = _rot_z(yaw_prev).T @ mdl.frame_rotation(frame)(q_prev)
     dR = R @ R_prev.T
     return 0.5 * cs.vertcat(dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1])
+
+
+def _support_wrench(plan: Plan, name: str) -> np.ndarray:
+    """(N, 6) the support wrench of object ``name`` in ``plan`` (force, moment at its bottom face's centre); plans
+    made before the support was eq. (3)'s patch stored (N, 4): force and yaw moment."""
+    f = np.asarray(plan.parameters.get("support_force", {}).get(name, np.zeros((plan.n_nodes, 6))), float)
+    return np.hstack([f[:, :3], np.zeros((len(f), 2)), f[:, 3:]]) if f.shape[1] == 4 else f
 
 
 def _rot_z(yaw):
@@ -738,7 +762,11 @@ class TrajectoryOptimizer:
                     add(f"leg_torque_{f}", tau, -st.leg_torque_ratio, st.leg_torque_ratio)
         for o in st.objects:  # Newton-Euler, discretized like eq. (1); the object turns about the vertical only
             m_o, (p_o, v_o, r_o, f_o) = par(f"mass_{o}"), (get(f"{k}_{o}") for k in ("p", "v", "r", "f"))
-            f_net, torque = m_o * GRAVITY + f_o[:3], cs.vertcat(0, 0, f_o[3])
+            mu_s, X_s, Y_s, half_z = (par(f"support_{o}")[i] for i in range(4))
+            f_s, tau_s = f_o[:3], f_o[3:]  # the support's wrench at the bottom face's centre
+            f_net, torque = m_o * GRAVITY + f_s, tau_s + cs.cross(cs.vertcat(0, 0, -half_z), f_s)
+            # Eq. (3) for the bottom face on its support (in force at a resting node: the rows are active there)
+            add(f"support_{o}", patch_cone(_rot_z(r_o[0]), f_s, tau_s, mu_s, (X_s, Y_s)), 0.0, np.inf)
             for _, on, f_h, tau_h, r_h in g_hand.get(o, []):
                 f_net -= on * f_h
                 torque += on * (cs.cross(r_h - p_o, -f_h) - tau_h)  # Newton's third law (eq. 6)
@@ -752,8 +780,7 @@ class TrajectoryOptimizer:
                     r_o[0] - r_p[0] - dt * r_o[1],
                 ),
             )
-            if o in g_hand:
-                add(f"moment_{o}", torque[:2])  # no roll or pitch: the hands' horizontal moments balance
+            add(f"moment_{o}", torque[:2])  # no roll or pitch: the hands' and the support's horizontal moments balance
         for t in st.trolleys:  # eq. (1) for the chassis under the palm forces (Newton's third law), eq. (7a)
             o, f_handles, tau_z = t.name, [], 0.0
             on_of = {hnd: (on, f_h, tau_h) for hnd, on, f_h, tau_h, _ in g_hand.get(o, [])}
@@ -1116,6 +1143,10 @@ class TrajectoryOptimizer:
         for o in prob.objects:
             P[PI[f"mass_{o.name}"]] = o.mass
             P[PI[f"inertia_{o.name}"]] = o.yaw_inertia
+            half = np.asarray(o.size) / 2
+            P[PI[f"support_{o.name}"]] = np.array([prob.support_mu, *(prob.support_cop_margin * half[:2]), half[2]])[
+                :, None
+            ]
         for ph in reversed(sched.phases):  # every node gets a grasp offset (a zero one is a NaN face normal)
             for s in ph.contacts:
                 if s.obj is not None:
@@ -1239,6 +1270,7 @@ class TrajectoryOptimizer:
                     lbw[ri, k] = ubw[ri, k] = [rest_yaw, 0.0]
                     lbw[vi_, k] = ubw[vi_, k] = 0.0
                     lbw[fi.start + 2, k] = 0.0
+                    rows.append(groups[f"support_{o.name}"])  # eq. (3) on the support
                 # A grip of a resting object builds up over the phase, the palms taking up its weight in equal
                 # steps (a pick-up); after a phase that carried it, the palms hand the weight to its support in
                 # equal steps (a set-down).
@@ -1274,7 +1306,7 @@ class TrajectoryOptimizer:
                                 lbw[wt, k], ubw[wt, k] = -RESTING_GRIP_DRAG, RESTING_GRIP_DRAG
                             else:
                                 rows.append(groups[f"slide_{hnd}_{o.name}"])
-                if holders:
+                if holders or not carried:
                     rows.append(groups[f"moment_{o.name}"])
                 if first and i > 0 and prob.release_slip is not None:  # palms that held o at the previous node
                     held = {s.frame: s for s in sched.phases[i - 1].contacts if s.obj == o.name}
@@ -1419,7 +1451,7 @@ class TrajectoryOptimizer:
             W0[WI[f"r_{o.name}"].start] = plan.objects[o.name][:, 5]
             W0[WI[f"v_{o.name}"]] = np.asarray(velocities.get(o.name, np.zeros((N, 3)))).T
             W0[WI[f"r_{o.name}"].start + 1] = plan.parameters.get("object_yaw_rate", {}).get(o.name, np.zeros(N))
-            W0[WI[f"f_{o.name}"]] = np.asarray(plan.parameters.get("support_force", {}).get(o.name, np.zeros((N, 4)))).T
+            W0[WI[f"f_{o.name}"]] = _support_wrench(plan, o.name).T
         W0[WI["dt"]] = node_timesteps(plan.t)
         for ob in prob.obstacles:
             if ob.form == "homotopy":
@@ -1452,7 +1484,8 @@ class TrajectoryOptimizer:
     def _unpack(self, prob: WholeBodyProblem, info: dict, W: np.ndarray, stats: SolverStats) -> Plan:
         WI, sched = info["W"], prob.schedule
         frames = sched.frames()
-        starts = sched.phase_starts()
+        starts, phase_of = sched.phase_starts(), sched.node_phases()
+        supports = sched.supports(self._names(prob))
         N = prob.n_nodes
         slack = [np.abs(W[WI[f"s_{f}"]]).max() for f in frames]
         return Plan(
@@ -1496,6 +1529,10 @@ class TrajectoryOptimizer:
                 "object_velocity": {o.name: W[WI[f"v_{o.name}"]].T.tolist() for o in prob.objects},
                 "object_yaw_rate": {o.name: W[WI[f"r_{o.name}"]][1].tolist() for o in prob.objects},
                 "support_force": {o.name: W[WI[f"f_{o.name}"]].T.tolist() for o in prob.objects},
+                "object_resting": {
+                    o.name: [supports[phase_of[k]][o.name].mode == "resting" for k in range(N)] for o in prob.objects
+                },
+                "support_patch": {o.name: [prob.support_mu, o.size[0] / 2, o.size[1] / 2] for o in prob.objects},
                 "homotopy_alpha": {  # eq. (13)'s alpha per node
                     ob.name: W[WI[f"a_{ob.name}"]][0].tolist() for ob in prob.obstacles if ob.form == "homotopy"
                 },

@@ -177,6 +177,15 @@ class TrackingGains:
     step_adjust: tuple[float, float] | None = None
     step_adjust_max: tuple[float, float, float] = (0.15, 0.12, 0.02)
     step_adjust_tau: float = 0.05  # low-pass time constant of the footstep's offset [s]
+    # Gains for some of the plan's phases: (name, gains) pairs, a name either a phase's (``"place/lower"``) or a
+    # subtask's (``"place"``: all its phases), whose gains replace these over the intervals into that phase's nodes.
+    # Their settings that the tracker fixes when it starts (the splines, the footstep adaptation, the held box in the
+    # QP, the sole cone, the contact threshold: :data:`FIXED_AT_START`) must be these.
+    phases: tuple[tuple[str, TrackingGains], ...] = ()
+
+
+# The TrackingGains a PlanTracker reads once, when it starts: equal in every phase's gains (TrackingGains.phases).
+FIXED_AT_START = ("swing_spline", "com_spline", "step_adjust", "box_in_qp", "mu", "cop_margin", "contact_force")
 
 
 # Dynamic walks: the DCM gains and the spline swings. The quasi-static plans (the step-up, the pick-up) keep the
@@ -301,6 +310,7 @@ class PlanTracker:
 
     def __init__(self, env, plan: Plan, gains: TrackingGains | None = None):
         self.env, self.plan, self.g = env, plan, gains or TrackingGains()
+        self._interval_gains = self._phase_gains(plan, self.g)
         self.ref = _Reference(plan)
         self._swings = {f: self._swing_splines(f) for f in SOLES} if self.g.swing_spline else {f: [] for f in SOLES}
         if self.g.step_adjust is not None and not self.g.swing_spline:
@@ -350,6 +360,28 @@ class PlanTracker:
                 raise ValueError(f"the manipulated box {box!r} must be a free body to be held in the tracking QP")
             self._box_dofs = np.arange(m.jnt_dofadr[jnt], m.jnt_dofadr[jnt] + 6)
         self._robot_root = m.body_rootid[1]
+
+    @staticmethod
+    def _phase_gains(plan: Plan, gains: TrackingGains) -> list[TrackingGains]:
+        """The gains of each of the plan's intervals (``TrackingGains.phases``)."""
+        names = {name for name, *_ in plan.phases} | {name.split("/")[0] for name, *_ in plan.phases}
+        out = [gains] * max(plan.n_nodes - 1, 1)
+        for name, g in gains.phases:
+            if name not in names:
+                raise ValueError(
+                    f"TrackingGains.phases: {name!r} is not a phase or subtask of the plan: {sorted(names)}"
+                )
+            if g.phases:
+                raise ValueError(f"TrackingGains.phases: the gains of {name!r} have phases of their own")
+            changed = [f for f in FIXED_AT_START if getattr(g, f) != getattr(gains, f)]
+            if changed:
+                raise ValueError(
+                    f"TrackingGains.phases: {name!r} changes {changed}, which the tracker fixes at its start"
+                )
+            for phase, a, b in plan.phases:
+                if name in (phase, phase.split("/")[0]):
+                    out[a:b] = [g] * (b - a)
+        return out
 
     def _swing_splines(self, f: str) -> list[tuple[float, float, object]]:
         """(t_start, t_end, spline) of each swing of sole ``f``: a clamped cubic spline (zero velocity at lift-off
@@ -582,14 +614,15 @@ class PlanTracker:
         return out
 
     def torques(self, t: float) -> np.ndarray:
-        g, ref, env = self.g, self.ref, self.env
+        ref, env = self.ref, self.env
+        k, _ = ref.node(t)
+        self.g = g = self._interval_gains[min(k, len(self._interval_gains) - 1)]
         m, d = env.model, env.data
         mujoco.mj_forward(m, d)
         qd = d.qvel[:NV_ROBOT]
         mujoco.mj_fullM(m, d, self._M)
         M = self._M[:NV_ROBOT, :NV_ROBOT]
         b = d.qfrc_bias[:NV_ROBOT] - d.qfrc_passive[:NV_ROBOT]
-        k, _ = ref.node(t)
         kn = k + 1  # the plan's forces of node k+1 act over [t_k, t_k+1]
         stance, late = self._stance(kn, t)
         rows_A, rows_a, weights = [], [], []

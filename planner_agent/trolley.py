@@ -70,6 +70,7 @@ forces ``f_i = -(d sigma_i / dt + d_spin / r^2 v_long_i) e_x`` move into the mom
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -207,6 +208,19 @@ class TrolleyModel:
             wheel_damping=tuple(float(w[4] / r**2) for w in wheels),
             fixed_axle=tuple(bool(w[1]) for w in wheels),
         )
+
+    def with_load(self, mass: float, centre: tuple[float, float], yaw_inertia: float) -> TrolleyModel:
+        """The trolley with a rigid load on its deck (the S2 box riding it once placed): ``mass`` [kg] at planar
+        ``centre`` (chassis frame [m]) with ``yaw_inertia`` about its own vertical axis [kg m^2] joins the chassis'
+        mass, CoM and yaw inertia (parallel-axis theorem). The load is assumed not to slide on the deck (check its
+        friction use with the plan's accelerations, :func:`rider_friction_use`)."""
+        if not mass > 0:
+            raise ValueError(f"a load's mass must be > 0 kg, got {mass!r}")
+        m0, c0, p = self.mass, np.asarray(self.com), np.asarray(centre, float)
+        total = m0 + mass
+        com = (m0 * c0 + mass * p) / total
+        izz = self.yaw_inertia + m0 * np.sum((c0 - com) ** 2) + yaw_inertia + mass * np.sum((p - com) ** 2)
+        return dataclasses.replace(self, mass=total, com=(float(com[0]), float(com[1])), yaw_inertia=float(izz))
 
     # ----------------------------------------------------------------------------------------------------------
     # Derived values.
@@ -392,6 +406,22 @@ def rear_axle_lateral_speed(model: TrolleyModel, x: np.ndarray) -> np.ndarray:
         R = _rot(xk[2])
         out[k] = R[:, 1] @ (xk[3:5] + xk[5] * _perp(R @ ra))
     return out
+
+
+def rider_friction_use(x: np.ndarray, t: np.ndarray, centre: tuple[float, float], mu: float) -> float:
+    """The friction a load riding the deck at ``centre`` (chassis frame [m]) needs to keep up with the trolley's
+    planar states ``x`` (T, 6) at node times ``t`` (T,) [s], as a share of its friction cone: max over the
+    intervals of ``|a_h| / (mu g)``, ``a_h`` the horizontal acceleration of that deck point (backward differences
+    of the velocities, eq. (1)'s implicit Euler: ``a_o + alpha x r - omega^2 r``). <= 1: the load does not slide."""
+    x, t = np.atleast_2d(x), np.asarray(t, float)
+    dt = np.diff(t)
+    a_o, alpha = np.diff(x[:, 3:5], axis=0) / dt[:, None], np.diff(x[:, 5]) / dt
+    worst = 0.0
+    for k in range(len(dt)):
+        r = _rot(x[k + 1, 2]) @ np.asarray(centre, float)
+        a = a_o[k] + alpha[k] * _perp(r) - x[k + 1, 5] ** 2 * r
+        worst = max(worst, float(np.linalg.norm(a)) / (mu * 9.81))
+    return worst
 
 
 def state_from_data(model: TrolleyModel, mj_model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:

@@ -478,11 +478,15 @@ def plan_trolley_scenario(
         points = guides["trolley_grasped"].contacts  # on the handle (checked by _keyframe_guides)
         ys = [float(np.clip(points[h][1], -trolley.handle_width / 2, trolley.handle_width / 2)) for h in HANDS]
         handle = {"grasp_y": tuple(ys)}
+    # The box rides the deck where the place left it: its mass and inertia join the trolley's (rigidly: the chained
+    # plan carries it with the deck, :func:`chain`'s riders; its friction use there is reported, not a row).
+    load = (box.mass, box.centre[:2], box.yaw_inertia)
     if "push" in subtasks and solve(
-        "push", push_from_scenario(env, model, distance=distance, q_start=q, arm_torque_ratio=PUSH_ARM_TORQUE, **handle)
+        "push",
+        push_from_scenario(
+            env, model, distance=distance, q_start=q, arm_torque_ratio=PUSH_ARM_TORQUE, load=load, **handle
+        ),
     ):
-        # The push plans the trolley, not the box on its deck: the chained plan carries the box with the deck
-        # (:func:`chain`'s riders; its friction on the deck during the push is not part of the TO).
         out[-1].plan.parameters["riders"] = {box.name: trolley.name}
     return out
 

@@ -21,6 +21,7 @@ from locoman.planner_agent.trolley import (  # noqa: E402
     STAGE_ROWS,
     TrolleyModel,
     rear_axle_lateral_speed,
+    rider_friction_use,
     simulate,
     state_from_data,
 )
@@ -54,12 +55,32 @@ def _turn_from_rest(t: float) -> tuple[float, float]:
     return 15.0, 10.0
 
 
-def _mujoco_push(env, model: TrolleyModel, profile):
+def _box_on_deck(env, at=(0.1, 0.05)) -> tuple[float, np.ndarray, float]:
+    """Sets the S2 box at rest on the deck, centred at chassis (x, y) ``at`` [m]; returns its (mass, world (x, y),
+    yaw inertia) as ``with_load`` / ``push_from_scenario(load=)`` take them."""
+    m, d = env.model, env.data
+    box = env.scenario.object(env.scenario.manipulated_box)
+    bid = m.body(box.name).id
+    tid = m.body(S2_TROLLEY.name).id
+    R = d.xmat[tid].reshape(3, 3)
+    xy = d.xpos[tid][:2] + R[:2, :2] @ np.asarray(at)
+    adr = m.jnt_qposadr[m.joint(object_joint_name(box.name)).id]
+    d.qpos[adr : adr + 3] = [*xy, S2_TROLLEY.platform_height + 1e-4]  # the body origin is the bottom face's centre
+    d.qpos[adr + 3 : adr + 7] = [1.0, 0.0, 0.0, 0.0]
+    d.qvel[m.jnt_dofadr[m.joint(object_joint_name(box.name)).id] :][:6] = 0.0
+    mujoco.mj_forward(m, d)
+    return float(m.body_mass[bid]), xy.copy(), float(m.body_inertia[bid][2])
+
+
+def _mujoco_push(env, model: TrolleyModel, profile, box_on_deck: bool = False):
     """Push the trolley for PUSH_S in MuJoCo physics with forces (left, right) = profile(t) [N] along its heading
-    at the grasp points; the G1 stands at its reset pose under its stand-pose PD targets. Returns the planar
-    states (T+1, 6) and whether any robot geom touched the trolley."""
+    at the grasp points; the G1 stands at its reset pose under its stand-pose PD targets; ``box_on_deck``: the S2
+    box rides the deck (:func:`_box_on_deck`). Returns the planar states (T+1, 6) and whether any robot geom touched
+    the trolley."""
     m, d = env.model, env.data
     env.reset(seed=0, options={"randomize_poses": False})
+    if box_on_deck:
+        _box_on_deck(env)
     bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, model.name)
     robot_root = m.body_rootid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, c.PELVIS_BODY)]
     G = np.asarray(model.grasp_points)
@@ -131,6 +152,36 @@ def test_push_matches_mujoco(env, trolley, profile, pos_tol, yaw_tol):
     # Eq. (7a) holds in MuJoCo's physics too (soft contacts: the rear axle creeps sideways at ~4 mm/s).
     assert np.max(np.abs(rear_axle_lateral_speed(trolley, X_mj))) < 0.01
     assert np.max(np.abs(rear_axle_lateral_speed(trolley, ro.x))) < 1e-12
+
+
+def test_push_with_the_box_on_the_deck_matches_mujoco(env, trolley):
+    """The S2 box riding the deck (issue 10: the box on the trolley once placed): the loaded model
+    (``with_load``) follows MuJoCo's push of trolley and box within 2 cm, where the empty trolley's model, pushed
+    by the same forces, overshoots by far more (lighter by the box's mass); the box needs a fraction of its friction
+    to keep up (``rider_friction_use``) and does not slide in physics. Measured with the reset's 7.5 kg box: 0.45 cm
+    loaded, 60 cm empty, friction use 0.32."""
+    env.reset(seed=0, options={"randomize_poses": False})
+    mass, xy, izz = _box_on_deck(env)
+    tid = env.model.body(S2_TROLLEY.name).id
+    R = env.data.xmat[tid].reshape(3, 3)
+    at = R[:2, :2].T @ (xy - env.data.xpos[tid][:2])
+    loaded = trolley.with_load(mass, tuple(at), izz)
+    assert loaded.mass == pytest.approx(trolley.mass + mass)
+    X_mj, touched = _mujoco_push(env, trolley, _straight, box_on_deck=True)
+    assert not touched
+    box = env.model.body(env.scenario.manipulated_box).id
+    on_deck = env.data.xpos[box][:2] - X_mj[-1, :2]
+    ride = _model_push(loaded, X_mj[0], _straight, env.model.opt.timestep)
+    empty = _model_push(trolley, X_mj[0], _straight, env.model.opt.timestep)
+    err = np.linalg.norm(X_mj[-1, :2] - ride.x[-1, :2])
+    assert err < 0.02
+    assert np.linalg.norm(X_mj[-1, :2] - empty.x[-1, :2]) > 10 * err
+    cy, sy = np.cos(X_mj[-1, 2]), np.sin(X_mj[-1, 2])
+    assert np.linalg.norm(on_deck - np.array([[cy, -sy], [sy, cy]]) @ at) < 0.005  # it rode along, did not slide
+    use = rider_friction_use(ride.x, ride.t, tuple(at), 0.5)
+    assert 0.05 < use < 1.0
+    with pytest.raises(ValueError, match="mass must be > 0"):
+        trolley.with_load(0.0, (0.0, 0.0), 0.0)
 
 
 def test_ideal_wheels_overshoot(env, trolley):

@@ -55,7 +55,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
 from locoman.planner_agent.keyframes import KeyframeTerms  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
-from locoman.planner_agent.trolley import rear_axle_lateral_speed  # noqa: E402
+from locoman.planner_agent.trolley import rear_axle_lateral_speed, rider_friction_use  # noqa: E402
 from locoman.planner_agent.trolley_scenario import (  # noqa: E402
     COLLISION_SETS,
     SUBTASKS,
@@ -212,6 +212,12 @@ def _figures(env, model, done: list, seed: int, reset: dict, series: bool = Fals
         t = push[-1].problem.trolleys[0]
         X = np.array(push[-1].plan.parameters["trolley_state"][t.name])[:, :6]
         row["trolley_lateral_speed_max_m_s"] = float(np.abs(rear_axle_lateral_speed(t.model, X)).max())
+        placed = next(r for r in done if r.name == "place")
+        box = next(iter(placed.plan.objects))  # where the place left the box, in the chassis frame
+        cy, sy = np.cos(t.x0[2]), np.sin(t.x0[2])
+        at = np.array([[cy, sy], [-sy, cy]]) @ (placed.plan.objects[box][-1, :2] - np.asarray(t.x0[:2]))
+        mu = placed.problem.support_mu
+        row["box_on_deck_friction_use"] = rider_friction_use(X, push[-1].plan.t, tuple(at), mu)
     objects = {n: np.concatenate([x[-1, :3], rpy_to_quat(x[-1, 3:])]) for n, x in plan.objects.items()}
     env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[-1])[0], objects)
     ev = env.evaluate()

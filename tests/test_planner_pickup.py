@@ -19,6 +19,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
     inverse_dynamics,
     kinematic_replay,
     sample_times,
+    support_report,
 )
 from locoman.planner_agent.model import G1Symbolic, rpy_matrix  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, with_object_mass  # noqa: E402
@@ -72,6 +73,30 @@ def test_warm_start_from_a_solution_converges_quickly(solved):
     assert again.solver.status == "Solve_Succeeded"
     assert again.solver.iterations < plan.solver.iterations / 2
     np.testing.assert_allclose(again.objects["box"][-1, 2], plan.objects["box"][-1, 2], atol=1e-3)
+
+
+def test_the_box_rests_on_the_table_within_eq3s_patch_and_its_moments_balance(solved):
+    """The box on the table while the palms take hold (eq. (3) on its bottom face, issue 10): its support wrench
+    within the friction pyramid and the face (``support_report``, recomputed here from the stored wrenches), the
+    support really shares the palms' load (friction and CoP used), and at every resting node with the palms on it
+    the moments about the box's centre of the palm forces, the palm moments and the support's wrench balance in
+    roll and pitch (an independent sum over the plan's forces, palm points from the kinematics)."""
+    env, problem, model, plan, optimizer = solved
+    box = problem.objects[0]
+    wrench = np.asarray(plan.parameters["support_force"][box.name])
+    resting = np.asarray(plan.parameters["object_resting"][box.name])
+    friction, cop = support_report(plan)[box.name]
+    assert friction <= 1 + 1e-6 and cop <= 1 + 1e-6
+    assert friction > 0.1 and cop > 0.05  # the rows carry load: the palms push and twist the resting box
+    held = [k for k in range(1, plan.n_nodes) if resting[k] and np.abs(plan.forces["left_hand"][k]).max() > 1e-3]
+    assert len(held) >= 3
+    for k in held:
+        centre = plan.objects[box.name][k, :3] + [0.0, 0.0, box.origin_below]
+        moment = wrench[k, 3:] + np.cross([0.0, 0.0, -box.size[2] / 2], wrench[k, :3])
+        for h in ("left_hand", "right_hand"):
+            r = np.array(model.frame_position(h)(plan.q[k])).ravel()
+            moment -= np.cross(r - centre, plan.forces[h][k]) + plan.moments[h][k]
+        assert np.abs(moment[:2]).max() < 1e-4 * box.mass * 9.81, (k, moment)
 
 
 def _lift_impulse_balance(plan, problem):

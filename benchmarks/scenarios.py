@@ -19,6 +19,7 @@ Each row records its variant (keyframes, terms, collision forms, holistic); a ce
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -54,7 +55,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
 )
 from locoman.planner_agent.keyframes import KeyframeTerms  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
+from locoman.planner_agent.problem import TrajectoryOptimizer, WholeBodyProblem  # noqa: E402
 from locoman.planner_agent.trolley import rear_axle_lateral_speed, rider_friction_use  # noqa: E402
 from locoman.planner_agent.trolley_scenario import (  # noqa: E402
     COLLISION_SETS,
@@ -63,6 +64,9 @@ from locoman.planner_agent.trolley_scenario import (  # noqa: E402
     plan_trolley_scenario,
     solve_holistic,
 )
+
+# The box's support pyramid by default (WholeBodyProblem.support_mu): the box-support figures are measured against it.
+SUPPORT_MU = next(f.default for f in dataclasses.fields(WholeBodyProblem) if f.name == "support_mu")
 
 
 def _torque_use(plan) -> dict:
@@ -91,6 +95,7 @@ def run_cell(
     series: bool = False,
     holistic: bool = False,
     held_keep_out: str = "superellipsoid",
+    support_mu: float = SUPPORT_MU,
 ) -> dict:
     """One cell; ``keyframes``: "none" (the IK keyframes), "default" (the shipped set) or a keyframe file, with the
     ``terms`` (``KeyframeTerms.parse``) and its ``contacts`` (``perception.keyframes.CONTACT_SOURCES``);
@@ -101,7 +106,8 @@ def run_cell(
     converges), ``subtask_chain`` the subtask chain's, ``holistic_solve`` the solve's (status, iterations, wall
     time, objective against the subtasks' sum; absent where the chain stopped before the push: nothing to start
     from). The row's ``holistic`` stays its variant's flag. ``held_keep_out``: the box's keep-out shape while the robot
-    handles it (``plan_trolley_scenario``'s)."""
+    handles it (``plan_trolley_scenario``'s); ``support_mu``: the friction pyramid of the box on the table and the deck
+    (``WholeBodyProblem.support_mu``; the box-support figures are measured against the default's pyramid)."""
     env = gymnasium.make("G1Trolley-v0").unwrapped
     reset = {"box_mass": mass, "robot_yaw": yaw}
     env.reset(seed=seed, options=reset)
@@ -114,7 +120,7 @@ def run_cell(
         "robot_yaw": yaw,
         "seed": seed,
         "until": until,
-        **_variant(keyframes, terms, collisions, contacts, holistic, held_keep_out),
+        **_variant(keyframes, terms, collisions, contacts, holistic, held_keep_out, support_mu),
     }
     t0 = time.perf_counter()
     try:
@@ -124,6 +130,7 @@ def run_cell(
             subtasks=SUBTASKS[: SUBTASKS.index(until) + 1],
             collisions=collisions,
             held_keep_out=held_keep_out,
+            grip={"support_mu": support_mu} if support_mu != SUPPORT_MU else None,
             **guidance,
         )
     except ValueError as e:  # e.g. a keyframe whose contacts are not on its object
@@ -203,7 +210,8 @@ def _figures(env, model, done: list, seed: int, reset: dict, series: bool = Fals
     if series:
         row["node_t_s"] = plan.t.tolist()
         row["penetration_per_node_m"] = {k: v.tolist() for k, v in pen.per_node.items()}
-    supports = [use for r in done for use in support_report(r.plan).values()]  # the box on the table, the deck
+    # the box on the table and on the deck
+    supports = [use for r in done for use in support_report(r.plan, SUPPORT_MU).values()]
     if supports:
         row["box_support_friction_use"] = max(f for f, _ in supports)
         row["box_support_cop_use"] = max(cop for _, cop in supports)
@@ -216,7 +224,7 @@ def _figures(env, model, done: list, seed: int, reset: dict, series: bool = Fals
         box = next(iter(placed.plan.objects))  # where the place left the box, in the chassis frame
         cy, sy = np.cos(t.x0[2]), np.sin(t.x0[2])
         at = np.array([[cy, sy], [-sy, cy]]) @ (placed.plan.objects[box][-1, :2] - np.asarray(t.x0[:2]))
-        mu = placed.problem.support_mu
+        mu = SUPPORT_MU
         row["box_on_deck_friction_use"] = rider_friction_use(X, push[-1].plan.t, tuple(at), mu)
     objects = {n: np.concatenate([x[-1, :3], rpy_to_quat(x[-1, 3:])]) for n, x in plan.objects.items()}
     env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[-1])[0], objects)
@@ -232,6 +240,7 @@ def _variant(
     contacts: str = "refined",
     holistic: bool = False,
     held_keep_out: str = "superellipsoid",
+    support_mu: float = SUPPORT_MU,
 ) -> dict:
     guided = keyframes != "none"
     return {
@@ -241,6 +250,7 @@ def _variant(
         "collisions": collisions,
         "holistic": holistic,
         "held_keep_out": held_keep_out,
+        "support_mu": support_mu,
     }
 
 
@@ -260,9 +270,21 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument(
         "--held-keep-out", default="superellipsoid", choices=SHAPES, help="the held box's keep-out shape (eq. 11)"
     )
+    ap.add_argument(
+        "--support-mu",
+        type=float,
+        default=SUPPORT_MU,
+        help="the friction pyramid of the box on its supports (eq. 3; a large one: the support as before it)",
+    )
     args = ap.parse_args(argv)
     variant = _variant(
-        args.keyframes, args.keyframe_terms, args.collisions, args.contacts, args.holistic, args.held_keep_out
+        args.keyframes,
+        args.keyframe_terms,
+        args.collisions,
+        args.contacts,
+        args.holistic,
+        args.held_keep_out,
+        args.support_mu,
     )
     rows = _rows(args.out)
     header = {**planner_header(), "subtasks": list(SUBTASKS)}
@@ -286,6 +308,7 @@ def main(argv: list[str] | None = None) -> dict:
             args.contacts,
             holistic=args.holistic,
             held_keep_out=args.held_keep_out,
+            support_mu=args.support_mu,
         )
         rows = _record(args.out, header, row, cell)
         r = row
@@ -368,12 +391,19 @@ def markdown_rows(rows: list[dict]) -> list[str]:
         label = " (holistic)" if r.get("figures_of") == "holistic" else ""
         if r.get("held_keep_out", "superellipsoid") != "superellipsoid":
             label += f", held box {r['held_keep_out']}"
+        if r.get("support_mu", SUPPORT_MU) != SUPPORT_MU:
+            label += f", box support mu {r['support_mu']:g}"
+        use = f"{r['friction_use']:.2f} / {r['cop_use']:.2f}"
+        if "box_support_friction_use" in r:  # the box on the table and the deck; riding the pushed deck
+            use += f"; box {r['box_support_friction_use']:.2f} / {r['box_support_cop_use']:.2f}"
+        if "box_on_deck_friction_use" in r:
+            use += f", pushed {r['box_on_deck_friction_use']:.2f}"
         flags = r["flags_at_end"]
         ends = "".join(f"{k}, " for k in ("box_on_trolley", "trolley_grasped") if flags.get(k))
         out.append(
             f"| {r['box_mass']:.1f} kg, {r['robot_yaw']:+.1f} rad{label} "
             f"| {solve} | {r['chained_nodes']}, {r['chained_duration_s']:.1f} s | {r['dynamics_residual']:.1e} "
-            f"| {1000 * r['sole_drift_m']:.1f} mm | {r['friction_use']:.2f} / {r['cop_use']:.2f} "
+            f"| {1000 * r['sole_drift_m']:.1f} mm | {use} "
             f"| {r['torque_use_max']:.2f}{_torque_where(r)} | {pen} | {lateral:.2f} cm/s "
             f"| {ends}trolley_pushed {flags.get('trolley_pushed', 0.0):.2f} m; success {r['success_at_end']} |"
         )

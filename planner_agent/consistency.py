@@ -220,15 +220,17 @@ def contact_report(plan: Plan, model, mu: float) -> ContactReport:
     return ContactReport(drift, fric, cop, clearance if np.isfinite(clearance) else float("nan"))
 
 
-def support_report(plan: Plan) -> dict[str, tuple[float, float]]:
+def support_report(plan: Plan, mu: float | None = None) -> dict[str, tuple[float, float]]:
     """Per object of ``plan``: (friction use, CoP use) of its support wrench on the bottom face over the nodes where
     it rests (from node 1: eq. (1)'s dynamics start there), in the object's frame: max(|f_t| / (mu f_n)) with the
-    plan's support pyramid ``mu`` and max(|CoP| / half face), both <= 1 when eq. (3) holds on the face; (0, 0)
+    pyramid ``mu`` (None: the plan's ``support_mu``) and max(|CoP| / half face), both <= 1 when eq. (3) holds on the
+    face; (0, 0)
     where it rests at its start only; a plan made before the support was eq. (3)'s patch has no entry."""
     out = {}
     stored = plan.parameters.get("support_force", {})
     for name, patch in plan.parameters.get("support_patch", {}).items():
-        mu, X, Y = patch
+        mu_plan, X, Y = patch
+        mu_ = mu_plan if mu is None else mu
         wrench, resting = np.asarray(stored[name], float), plan.parameters["object_resting"][name]
         fric = cop = 0.0
         for k in range(1, plan.n_nodes):
@@ -238,7 +240,7 @@ def support_report(plan: Plan) -> dict[str, tuple[float, float]]:
             c_, s_ = np.cos(yaw), np.sin(yaw)
             Rt = np.array([[c_, s_, 0.0], [-s_, c_, 0.0], [0.0, 0.0, 1.0]])
             f, tau = Rt @ wrench[k, :3], Rt @ wrench[k, 3:]
-            fric = max(fric, max(abs(f[0]), abs(f[1])) / (mu * f[2]))
+            fric = max(fric, max(abs(f[0]), abs(f[1])) / (mu_ * f[2]))
             cop = max(cop, abs(tau[1]) / (X * f[2]), abs(tau[0]) / (Y * f[2]))
         out[name] = (float(fric), float(cop))
     return out

@@ -19,7 +19,6 @@ Each row records its variant (keyframes, terms, collision forms, holistic); a ce
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import platform
@@ -55,7 +54,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
 )
 from locoman.planner_agent.keyframes import KeyframeTerms  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.problem import TrajectoryOptimizer, WholeBodyProblem  # noqa: E402
+from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.trolley import rear_axle_lateral_speed, rider_friction_use  # noqa: E402
 from locoman.planner_agent.trolley_scenario import (  # noqa: E402
     COLLISION_SETS,
@@ -65,8 +64,9 @@ from locoman.planner_agent.trolley_scenario import (  # noqa: E402
     solve_holistic,
 )
 
-# The box's support pyramid by default (WholeBodyProblem.support_mu): the box-support figures are measured against it.
-SUPPORT_MU = next(f.default for f in dataclasses.fields(WholeBodyProblem) if f.name == "support_mu")
+# The box-support figures (support_report, rider_friction_use) are measured against this pyramid, inscribed in the
+# MJCF's elliptic cone of the box on the table or the deck (WholeBodyProblem.support_mu).
+SUPPORT_MU = 0.5
 
 
 def _torque_use(plan) -> dict:
@@ -95,7 +95,7 @@ def run_cell(
     series: bool = False,
     holistic: bool = False,
     held_keep_out: str = "superellipsoid",
-    support_mu: float = SUPPORT_MU,
+    support_mu: float | None = None,
 ) -> dict:
     """One cell; ``keyframes``: "none" (the IK keyframes), "default" (the shipped set) or a keyframe file, with the
     ``terms`` (``KeyframeTerms.parse``) and its ``contacts`` (``perception.keyframes.CONTACT_SOURCES``);
@@ -106,8 +106,9 @@ def run_cell(
     converges), ``subtask_chain`` the subtask chain's, ``holistic_solve`` the solve's (status, iterations, wall
     time, objective against the subtasks' sum; absent where the chain stopped before the push: nothing to start
     from). The row's ``holistic`` stays its variant's flag. ``held_keep_out``: the box's keep-out shape while the robot
-    handles it (``plan_trolley_scenario``'s); ``support_mu``: the friction pyramid of the box on the table and the deck
-    (``WholeBodyProblem.support_mu``; the box-support figures are measured against the default's pyramid)."""
+    handles it (``plan_trolley_scenario``'s); ``support_mu``: the box's support on the table and the deck as eq. (3)'s
+    patch with this pyramid (``WholeBodyProblem.support_mu``; None: off); the box-support figures are measured
+    against :data:`SUPPORT_MU`."""
     env = gymnasium.make("G1Trolley-v0").unwrapped
     reset = {"box_mass": mass, "robot_yaw": yaw}
     env.reset(seed=seed, options=reset)
@@ -130,7 +131,7 @@ def run_cell(
             subtasks=SUBTASKS[: SUBTASKS.index(until) + 1],
             collisions=collisions,
             held_keep_out=held_keep_out,
-            grip={"support_mu": support_mu} if support_mu != SUPPORT_MU else None,
+            grip={"support_mu": support_mu} if support_mu is not None else None,
             **guidance,
         )
     except ValueError as e:  # e.g. a keyframe whose contacts are not on its object
@@ -240,7 +241,7 @@ def _variant(
     contacts: str = "refined",
     holistic: bool = False,
     held_keep_out: str = "superellipsoid",
-    support_mu: float = SUPPORT_MU,
+    support_mu: float | None = None,
 ) -> dict:
     guided = keyframes != "none"
     return {
@@ -273,8 +274,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument(
         "--support-mu",
         type=float,
-        default=SUPPORT_MU,
-        help="the friction pyramid of the box on its supports (eq. 3; a large one: the support as before it)",
+        default=None,
+        help="the box's support as eq. (3)'s patch with this friction pyramid (default: off, an upward force and a yaw "
+        "moment)",
     )
     args = ap.parse_args(argv)
     variant = _variant(
@@ -391,8 +393,8 @@ def markdown_rows(rows: list[dict]) -> list[str]:
         label = " (holistic)" if r.get("figures_of") == "holistic" else ""
         if r.get("held_keep_out", "superellipsoid") != "superellipsoid":
             label += f", held box {r['held_keep_out']}"
-        if r.get("support_mu", SUPPORT_MU) != SUPPORT_MU:
-            label += f", box support mu {r['support_mu']:g}"
+        if r.get("support_mu") is not None:
+            label += f", box support eq. (3) mu {r['support_mu']:g}"
         use = f"{r['friction_use']:.2f} / {r['cop_use']:.2f}"
         if "box_support_friction_use" in r:  # the box on the table and the deck; riding the pushed deck
             use += f"; box {r['box_support_friction_use']:.2f} / {r['box_support_cop_use']:.2f}"

@@ -224,8 +224,8 @@ def support_report(plan: Plan, mu: float | None = None) -> dict[str, tuple[float
     """Per object of ``plan``: (friction use, CoP use) of its support wrench on the bottom face over the nodes where
     it rests (from node 1: eq. (1)'s dynamics start there), in the object's frame: max(|f_t| / (mu f_n)) with the
     pyramid ``mu`` (None: the plan's ``support_mu``) and max(|CoP| / half face), both <= 1 when eq. (3) holds on the
-    face; (0, 0)
-    where it rests at its start only; a plan made before the support was eq. (3)'s patch has no entry."""
+    face; (0, 0) where it rests at its start only. Only objects planned with the support as eq. (3)'s patch
+    (``WholeBodyProblem.support_mu``) have an entry."""
     out = {}
     stored = plan.parameters.get("support_force", {})
     for name, patch in plan.parameters.get("support_patch", {}).items():

@@ -28,8 +28,9 @@ phase). Rows of node ``k`` (nonlinear in node k, linear in node k-1):
   ``I_o (w_k - w_k-1) = dt_k (tau_o + r_b x f_o + sum (r_h - p_o) x (-f_h) - tau_h)_z`` (``f_o``, ``tau_o``: the
   support's wrench at the bottom face's centre, ``r_b`` from the centre to it), positions and yaw integrated with the
   new velocities, the hands' and the support's horizontal moments balancing about the centre; resting (at the
-  phase's pose): no motion, the support's wrench at the bottom face's centre within eq. (3)'s patch cone (friction
-  pyramid ``support_mu``, CoP within ``support_cop_margin`` of the face, torsional friction); carried: no support;
+  phase's pose): no motion, an upward support force and a yaw moment at the centre, or with ``support_mu`` the
+  support's wrench at the bottom face's centre within eq. (3)'s patch cone (friction pyramid, CoP within
+  ``support_cop_margin`` of the face, torsional friction); carried: no support;
 * trolleys (:mod:`trolley`): planar pose and velocity, momentum ``h_t`` and the rear axle's lateral force as node
   variables; rolling: eq. (1) for the chassis under the palm forces and eq. (7a) (no lateral velocity of the rear
   axle); parked: at rest; a prehensile handle grasp puts each palm at its grasp point (eq. 4, no cone);
@@ -248,11 +249,14 @@ class WholeBodyProblem:
     lowering the box to the trolley's deck bowed the torso 1.5 rad or squatted the pelvis to 0.26 m, a fall by the
     env's own termination however well it was tracked).
 
-    A resting object's support (eq. (3) on its bottom face, in the object's frame): ``support_mu``, the friction
-    pyramid's coefficient (0.5: inscribed in the MJCF's elliptic cone of the box on the table or the deck, friction
-    0.8-0.9, whose pyramid's corners are at 0.57-0.64); ``support_cop_margin``, the CoP within this fraction of the
-    face's half sizes (1: the whole face, where a rigid box tips; the pick-up converged in 155 iterations at 0.8,
-    100 at 1).
+    A resting object's support: None (default, the model of the shipped S2 figures): an upward force and a yaw
+    moment at its centre, no friction or tilting limit. ``support_mu`` set: eq. (3) on its bottom face, in the
+    object's frame, with this friction pyramid (0.5 is inscribed in the MJCF's elliptic cone of the box on the table
+    or the deck, friction 0.8-0.9, whose pyramid's corners are at 0.57-0.64), the CoP within ``support_cop_margin``
+    of the face's half sizes (1: the whole face, where a rigid box tips) and torsional friction; the support's
+    moments then enter the roll and pitch balance with the palms'. Not yet the default: with it the S2 place
+    presses the box onto the deck at its friction and CoP limits, and some places squat through the floor between
+    nodes or stop unconverged (``benchmarks/scenarios.py --support-mu 0.5``, README).
 
     Collisions: ``leg_self_collision``: the two shins apart (:data:`collision.LEG_SPHERE_PAIRS`);
     ``wrist_thigh_collision``: each wrist out of its thigh (:data:`collision.WRIST_THIGH_PAIRS`, off by default);
@@ -299,7 +303,7 @@ class WholeBodyProblem:
     arm_torque_ratio: float = np.inf
     leg_torque_ratio: float = np.inf
     leg_torque_phases: tuple[str, ...] | None = None
-    support_mu: float = 0.5
+    support_mu: float | None = None
     support_cop_margin: float = 1.0
     upright: bool = False
     keep_out_midpoints: bool | int = False
@@ -325,9 +329,9 @@ class WholeBodyProblem:
                 raise ValueError(f"{name}: {unknown} are not phases of the schedule {phases}")
         if self.release_slip is not None and not self.release_slip >= 0:
             raise ValueError(f"release_slip is a distance >= 0 [m] or None, got {self.release_slip!r}")
-        if not (self.support_mu > 0 and 0 < self.support_cop_margin <= 1):
+        if not ((self.support_mu is None or self.support_mu > 0) and 0 < self.support_cop_margin <= 1):
             raise ValueError(
-                f"support_mu must be > 0 and support_cop_margin in (0, 1], got {self.support_mu!r}, "
+                f"support_mu must be None or > 0 and support_cop_margin in (0, 1], got {self.support_mu!r}, "
                 f"{self.support_cop_margin!r}"
             )
         for name in ("arm_torque_ratio", "leg_torque_ratio"):
@@ -1143,10 +1147,10 @@ class TrajectoryOptimizer:
         for o in prob.objects:
             P[PI[f"mass_{o.name}"]] = o.mass
             P[PI[f"inertia_{o.name}"]] = o.yaw_inertia
+            # eq. (3)'s pyramid, the face's half sizes and its depth below the centre (off: the wrench at the centre)
             half = np.asarray(o.size) / 2
-            P[PI[f"support_{o.name}"]] = np.array([prob.support_mu, *(prob.support_cop_margin * half[:2]), half[2]])[
-                :, None
-            ]
+            patch = [prob.support_mu, *(prob.support_cop_margin * half[:2]), half[2]] if prob.support_mu else [0.0] * 4
+            P[PI[f"support_{o.name}"]] = np.array(patch)[:, None]
         for ph in reversed(sched.phases):  # every node gets a grasp offset (a zero one is a NaN face normal)
             for s in ph.contacts:
                 if s.obj is not None:
@@ -1270,7 +1274,10 @@ class TrajectoryOptimizer:
                     lbw[ri, k] = ubw[ri, k] = [rest_yaw, 0.0]
                     lbw[vi_, k] = ubw[vi_, k] = 0.0
                     lbw[fi.start + 2, k] = 0.0
-                    rows.append(groups[f"support_{o.name}"])  # eq. (3) on the support
+                    if prob.support_mu is not None:
+                        rows.append(groups[f"support_{o.name}"])  # eq. (3) on the support
+                    else:  # an upward force and a yaw moment only (the support's tilting moments zero)
+                        lbw[fi.start + 3 : fi.start + 5, k] = ubw[fi.start + 3 : fi.start + 5, k] = 0.0
                 # A grip of a resting object builds up over the phase, the palms taking up its weight in equal
                 # steps (a pick-up); after a phase that carried it, the palms hand the weight to its support in
                 # equal steps (a set-down).
@@ -1306,7 +1313,7 @@ class TrajectoryOptimizer:
                                 lbw[wt, k], ubw[wt, k] = -RESTING_GRIP_DRAG, RESTING_GRIP_DRAG
                             else:
                                 rows.append(groups[f"slide_{hnd}_{o.name}"])
-                if holders or not carried:
+                if holders or (not carried and prob.support_mu is not None):
                     rows.append(groups[f"moment_{o.name}"])
                 if first and i > 0 and prob.release_slip is not None:  # palms that held o at the previous node
                     held = {s.frame: s for s in sched.phases[i - 1].contacts if s.obj == o.name}
@@ -1532,7 +1539,11 @@ class TrajectoryOptimizer:
                 "object_resting": {
                     o.name: [supports[phase_of[k]][o.name].mode == "resting" for k in range(N)] for o in prob.objects
                 },
-                "support_patch": {o.name: [prob.support_mu, o.size[0] / 2, o.size[1] / 2] for o in prob.objects},
+                "support_patch": {  # eq. (3)'s pyramid and the bottom face's half sizes, where the support is a patch
+                    o.name: [prob.support_mu, o.size[0] / 2, o.size[1] / 2]
+                    for o in prob.objects
+                    if prob.support_mu is not None
+                },
                 "homotopy_alpha": {  # eq. (13)'s alpha per node
                     ob.name: W[WI[f"a_{ob.name}"]][0].tolist() for ob in prob.obstacles if ob.form == "homotopy"
                 },

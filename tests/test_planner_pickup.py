@@ -76,12 +76,19 @@ def test_warm_start_from_a_solution_converges_quickly(solved):
 
 
 def test_the_box_rests_on_the_table_within_eq3s_patch_and_its_moments_balance(solved):
-    """The box on the table while the palms take hold (eq. (3) on its bottom face, issue 10): its support wrench
-    within the friction pyramid and the face (``support_report``, recomputed here from the stored wrenches), the
-    support really shares the palms' load (friction and CoP used), and at every resting node with the palms on it
-    the moments about the box's centre of the palm forces, the palm moments and the support's wrench balance in
-    roll and pitch (an independent sum over the plan's forces, palm points from the kinematics)."""
-    env, problem, model, plan, optimizer = solved
+    """The box's support as eq. (3)'s patch (``support_mu``, issue 10), the pick-up with it: it converges, the box's
+    support wrench on the table stays within the friction pyramid and the face (``support_report``), the support
+    really shares the palms' load (friction and CoP used), and at every resting node with the palms on it the
+    moments about the box's centre of the palm forces, the palm moments and the support's wrench balance in roll
+    and pitch (an independent sum over the plan's forces, palm points from the kinematics). Without it (the
+    default) the plan has no support patch to report."""
+    env, default, model, default_plan, optimizer = solved
+    assert support_report(default_plan) == {}
+    with pytest.raises(ValueError, match="support_mu must be None or > 0"):
+        dataclasses.replace(default, support_mu=0.0)
+    problem = dataclasses.replace(default, support_mu=0.5)
+    plan = optimizer.solve(problem)
+    assert plan.solver.success and dynamics_residual(plan, model) <= 1e-6
     box = problem.objects[0]
     wrench = np.asarray(plan.parameters["support_force"][box.name])
     resting = np.asarray(plan.parameters["object_resting"][box.name])

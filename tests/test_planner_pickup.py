@@ -87,7 +87,7 @@ def test_the_box_rests_on_the_table_within_eq3s_patch_and_its_moments_balance(so
     with pytest.raises(ValueError, match="support_mu must be None or > 0"):
         dataclasses.replace(default, support_mu=0.0)
     problem = dataclasses.replace(default, support_mu=0.5)
-    plan = optimizer.solve(problem)
+    plan = TrajectoryOptimizer(model).solve(problem)  # its own solver: the fixture's counts one NLP (a test below)
     assert plan.solver.success and dynamics_residual(plan, model) <= 1e-6
     box = problem.objects[0]
     wrench = np.asarray(plan.parameters["support_force"][box.name])

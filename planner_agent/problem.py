@@ -536,7 +536,7 @@ def _spin(mdl: G1Symbolic, frame: str, q, q_prev, yaw, yaw_prev):
 
 def _support_wrench(plan: Plan, name: str) -> np.ndarray:
     """(N, 6) the support wrench of object ``name`` in ``plan`` (force, moment at its bottom face's centre); plans
-    made before the support was eq. (3)'s patch stored (N, 4): force and yaw moment."""
+    made before it had six components stored (N, 4): force and yaw moment."""
     f = np.asarray(plan.parameters.get("support_force", {}).get(name, np.zeros((plan.n_nodes, 6))), float)
     return np.hstack([f[:, :3], np.zeros((len(f), 2)), f[:, 3:]]) if f.shape[1] == 4 else f
 

@@ -52,7 +52,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
 
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
-        s2_turn s2_place s2_upright s2_lowered] [--seeds 3] [--out FILE.json]
+        s2_turn s2_place s2_upright s2_lowered s2_squat] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -103,6 +103,7 @@ CASES = (
     "s2_place",
     "s2_upright",
     "s2_lowered",
+    "s2_squat",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -135,6 +136,10 @@ LOWERED_CARRY = UPRIGHT_CARRY | {
     "place_lower_s": 3.0,
     "place_ramp": True,
 }
+# s2_squat: s2_lowered with the place's torso 0.25 rad within the env's fall tilt (``place_tilt_margin``; 0.1 before)
+# and the waist's static torques within 40 N m (45): the box set down from a squat (pelvis at 0.40 m) instead of a bow
+# that saturated the tracked waist pitch motor.
+SQUAT_CARRY = LOWERED_CARRY | {"place_tilt_margin": 0.25, "place_waist_torque": 40.0}
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -390,6 +395,9 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_upright": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **UPRIGHT_CARRY)
+        ],
+        "s2_squat": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **SQUAT_CARRY)
         ],
         "s2_lowered": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **LOWERED_CARRY)

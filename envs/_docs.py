@@ -51,7 +51,7 @@ COMMON_SECTIONS = """
 
     ## Episode End
     *terminated*: a failure, named in ``info["failure"]`` (``""`` while none; ``tasks.predicates.FAILURES``):
-    ``"fallen"`` (pelvis below 0.45 m, torso tilted more than 1 rad, or a non-finite state; also
+    ``"fallen"`` (pelvis below 0.30 m, torso tilted more than 1 rad, or a non-finite state; also
     ``info["fallen"]``), ``"box_dropped"`` (the box, once picked up, on the floor with no palm on it away from a
     placement target, or tipped over by more than 0.5 rad), ``"trolley_tipped"`` (S2: tilted more than 0.5 rad),
     ``"trolley_stuck"`` (S2: grasped but not advanced 1 cm in ``EnvConfig.stuck_s`` = 5 s before the push is

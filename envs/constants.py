@@ -146,5 +146,8 @@ SCENE_CAMERA = "scene"
 CAMERAS = (TRACK_CAMERA, SCENE_CAMERA)
 
 # Fall detection.
-MIN_PELVIS_HEIGHT_ABOVE_SUPPORT = 0.45  # [m] pelvis height above the floor below which the robot has fallen
+# The G1's pelvis stands at 0.79 m, squats to about 0.40 m (setting a box down on the S2 trolley's 0.26 m deck with
+# the torso upright) and lies below 0.2 m once fallen; falls forward or back cross the tilt first. (At 0.45 m the
+# S2 place had to bow the torso to within 0.1 rad of the tilt, where the tracked waist pitch motor saturated.)
+MIN_PELVIS_HEIGHT_ABOVE_SUPPORT = 0.30  # [m] pelvis height above the floor below which the robot has fallen
 MAX_TORSO_TILT = 1.0  # [rad] angle between torso z axis and world z above which the robot has fallen

@@ -242,12 +242,12 @@ class WholeBodyProblem:
     six joints (the leg's links and its sole's ground wrench, :data:`LEG_TORQUE_JOINTS`), as a fraction of their
     motors; inf (default): unbounded (the S2 place lowering a 5 kg box to the deck asked 1.02 times the left hip
     pitch's 88 N m by inverse dynamics in three cells of the grid); ``leg_torque_phases`` (None: all) the phases
-    whose nodes it bounds. ``upright``: the plan never meets the envs' fall
-    predicate: at every node the pelvis at least :data:`UPRIGHT_HEIGHT_MARGIN` above
-    ``constants.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT`` over the floor and the torso's tilt :data:`UPRIGHT_TILT_MARGIN`
-    within ``constants.MAX_TORSO_TILT`` (off by default: the walks and the pick-up stay far from it; the S2 place
-    lowering the box to the trolley's deck bowed the torso 1.5 rad or squatted the pelvis to 0.26 m, a fall by the
-    env's own termination however well it was tracked).
+    whose nodes it bounds. ``upright``: the plan never meets the envs' fall predicate: at every node the pelvis at
+    least :data:`UPRIGHT_HEIGHT_MARGIN` above ``constants.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT`` over the floor and the
+    torso's tilt ``upright_tilt_margin`` [rad] (default :data:`UPRIGHT_TILT_MARGIN`) within
+    ``constants.MAX_TORSO_TILT`` (off by default: the walks and the pick-up stay far from it; the S2 place lowering
+    the box to the trolley's deck bowed the torso 1.5 rad or squatted the pelvis to 0.26 m, a fall by the env's own
+    termination however well it was tracked).
 
     A resting object's support: None (default, the model of the shipped S2 figures): an upward force and a yaw
     moment at its centre, no friction or tilting limit. ``support_mu`` set: eq. (3) on its bottom face, in the
@@ -306,6 +306,7 @@ class WholeBodyProblem:
     support_mu: float | None = None
     support_cop_margin: float = 1.0
     upright: bool = False
+    upright_tilt_margin: float = UPRIGHT_TILT_MARGIN
     keep_out_midpoints: bool | int = False
     midpoint_phases: tuple[str, ...] | None = None
     release_slip: float | None = None
@@ -320,6 +321,11 @@ class WholeBodyProblem:
     def __post_init__(self):
         if np.shape(self.q0) != (NQ,):
             raise ValueError(f"q0 has shape {np.shape(self.q0)}, expected ({NQ},)")
+        if not 0.0 <= self.upright_tilt_margin < c.MAX_TORSO_TILT:
+            raise ValueError(
+                f"upright_tilt_margin must be in [0, {c.MAX_TORSO_TILT}) rad (the env's fall tilt), "
+                f"got {self.upright_tilt_margin}"
+            )
         if isinstance(self.keep_out_midpoints, float) or int(self.keep_out_midpoints) < 0:
             raise ValueError(f"keep_out_midpoints is a bool or a count >= 0, got {self.keep_out_midpoints!r}")
         phases = [ph.name for ph in self.schedule.phases]
@@ -412,6 +418,7 @@ class _Structure:
     arm_torque_ratio: float
     leg_torque_ratio: float
     upright: bool
+    upright_tilt_margin: float
     keep_out_midpoints: int
     release_slip: float | None
     leg_self_collision: bool
@@ -442,6 +449,7 @@ class _Structure:
             prob.arm_torque_ratio,
             prob.leg_torque_ratio,
             prob.upright,
+            prob.upright_tilt_margin if prob.upright else UPRIGHT_TILT_MARGIN,
             int(prob.keep_out_midpoints),
             prob.release_slip,
             prob.leg_self_collision,
@@ -752,7 +760,7 @@ class TrajectoryOptimizer:
             add("waist_torque", static_torques(WAIST_TORQUE_JOINTS, holding), -st.waist_torque_max, st.waist_torque_max)
         if st.upright:  # the torso's tilt out of the envs' fall predicate (the pelvis height is a bound)
             tilt_z = mdl.frame_rotation(c.TORSO_BODY)(q)[2, 2]  # world z of the torso's z axis
-            add("upright", tilt_z - np.cos(c.MAX_TORSO_TILT - UPRIGHT_TILT_MARGIN), 0.0, np.inf)
+            add("upright", tilt_z - np.cos(c.MAX_TORSO_TILT - st.upright_tilt_margin), 0.0, np.inf)
         if np.isfinite(st.arm_torque_ratio):  # each holding arm carries its own weight and its palm's wrench
             for hnd in holding:
                 joints = ARM_TORQUE_JOINTS[hnd]

@@ -202,6 +202,7 @@ def plan_trolley_scenario(
     carry_turn: bool = False,
     place_waist_torque: float | None = None,
     place_upright: bool = False,
+    place_tilt_margin: float | None = None,
     place_standoff: float | None = None,
     deck_inset: float = DECK_EDGE_INSET,
     legs_under_deck: bool = False,
@@ -242,9 +243,12 @@ def plan_trolley_scenario(
     :data:`CARRY_TURN` (the box turns with the robot); ``place_waist_torque`` [N m]: the place's bound on the waist's
     static torques (None: :data:`PLACE_WAIST_TORQUE`, or the grip's ``waist_torque_max`` where smaller);
     ``place_upright``: the place out of the envs' fall predicate (``WholeBodyProblem.upright``; off, the shipped
-    plans' place bows the torso beyond 1 rad or squats the pelvis below 0.45 m, which the env terminates as a fall
+    plans' place bows the torso beyond 1 rad or squats the pelvis to 0.26 m, which the env terminates as a fall
     however well it is tracked; on, the shipped place stops at its iteration limit, while with the point grip,
     ``grip_roll`` and ``arm_torque_ratio`` it converges: ``benchmarks/execution.py --cases s2_upright``);
+    ``place_tilt_margin`` [rad]: with ``place_upright``, the place's torso this far within the env's fall tilt (None:
+    ``problem.UPRIGHT_TILT_MARGIN``; a wider margin trades the bow for a squat: ``benchmarks/execution.py --cases
+    s2_squat``);
     ``place_standoff`` [m]: the placing stance's sole midpoint this far from the box's centre on the deck (None:
     ``standoff``, the pick-up's); ``deck_inset`` [m]: the box's near face this far inside the deck's edge. A nearer
     box and stance shorten the lever of the box about the waist as it is set down (the waist pitch motor is what
@@ -286,6 +290,11 @@ def plan_trolley_scenario(
         raise ValueError(f"deck_inset must be in [0, 0.1] m, got {deck_inset}")
     if place_lower_s is not None and not 1.0 <= place_lower_s <= 6.0:
         raise ValueError(f"place_lower_s must be in [1, 6] s, got {place_lower_s}")
+    if place_tilt_margin is not None and not (place_upright and 0.0 <= place_tilt_margin < c.MAX_TORSO_TILT):
+        raise ValueError(
+            f"place_tilt_margin needs place_upright and a margin in [0, {c.MAX_TORSO_TILT}) rad, "
+            f"got {place_tilt_margin}"
+        )
     if place_waist_torque is not None and not 0 < place_waist_torque <= PLACE_WAIST_TORQUE:
         raise ValueError(f"place_waist_torque must be in (0, {PLACE_WAIST_TORQUE}] N m, got {place_waist_torque}")
     unknown = [s for s in subtasks if s not in SUBTASKS]
@@ -418,6 +427,7 @@ def plan_trolley_scenario(
         # between the nodes (the 100 Hz replay; on another CPU the same problem's iterates had kept it out)
         wrist_thigh_collision=True,
         upright=place_upright,
+        **({} if place_tilt_margin is None else {"upright_tilt_margin": place_tilt_margin}),
         leg_torque_ratio=PLACE_LEG_TORQUE,
         leg_torque_phases=PLACE_LEG_TORQUE_PHASES,
         cop_margin=0.6,

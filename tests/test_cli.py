@@ -206,6 +206,12 @@ def test_grip_option_and_bad_grip_settings(capsys):
         plan_trolley_scenario(env, deck_inset=-0.01)
     with pytest.raises(ValueError, match=r"place_lower_s must be in \[1, 6\] s, got 0.5"):
         plan_trolley_scenario(env, place_lower_s=0.5)
+    with pytest.raises(ValueError, match=r"place_tilt_margin needs place_upright and a margin in \[0, 1.0\) rad"):
+        plan_trolley_scenario(env, place_tilt_margin=0.25)  # without place_upright
+    with pytest.raises(ValueError, match=r"place_tilt_margin needs place_upright.*got 1.2"):
+        plan_trolley_scenario(env, place_upright=True, place_tilt_margin=1.2)
+    with pytest.raises(ValueError, match=r"upright_tilt_margin must be in \[0, 1.0\) rad.*got -0.1"):
+        pickup_from_scenario(env, upright_tilt_margin=-0.1)
     with pytest.raises(ValueError, match="arm_torque_ratio is a fraction > 0"):
         pickup_from_scenario(env, arm_torque_ratio=0.0)
     with pytest.raises(ValueError, match="leg_torque_ratio is a fraction > 0"):

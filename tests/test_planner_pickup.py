@@ -358,7 +358,7 @@ def _pelvis_and_tilt(env, plan) -> tuple[float, float]:
 
 def test_upright_keeps_pelvis_and_torso_out_of_the_fall_predicate_between_the_nodes(solved, monkeypatch):
     """``WholeBodyProblem.upright`` bounds the pelvis height and the torso's tilt at the nodes, with margins for the
-    interpolation. The pick-up stays far from the envs' thresholds (0.45 m, 1 rad), so the margins are widened here
+    interpolation. The pick-up stays far from the envs' thresholds (0.30 m, 1 rad), so the margins are widened here
     until they bind: pelvis >= 0.75 m and tilt <= 0.25 rad, where the pick-up as planned tilts the torso by more
     than 0.3 rad. Replayed at 100 Hz the upright plan keeps both within 1 cm / 0.02 rad of them."""
     import locoman.planner_agent.problem as problem_module
@@ -367,9 +367,8 @@ def test_upright_keeps_pelvis_and_torso_out_of_the_fall_predicate_between_the_no
     low, tilt = _pelvis_and_tilt(env, plan)
     assert tilt > 0.3, tilt
     monkeypatch.setattr(problem_module, "UPRIGHT_HEIGHT_MARGIN", 0.75 - c.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT)
-    monkeypatch.setattr(problem_module, "UPRIGHT_TILT_MARGIN", c.MAX_TORSO_TILT - 0.25)
     env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
-    upright = optimizer.solve(dataclasses.replace(problem, upright=True))
+    upright = optimizer.solve(dataclasses.replace(problem, upright=True, upright_tilt_margin=c.MAX_TORSO_TILT - 0.25))
     assert upright.solver.status == "Solve_Succeeded", upright.solver
     low, tilt = _pelvis_and_tilt(env, upright)
     assert low >= 0.75 - 0.01 and tilt <= 0.25 + 0.02, (low, tilt)

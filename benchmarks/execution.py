@@ -42,7 +42,9 @@ the agent's cache):
   of their limits (``arm_torque_ratio``) and the place out of the env's fall predicate (``AgentConfig.place_upright``,
   ``WholeBodyProblem.upright``), tracked with ``SPIN_CARRY_GAINS``; ``s2_lowered``: ``s2_upright`` with the toes
   allowed under the deck (``AgentConfig.legs_under_deck``), the placing stance nearer the box (``place_standoff``
-  0.27 m) and the box lowered over 3 s along a minimum-jerk reference height (``place_lower_s``, ``place_ramp``).
+  0.27 m) and the box lowered over 3 s along a minimum-jerk reference height (``place_lower_s``, ``place_ramp``);
+  ``s2_squat``: ``s2_lowered`` with the place's torso 0.25 rad within the fall tilt (``place_tilt_margin``) and the
+  waist's static torques within 40 N m (``place_waist_torque``): the box set down from a squat.
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).

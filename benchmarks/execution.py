@@ -44,7 +44,8 @@ the agent's cache):
   allowed under the deck (``AgentConfig.legs_under_deck``), the placing stance nearer the box (``place_standoff``
   0.27 m) and the box lowered over 3 s along a minimum-jerk reference height (``place_lower_s``, ``place_ramp``);
   ``s2_squat``: ``s2_lowered`` with the place's torso 0.25 rad within the fall tilt (``place_tilt_margin``) and the
-  waist's static torques within 40 N m (``place_waist_torque``): the box set down from a squat.
+  waist's static torques within 40 N m (``place_waist_torque``): the box set down from a squat; ``s2_thighs``:
+  ``s2_squat`` with the thighs' tops kept out of the torso (``place_thighs``).
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -54,7 +55,8 @@ of the control loop; planning excluded) on this machine. Writes JSON.
 
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
-        s2_turn s2_place s2_upright s2_lowered s2_squat] [--seeds 3] [--out FILE.json]
+        s2_turn s2_place s2_upright s2_lowered s2_squat
+        s2_thighs] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -106,6 +108,7 @@ CASES = (
     "s2_upright",
     "s2_lowered",
     "s2_squat",
+    "s2_thighs",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -142,6 +145,9 @@ LOWERED_CARRY = UPRIGHT_CARRY | {
 # and the waist's static torques within 40 N m (45): the box set down from a squat (pelvis at 0.40 m) instead of a bow
 # that saturated the tracked waist pitch motor.
 SQUAT_CARRY = LOWERED_CARRY | {"place_tilt_margin": 0.25, "place_waist_torque": 40.0}
+# s2_thighs: s2_squat with the thighs' tops kept out of the torso (``place_thighs``): its squat, hip pitch at the
+# -2.53 rad limit, pressed the left thigh 3-6 mm into the torso mesh at the set-down (MuJoCo, at the plan's nodes).
+THIGHS_CARRY = SQUAT_CARRY | {"place_thighs": True}
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -400,6 +406,9 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_squat": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **SQUAT_CARRY)
+        ],
+        "s2_thighs": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **THIGHS_CARRY)
         ],
         "s2_lowered": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **LOWERED_CARRY)

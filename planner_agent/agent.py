@@ -162,8 +162,8 @@ class AgentConfig:
     grip: the trolley task's grip settings, as (name, value) pairs (``plan_trolley_scenario``'s ``grip``, e.g.
     ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum,
     carry_max_step [m], carry_step_duration [s], carry_turn, place_waist_torque [N m], place_upright,
-    place_tilt_margin [rad], place_standoff [m], deck_inset [m], legs_under_deck, place_lower_s [s], place_ramp:
-    the trolley task's ``plan_trolley_scenario`` settings of those names (0 and False: the shipped plans);
+    place_tilt_margin [rad], place_thighs, place_standoff [m], deck_inset [m], legs_under_deck, place_lower_s [s],
+    place_ramp: the trolley task's ``plan_trolley_scenario`` settings of those names (0 and False: the shipped plans);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
     """
@@ -183,6 +183,7 @@ class AgentConfig:
     place_waist_torque: float = 0.0
     place_upright: bool = False
     place_tilt_margin: float = 0.0
+    place_thighs: bool = False
     place_standoff: float = 0.0
     deck_inset: float = 0.0
     legs_under_deck: bool = False
@@ -205,6 +206,7 @@ _TROLLEY_OPTIONS = (
     "place_waist_torque",
     "place_upright",
     "place_tilt_margin",
+    "place_thighs",
     "place_standoff",
     "deck_inset",
     "legs_under_deck",
@@ -371,6 +373,7 @@ class PlannerAgent:
                 place_waist_torque=cfg.place_waist_torque or None,
                 place_upright=cfg.place_upright,
                 place_tilt_margin=cfg.place_tilt_margin or None,
+                place_thighs=cfg.place_thighs,
                 place_standoff=cfg.place_standoff or None,
                 deck_inset=cfg.deck_inset or DECK_EDGE_INSET,
                 legs_under_deck=cfg.legs_under_deck,

@@ -272,15 +272,25 @@ TORSO_KEEP_OUT = tuple(
         ("elbow_link", (0.05, 0.0, 0.0), 0.035),
     )
 )
+# Thighs vs torso: in the S2 place's squat (hip pitch at its -2.53 rad limit) the front inner edge of a thigh met the
+# torso mesh's bottom (MuJoCo: 3-15 mm deep, at (0.035, -+0.037, -0.005) and (0.035, -+0.016, -0.042) in the hip yaw
+# link's frame, left / right), points inside TORSO_BOX; small spheres there keep out of the box (standing, they are
+# 0.1 m below it).
+THIGH_TORSO_KEEP_OUT = tuple(
+    (f"{s}_hip_yaw_link", (0.035, _side(s, y), z), 0.005)
+    for s in ("left", "right")
+    for y, z in ((-0.037, -0.005), (-0.016, -0.042))
+)
 
 
 SELF_MARGIN = 0.015  # added to each sphere pair's contact distance: the spheres only approximate the meshes [m]
 
 
-def self_collision_terms(body_pose, legs: bool = True, wrist_thighs: bool = False) -> list:
+def self_collision_terms(body_pose, legs: bool = True, wrist_thighs: bool = False, thigh_torso: bool = False) -> list:
     """Scaled separations (>= 0 when apart) of :data:`SELF_SPHERE_PAIRS` (with ``legs``, of
-    :data:`LEG_SPHERE_PAIRS`; with ``wrist_thighs``, of :data:`WRIST_THIGH_PAIRS`) and of :data:`TORSO_KEEP_OUT` from
-    the torso box (order-8 superellipsoid in the torso frame); ``body_pose(name) -> (R, p)`` gives world poses."""
+    :data:`LEG_SPHERE_PAIRS`; with ``wrist_thighs``, of :data:`WRIST_THIGH_PAIRS`) and of :data:`TORSO_KEEP_OUT` (with
+    ``thigh_torso``, and :data:`THIGH_TORSO_KEEP_OUT`) from the torso box (order-8 superellipsoid in the torso frame);
+    ``body_pose(name) -> (R, p)`` gives world poses."""
     out = []
     pairs = SELF_SPHERE_PAIRS + (LEG_SPHERE_PAIRS if legs else ()) + (WRIST_THIGH_PAIRS if wrist_thighs else ())
     for (ba, oa, ra), (bb, ob, rb) in pairs:
@@ -289,7 +299,7 @@ def self_collision_terms(body_pose, legs: bool = True, wrist_thighs: bool = Fals
         d = (pa + Ra @ np.asarray(oa)) - (pb + Rb @ np.asarray(ob))
         out.append(cs.sumsqr(d) / (ra + rb + SELF_MARGIN) ** 2 - 1.0)
     Rt, pt = body_pose(TORSO_BOX[0])
-    for body, offset, radius in TORSO_KEEP_OUT:
+    for body, offset, radius in TORSO_KEEP_OUT + (THIGH_TORSO_KEEP_OUT if thigh_torso else ()):
         R, p = body_pose(body)
         local = Rt.T @ (p + R @ np.asarray(offset) - pt)
         out.append(scaled_penetration(local, np.asarray(TORSO_BOX[1]), TORSO_BOX[2], radius, order=8))

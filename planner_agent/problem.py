@@ -260,6 +260,8 @@ class WholeBodyProblem:
 
     Collisions: ``leg_self_collision``: the two shins apart (:data:`collision.LEG_SPHERE_PAIRS`);
     ``wrist_thigh_collision``: each wrist out of its thigh (:data:`collision.WRIST_THIGH_PAIRS`, off by default);
+    ``thigh_torso_collision``: each thigh's top out of the torso (:data:`collision.THIGH_TORSO_KEEP_OUT`, off by
+    default; the S2 place's deepest squat pressed the left thigh 3-6 mm into the torso);
     ``obstacles`` (eq. 11 for the parts each names) checked at the nodes and, with
     ``keep_out_midpoints`` (True or a count n), half-way between them or at n evenly spaced points between them
     (the tracker interpolates joint positions: a reach that rounds a table edge between two nodes would otherwise
@@ -312,6 +314,7 @@ class WholeBodyProblem:
     release_slip: float | None = None
     leg_self_collision: bool = True
     wrist_thigh_collision: bool = False
+    thigh_torso_collision: bool = False
     q_guess: np.ndarray | None = None
     keyframes: tuple[KeyframeTarget, ...] = ()
     free_footsteps: bool = False
@@ -423,6 +426,7 @@ class _Structure:
     release_slip: float | None
     leg_self_collision: bool
     wrist_thigh_collision: bool
+    thigh_torso_collision: bool
     free_footsteps: bool
     grip_normals: tuple[tuple[str, str, tuple[float, float, float]], ...]  # (hand, box, face normal): off-centre grips
     keyframe_costs: bool  # eqs. (9)-(10) in the cost (only then: a term even at zero weight changes the iterates)
@@ -454,6 +458,7 @@ class _Structure:
             prob.release_slip,
             prob.leg_self_collision,
             prob.wrist_thigh_collision,
+            prob.thigh_torso_collision,
             prob.free_footsteps,
             cls._grip_normals(prob),
             bool(prob.keyframes),
@@ -883,7 +888,11 @@ class TrajectoryOptimizer:
             add("obstacle_shins", cs.vertcat(*shins), 0.0, np.inf)
         add(
             "self_collision",
-            cs.vertcat(*self_collision_terms(body_pose, st.leg_self_collision, st.wrist_thigh_collision)),
+            cs.vertcat(
+                *self_collision_terms(
+                    body_pose, st.leg_self_collision, st.wrist_thigh_collision, st.thigh_torso_collision
+                )
+            ),
             0.0,
             np.inf,
         )

@@ -203,6 +203,7 @@ def plan_trolley_scenario(
     place_waist_torque: float | None = None,
     place_upright: bool = False,
     place_tilt_margin: float | None = None,
+    place_thighs: bool = False,
     place_standoff: float | None = None,
     deck_inset: float = DECK_EDGE_INSET,
     legs_under_deck: bool = False,
@@ -248,7 +249,8 @@ def plan_trolley_scenario(
     ``grip_roll`` and ``arm_torque_ratio`` it converges: ``benchmarks/execution.py --cases s2_upright``);
     ``place_tilt_margin`` [rad]: with ``place_upright``, the place's torso this far within the env's fall tilt (None:
     ``problem.UPRIGHT_TILT_MARGIN``; a wider margin trades the bow for a squat: ``benchmarks/execution.py --cases
-    s2_squat``);
+    s2_squat``); ``place_thighs``: the place keeps the thighs' tops out of the torso
+    (``WholeBodyProblem.thigh_torso_collision``; the deepest squat pressed a thigh into it: ``--cases s2_thighs``);
     ``place_standoff`` [m]: the placing stance's sole midpoint this far from the box's centre on the deck (None:
     ``standoff``, the pick-up's); ``deck_inset`` [m]: the box's near face this far inside the deck's edge. A nearer
     box and stance shorten the lever of the box about the waist as it is set down (the waist pitch motor is what
@@ -426,6 +428,7 @@ def plan_trolley_scenario(
         # the wrists out of the thighs: letting go low beside the legs, the right wrist swept 1.9 cm into its hip
         # between the nodes (the 100 Hz replay; on another CPU the same problem's iterates had kept it out)
         wrist_thigh_collision=True,
+        thigh_torso_collision=place_thighs,
         upright=place_upright,
         **({} if place_tilt_margin is None else {"upright_tilt_margin": place_tilt_margin}),
         leg_torque_ratio=PLACE_LEG_TORQUE,

@@ -14,7 +14,14 @@ pytest.importorskip("casadi")
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
-from locoman.planner_agent.collision import ARM_SPHERES, THIGH_SPHERES, WRIST_THIGH_PAIRS  # noqa: E402
+from locoman.envs import constants as c  # noqa: E402
+from locoman.planner_agent.collision import (  # noqa: E402
+    ARM_SPHERES,
+    THIGH_SPHERES,
+    THIGH_TORSO_KEEP_OUT,
+    WRIST_THIGH_PAIRS,
+    self_collision_terms,
+)
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.phases import Schedule  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario  # noqa: E402
@@ -144,6 +151,47 @@ def test_wrist_thigh_pairs_add_self_collision_rows(pickup):
     assert len(rows) == n + len(WRIST_THIGH_PAIRS) == n + 18
     assert {b[0] for _, b in WRIST_THIGH_PAIRS} == {"left_hip_yaw_link", "right_hip_yaw_link"}
     assert all(a[0].split("_")[0] == b[0].split("_")[0] for a, b in WRIST_THIGH_PAIRS)  # same side
+
+
+# The S2 place's squat at the set-down (s2_squat's plan, node 361; q as G1Symbolic lays it out): hip pitch at its
+# -2.53 rad limit, the left thigh's top in the torso mesh.
+SQUAT_Q = [1.2721, 0.2213, 0.3992, -0.1428, 0.9002, 1.5065, -2.5307, -0.0296, 0.0358, 1.7833, -0.1545, 0.1167, -2.4644,
+           -0.0325, 0.0303, 1.748, -0.1855, 0.1131, 0.3624, -0.0748, -0.1449, -1.5247, 0.1415, 0.2947, 1.3466, 0.133,
+           -0.8734, -0.969, -0.5293, -0.8427, -0.9267, 0.7498, 0.6787, -0.6436, 1.4052]  # fmt: skip
+
+
+def test_thigh_torso_keep_out_sees_the_squat_that_presses_a_thigh_into_the_torso(pickup):
+    """``thigh_torso_collision``: MuJoCo's meshes put the left thigh (hip yaw link) more than 3 mm into the torso in
+    the S2 squat, and its keep-out row is violated there; at the standing reset both thighs' rows hold with room
+    (their spheres 0.1 m below the torso box), and the problem gets one row per sphere."""
+    import mujoco
+
+    prob, opt = pickup
+    n = len(opt.stage_functions(_Structure.of(prob))[2]["rows"]["self_collision"])
+    more = dataclasses.replace(prob, thigh_torso_collision=True)
+    assert len(opt.stage_functions(_Structure.of(more))[2]["rows"]["self_collision"]) == n + len(THIGH_TORSO_KEEP_OUT)
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    m, d = env.model, env.data
+
+    def rows():  # the thigh spheres' rows at the MuJoCo state, world poses from MuJoCo
+        pose = lambda name: (d.xmat[m.body(name).id].reshape(3, 3), d.xpos[m.body(name).id])  # noqa: E731
+        out = self_collision_terms(pose, thigh_torso=True)[-len(THIGH_TORSO_KEEP_OUT) :]
+        return {b: float(r) for (b, _, _), r in zip(THIGH_TORSO_KEEP_OUT, out, strict=True)}, out
+
+    standing, _ = rows()
+    assert min(standing.values()) > 0.5, standing
+    d.qpos[: c.NQ_ROBOT] = G1Symbolic.to_mujoco(np.array(SQUAT_Q))[0]
+    mujoco.mj_forward(m, d)
+    torso = m.body(c.TORSO_BODY).id
+    depth = min(
+        (con.dist for con in d.contact[: d.ncon] if {m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2]}
+         == {torso, m.body("left_hip_yaw_link").id}),
+        default=0.0,
+    )  # fmt: skip
+    assert depth < -0.003, depth
+    _, out = rows()
+    assert min(float(r) for r in out[: len(THIGH_TORSO_KEEP_OUT) // 2]) < 0.0, out  # the left thigh's
 
 
 def test_release_rows_at_the_first_node_after_the_grip(pickup):

@@ -45,7 +45,8 @@ the agent's cache):
   0.27 m) and the box lowered over 3 s along a minimum-jerk reference height (``place_lower_s``, ``place_ramp``);
   ``s2_squat``: ``s2_lowered`` with the place's torso 0.25 rad within the fall tilt (``place_tilt_margin``) and the
   waist's static torques within 40 N m (``place_waist_torque``): the box set down from a squat; ``s2_thighs``:
-  ``s2_squat`` with the thighs' tops kept out of the torso (``place_thighs``).
+  ``s2_squat`` with the thighs' tops kept out of the torso (``place_thighs``); ``s2_squat_box``: ``s2_squat``'s plan
+  tracked with the held box's pose task at a tenth of its weight (``TrackingGains.w_box`` 10).
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -56,7 +57,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
-        s2_thighs] [--seeds 3] [--out FILE.json]
+        s2_thighs s2_squat_box] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -81,9 +82,11 @@ from locoman.envs.disturbances import PelvisPush  # noqa: E402
 from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
 from locoman.planner_agent.agent import AgentConfig, PlannerAgent, default_cache_dir, make_env  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.tracking import FIXED_FOOTSTEP_GAINS, WALKING_GAINS, TrackingGains  # noqa: E402
 from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
 from locoman.tasks.predicates import wrap_angle  # noqa: E402
+from locoman.tasks.spec import TrolleyObject  # noqa: E402
 
 SETTLE_S = 1.0  # [s] held after the plan's end before the final pose is measured
 WALK_TOLERANCE = (0.10, 0.10)  # [m], [rad]: the issue's target for the walk's end
@@ -109,6 +112,7 @@ CASES = (
     "s2_lowered",
     "s2_squat",
     "s2_thighs",
+    "s2_squat_box",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -148,6 +152,9 @@ SQUAT_CARRY = LOWERED_CARRY | {"place_tilt_margin": 0.25, "place_waist_torque": 
 # s2_thighs: s2_squat with the thighs' tops kept out of the torso (``place_thighs``): its squat, hip pitch at the
 # -2.53 rad limit, pressed the left thigh 3-6 mm into the torso mesh at the set-down (MuJoCo, at the plan's nodes).
 THIGHS_CARRY = SQUAT_CARRY | {"place_thighs": True}
+# s2_squat_box: s2_squat's plan tracked with the held box's pose task at a tenth of its weight (TrackingGains.w_box
+# 10 instead of 100): at 100 it pulls the torso forward of the plan's as the box is lowered.
+SQUAT_BOX_GAINS = dataclasses.replace(SPIN_CARRY_GAINS, w_box=10.0)
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -248,7 +255,7 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
     agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache, gains=gains)
     obs, _ = env.reset(seed=0, options={"box_mass": 5.0, "robot_yaw": 0.6})
     plan = agent.reset(env)
-    monitor = _GripMonitor(env.unwrapped)
+    monitor = _GripMonitor(env.unwrapped, plan)
     ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S, on_step=monitor)
     return {
         "mode": mode,
@@ -258,9 +265,11 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
         "step_adjust": None if gains is None else gains.step_adjust,
         **({"settings": settings, "grip_torsion": gains.grip_torsion} if settings else {}),
         **({"w_grip_spin": gains.w_grip_spin, "grip_cone_coupled": gains.grip_cone_coupled} if gains else {}),
+        **({"w_box": gains.w_box} if gains else {}),
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
         "plan_s": float(plan.t[-1]),
+        **({"plan_set_down": _set_down(plan, env.unwrapped.model)} if until == "push" else {}),
         "failure": ep.failure,
         "end_s": ep.sim_s,
         "subtasks_reached": ep.subtasks_reached,
@@ -271,6 +280,34 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
     }
 
 
+def _set_down(plan, model) -> dict | None:
+    """What the plan does in the place's set-down (the deck takes the box's weight from the palms): the pelvis's
+    height [m] and pitch [rad] at its first and last node, the waist pitch's and the left hip pitch's smallest values
+    [rad] (negative: bent back; flexed), and at its first node how far the robot's own CoM (without the box) is ahead
+    of the midpoint of the ankle roll links along the pelvis's heading [m] (negative: behind the feet)."""
+    phase = next(((a, b) for name, a, b in plan.phases if name == "place/set_down"), None)
+    if phase is None:
+        return None
+    a, b = phase[0], min(phase[1], len(plan.t)) - 1  # the phase's nodes a .. b
+    q = plan.q
+    d = mujoco.MjData(model)
+    d.qpos[: c.NQ_ROBOT] = G1Symbolic.to_mujoco(q[a])[0]
+    mujoco.mj_kinematics(model, d)
+    mujoco.mj_comPos(model, d)
+    feet = np.mean([d.xpos[model.body(f"{side}_ankle_roll_link").id] for side in ("left", "right")], axis=0)
+    heading = np.array([np.cos(q[a, 5]), np.sin(q[a, 5])])
+    waist, hip = (6 + c.JOINT_NAMES.index(f"{n}_joint") for n in ("waist_pitch", "left_hip_pitch"))
+    return {
+        "t_s": [float(plan.t[a]), float(plan.t[b])],
+        "pelvis_z_m": [float(q[a, 2]), float(q[b, 2])],
+        "pelvis_pitch_rad": [float(q[a, 4]), float(q[b, 4])],
+        "pelvis_pitch_max_rad": float(q[a : b + 1, 4].max()),
+        "waist_pitch_min_rad": float(q[a : b + 1, waist].min()),
+        "left_hip_pitch_min_rad": float(q[a : b + 1, hip].min()),
+        "robot_com_ahead_of_feet_m": float(heading @ (d.subtree_com[1][:2] - feet[:2])),
+    }
+
+
 class _GripMonitor:
     """The box in the palms while both palm spheres touch it: its largest tilt (angle of its z axis from the
     vertical [deg], ``predicates.TIP_ANGLE`` ends the episode), how far it slid down between the palms [m]
@@ -278,10 +315,19 @@ class _GripMonitor:
     moved on the box (its sphere's centre in the box's frame, the farthest from the first grasped sample [m]), and
     the wrists' pitch and yaw motor torques: the largest [N m] and the share of the samples with one within 1 % of
     its limit; the waist pitch motor's share of those samples within 1 % of its limit and the first time it got
-    there [s]."""
+    there [s]; and while the box is lowered (gripped, before it first touches the trolley) the largest error of the
+    torso's tilt from the vertical against the plan's (tracked minus planned [rad], positive: leaning further) and of
+    the waist pitch joint (tracked minus planned [rad], positive: bent further forward), the plan's by forward
+    kinematics of its configuration interpolated at the sample's time."""
 
-    def __init__(self, env):
+    def __init__(self, env, plan):
         m = env.model
+        self.plan, self._scratch = plan, mujoco.MjData(m)
+        trolley = next(o.name for o in env.scenario.objects if isinstance(o, TrolleyObject))
+        self.torso, self.trolley = m.body("torso_link").id, m.body(trolley).id
+        self.place_s = float(next(plan.t[a] for name, a, _ in plan.phases if name.startswith("place/")))
+        self.waist_q = 7 + c.JOINT_NAMES.index("waist_pitch_joint")
+        self.lowering, self.landed = [], False
         self.box = m.body(env.scenario.manipulated_box).id
         self.palms = [m.geom(g).id for g in c.HAND_GEOMS]
         wrists = [n for n in c.JOINT_NAMES if "wrist_pitch" in n or "wrist_yaw" in n]
@@ -300,6 +346,18 @@ class _GripMonitor:
                     touching.add(a)
         if len(touching) < 2:
             return
+        self.landed = self.landed or any(
+            self.box in (m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2])
+            and self.trolley in (m.body_rootid[m.geom_bodyid[con.geom1]], m.body_rootid[m.geom_bodyid[con.geom2]])
+            for con in d.contact[: d.ncon]
+        )
+        if not self.landed and d.time >= self.place_s:
+            q = np.array([np.interp(d.time, self.plan.t, self.plan.q[:, i]) for i in range(self.plan.q.shape[1])])
+            ref = self._scratch
+            ref.qpos[: c.NQ_ROBOT] = G1Symbolic.to_mujoco(q)[0]
+            mujoco.mj_kinematics(m, ref)
+            tilt = [float(np.arccos(np.clip(x.xmat[self.torso][8], -1.0, 1.0))) for x in (d, ref)]
+            self.lowering.append((tilt[0] - tilt[1], float(d.qpos[self.waist_q] - ref.qpos[self.waist_q])))
         self.tilt = max(self.tilt, float(np.degrees(np.arccos(np.clip(d.xmat[self.box][8], -1.0, 1.0)))))
         self.heights.append(float(d.xpos[self.box][2] - np.mean([d.geom_xpos[g][2] for g in self.palms])))
         self.wrist.append(np.abs(d.actuator_force[self.wrists]))
@@ -318,6 +376,8 @@ class _GripMonitor:
                 "wrist_at_limit": None,
                 "waist_pitch_at_limit": None,
                 "waist_pitch_limit_first_s": None,
+                "lowering_torso_tilt_error_max_rad": None,
+                "lowering_waist_pitch_error_max_rad": None,
             }
         wrist, on_box = np.array(self.wrist), np.array(self.on_box)
         return {
@@ -328,6 +388,15 @@ class _GripMonitor:
             "wrist_at_limit": float(np.mean(np.any(wrist >= 0.99 * self.wrist_limit, axis=1))),
             "waist_pitch_at_limit": len(self.waist_at) / len(self.heights),
             "waist_pitch_limit_first_s": self.waist_at[0] if self.waist_at else None,
+            **dict(
+                zip(
+                    ("lowering_torso_tilt_error_max_rad", "lowering_waist_pitch_error_max_rad"),
+                    (float(e[np.argmax(np.abs(e))]) for e in np.array(self.lowering).T)
+                    if self.lowering
+                    else (None, None),
+                    strict=True,
+                )
+            ),
         }
 
 
@@ -409,6 +478,9 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_thighs": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **THIGHS_CARRY)
+        ],
+        "s2_squat_box": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SQUAT_BOX_GAINS, **SQUAT_CARRY)
         ],
         "s2_lowered": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **LOWERED_CARRY)

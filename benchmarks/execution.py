@@ -269,7 +269,7 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
         "plan_s": float(plan.t[-1]),
-        **({"plan_set_down": _set_down(plan, env.unwrapped.model)} if until == "push" else {}),
+        "plan_set_down": _set_down(plan, env.unwrapped.model),  # None: no place in the plan
         "failure": ep.failure,
         "end_s": ep.sim_s,
         "subtasks_reached": ep.subtasks_reached,
@@ -325,7 +325,7 @@ class _GripMonitor:
         self.plan, self._scratch = plan, mujoco.MjData(m)
         trolley = next(o.name for o in env.scenario.objects if isinstance(o, TrolleyObject))
         self.torso, self.trolley = m.body("torso_link").id, m.body(trolley).id
-        self.place_s = float(next(plan.t[a] for name, a, _ in plan.phases if name.startswith("place/")))
+        self.place_s = next((float(plan.t[a]) for name, a, _ in plan.phases if name.startswith("place/")), np.inf)
         self.waist_q = 7 + c.JOINT_NAMES.index("waist_pitch_joint")
         self.lowering, self.landed = [], False
         self.box = m.body(env.scenario.manipulated_box).id

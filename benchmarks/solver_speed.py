@@ -15,6 +15,11 @@ difference between the engines and whether their iteration counts agree. The cac
 unless ``--cache-dir`` is given (it sets ``LOCOMAN_CACHE_DIR``). Writes JSON atomically.
 
     python benchmarks/solver_speed.py [--primitives walk pickup step_up] [--repeats 3]
+
+``--same-optimizer N`` instead solves each primitive N times on one optimizer per engine (vm and compiled; its NLP
+built once, as an evaluation grid reuses it) and reports each solve's seconds per iteration, evaluations and the
+rest apart: whether repeated solves in one process slow down. It writes only those rows (default
+``results/solver_speed_same_optimizer.json``).
 """
 
 from __future__ import annotations
@@ -132,6 +137,33 @@ def run(name: str, model: G1Symbolic, repeats: int = 3, fatrop: bool = False) ->
     return row
 
 
+def run_same_optimizer(name: str, model: G1Symbolic, solves: int) -> dict:
+    """``solves`` solves of primitive ``name`` on one optimizer per engine (vm, compiled): per solve, its wall time,
+    iterations, objective and IPOPT's seconds per iteration, evaluations and the rest apart; and the last solve's
+    evaluation time per iteration over the second's (the first includes the NLP's build)."""
+    row = {"primitive": name}
+    for engine in ("vm", "compiled"):
+        opt, problem, runs = TrajectoryOptimizer(model, ENGINES[engine]), _problem(name, model), []
+        for _ in range(solves):
+            t0 = time.perf_counter()
+            stats = opt.solve(problem).solver
+            n = max(stats.iterations, 1)
+            runs.append(
+                {
+                    "wall_s": time.perf_counter() - t0,
+                    "iterations": stats.iterations,
+                    "objective": stats.objective,
+                    "s_per_iteration": stats.solve_s / n,
+                    "eval_s_per_iteration": stats.eval_s / n,
+                    "other_s_per_iteration": (stats.solve_s - stats.eval_s) / n,
+                }
+            )
+        row[engine] = runs
+        if solves >= 3:
+            row[f"{engine}_eval_growth"] = runs[-1]["eval_s_per_iteration"] / runs[1]["eval_s_per_iteration"]
+    return row
+
+
 S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")  # the whole scenario
 
 
@@ -187,7 +219,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--primitives", nargs="+", default=list(PRIMITIVES), choices=PRIMITIVES)
     ap.add_argument("--repeats", type=int, default=3, help="solves per engine (median reported; cold: one)")
     ap.add_argument("--cache-dir", type=Path, default=None, help="compiled-library cache (default: a fresh one)")
-    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "solver_speed.json")
+    ap.add_argument("--out", type=Path, default=None, help="JSON (default: results/solver_speed.json)")
+    ap.add_argument("--same-optimizer", type=int, default=0, metavar="N", help="only N solves on one optimizer each")
     ap.add_argument(
         "--fatrop",
         nargs="*",
@@ -228,6 +261,18 @@ def main(argv: list[str] | None = None) -> dict:
     }
     print("# solver_speed  " + "  ".join(f"{k}={v}" for k, v in header.items() if k != "engines"))
     model = G1Symbolic()
+    results = Path(__file__).parent / "results"
+    if args.same_optimizer:
+        header["same_optimizer"] = args.same_optimizer
+        rows = [run_same_optimizer(p, model, args.same_optimizer) for p in args.primitives]
+        for r in rows:
+            for engine in ("vm", "compiled"):
+                per = ", ".join(f"{e['eval_s_per_iteration']:.4f}/{e['other_s_per_iteration']:.4f}" for e in r[engine])
+                print(f"{r['primitive']:10} {engine:9} eval/other s per iteration, solve by solve: {per}")
+        out = {"header": header, "same_optimizer": rows}
+        path = args.out or results / "solver_speed_same_optimizer.json"
+        atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
+        return out
     rows = [run(p, model, args.repeats, p in args.fatrop) for p in args.primitives]
     print(f"{'primitive':10} {'engine':14} {'wall_s':>8} {'build_s':>8} {'ipopt_s':>8} {'iter':>5} {'s/iter':>7}")
     for r in rows:
@@ -256,7 +301,8 @@ def main(argv: list[str] | None = None) -> dict:
             steps = ", ".join(f"{t['name']} {t['iterations']} it {t['wall_s']:.0f} s" for t in s2[engine]["subtasks"])
             print(f"S2 {mass} kg yaw {yaw} {engine:9} {s2[engine]['wall_s']:7.1f} s  ({steps})")
         print(f"S2 speed-up {s2['speedup']:.2f}x")
-    atomic_write(args.out, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
+    path = args.out or results / "solver_speed.json"
+    atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
     return out
 
 

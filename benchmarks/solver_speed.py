@@ -72,11 +72,11 @@ def _problem(name: str, model: G1Symbolic):
     return step_up_from_scenario(env, model)
 
 
-def _solve(name: str, model: G1Symbolic, engine: str, max_iter: int = 300) -> dict:
-    """One solve of primitive ``name`` with a new optimizer (nothing built in memory)."""
+def _solve(name: str, model: G1Symbolic, engine: str, max_iter: int = 300, optimizer=None) -> dict:
+    """One solve of primitive ``name`` with ``optimizer`` (None: a new one of ``engine``, nothing built in memory)."""
     problem = _problem(name, model)
     t0 = time.perf_counter()
-    stats = TrajectoryOptimizer(model, ENGINES[engine]).solve(problem, max_iter=max_iter).solver
+    stats = (optimizer or TrajectoryOptimizer(model, ENGINES[engine])).solve(problem, max_iter=max_iter).solver
     return {
         "wall_s": time.perf_counter() - t0,
         "build_s": stats.build_s,
@@ -138,27 +138,13 @@ def run(name: str, model: G1Symbolic, repeats: int = 3, fatrop: bool = False) ->
 
 
 def run_same_optimizer(name: str, model: G1Symbolic, solves: int) -> dict:
-    """``solves`` solves of primitive ``name`` on one optimizer per engine (vm, compiled): per solve, its wall time,
-    iterations, objective and IPOPT's seconds per iteration, evaluations and the rest apart; and the last solve's
-    evaluation time per iteration over the second's (the first includes the NLP's build)."""
+    """``solves`` solves of primitive ``name`` on one optimizer per engine (vm, compiled), each row as
+    :func:`_solve`'s; and the last solve's evaluation time per iteration over the second's (the first includes the
+    NLP's build)."""
     row = {"primitive": name}
     for engine in ("vm", "compiled"):
-        opt, problem, runs = TrajectoryOptimizer(model, ENGINES[engine]), _problem(name, model), []
-        for _ in range(solves):
-            t0 = time.perf_counter()
-            stats = opt.solve(problem).solver
-            n = max(stats.iterations, 1)
-            runs.append(
-                {
-                    "wall_s": time.perf_counter() - t0,
-                    "iterations": stats.iterations,
-                    "objective": stats.objective,
-                    "s_per_iteration": stats.solve_s / n,
-                    "eval_s_per_iteration": stats.eval_s / n,
-                    "other_s_per_iteration": (stats.solve_s - stats.eval_s) / n,
-                }
-            )
-        row[engine] = runs
+        opt = TrajectoryOptimizer(model, ENGINES[engine])
+        row[engine] = runs = [_solve(name, model, engine, optimizer=opt) for _ in range(solves)]
         if solves >= 3:
             row[f"{engine}_eval_growth"] = runs[-1]["eval_s_per_iteration"] / runs[1]["eval_s_per_iteration"]
     return row

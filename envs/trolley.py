@@ -7,11 +7,17 @@ import math
 from locoman.envs._docs import COMMON_SECTIONS
 from locoman.envs.base_env import G1LocoManipEnv, _norm2, _unit
 from locoman.tasks.predicates import SceneSnapshot, pushed_distance
-from locoman.tasks.scenarios import TROLLEY_PUSHING
+from locoman.tasks.scenarios import TROLLEY_PUSHING, trolley_pushing
 
 
 class G1TrolleyEnv(G1LocoManipEnv):
     scenario = TROLLEY_PUSHING
+
+    def __init__(self, *args, platform_height: float | None = None, **kwargs):
+        """``platform_height`` [m]: the trolley's deck this high (None: the paper scenario's 0.26 m;
+        ``tasks.scenarios.trolley_pushing``); the other arguments are :class:`G1LocoManipEnv`'s."""
+        self.scenario = trolley_pushing(platform_height)
+        super().__init__(*args, **kwargs)
 
     def _stage_reward_terms(self, stage: int, snap: SceneSnapshot) -> dict[str, float]:
         w = self.config.reward
@@ -43,6 +49,8 @@ G1TrolleyEnv.__doc__ = (
     ``box_on_trolley`` (box touches the platform, centred over it, off the floor), ``trolley_grasped`` (both
     palms within 6 cm of the handle), ``trolley_pushed`` (a distance: displacement along the trolley's initial
     heading [m]; achieved at 1 m). ``info['success']``: box on the trolley and trolley pushed >= 1 m.
+    ``gymnasium.make("G1Trolley-v0", platform_height=0.45)`` raises the deck (the box's target with it), a variant
+    in which the G1's 50 N m waist pitch motor is not what limits setting the box down.
 
     ## Rewards
     The sum of named terms, each in ``info['reward_terms']``: ``alive``, ``upright``, ``progress``,

@@ -58,6 +58,7 @@ import numpy as np
 from locoman.envs import constants as c
 from locoman.planner_agent.plan import Plan
 from locoman.tasks.predicates import wrap_angle
+from locoman.tasks.scenarios import SCENARIOS
 
 MODES: tuple[str, ...] = ("open_loop", "tracked")
 TASKS: tuple[str, ...] = ("walk", "trolley")
@@ -323,6 +324,8 @@ class PlannerAgent:
             "box_mass": round(float(env._box_mass), 6),
             "scenario": env.scenario.name,
         }
+        if env.scenario != SCENARIOS[env.scenario.name]:  # a variant of the scene (e.g. the trolley's deck height)
+            state["objects"] = repr(env.scenario.objects)
         if self.task == "walk":  # the walk does not depend on the objects or the box
             state["qpos"] = state["qpos"][: c.NQ_ROBOT]
             state.pop("box_mass"), state.pop("scenario")

@@ -113,6 +113,8 @@ class TrackingGains:
     contact_kd: float = 20.0
     w_com: float = 1000.0
     w_base: float = 50.0
+    # The torso's attitude (None of the shipped gains track it: 0 leaves it to the pelvis and waist posture tasks).
+    w_torso: float = 0.0
     w_swing: float = 100.0
     w_hand: float = 30.0
     w_hand_rotation: float = 10.0
@@ -240,7 +242,8 @@ class _Reference:
         self.qvel = np.zeros((n, m.nv))
         self.com = np.zeros((n, 3))
         self.frames = {f: np.zeros((n, 3)) for f in CONTACT_FRAMES}
-        self.rot = {f: np.zeros((n, 3, 3)) for f in (*CONTACT_FRAMES, "pelvis")}
+        self.rot = {f: np.zeros((n, 3, 3)) for f in (*CONTACT_FRAMES, "pelvis", "torso")}
+        torso = m.body(c.TORSO_BODY).id
         self._m, self._d = m, d
         self._frame_ids = {f: (m.body(spec.body).id, np.asarray(spec.offset)) for f, spec in CONTACT_FRAMES.items()}
         for i in range(n):
@@ -252,6 +255,7 @@ class _Reference:
             for f, (p, R) in self._poses(CONTACT_FRAMES).items():
                 self.frames[f][i], self.rot[f][i] = p, R
             self.rot["pelvis"][i] = d.xmat[1].reshape(3, 3)
+            self.rot["torso"][i] = d.xmat[torso].reshape(3, 3)
         self.mass = float(m.body_subtreemass[1])
 
     def _poses(self, frames) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -290,6 +294,17 @@ class _Reference:
     def lerp(self, a: np.ndarray, t: float) -> np.ndarray:
         k, s = self.node(t)
         return (1 - s) * a[k] + s * a[k + 1]
+
+    def torso_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The torso's planned rotation (3, 3) at ``t``, along the geodesic between its node attitudes, and its
+        angular velocity [rad/s] over that interval (world frame)."""
+        k, s = self.node(t)
+        R0, R1 = self.rot["torso"][k], self.rot["torso"][k + 1]
+        turn = _rotation_error(R1, R0)
+        quat, R = np.zeros(4), np.zeros(9)
+        mujoco.mju_axisAngle2Quat(quat, turn / max(np.linalg.norm(turn), 1e-12), s * np.linalg.norm(turn))
+        mujoco.mju_quat2Mat(R, quat)
+        return R.reshape(3, 3) @ R0, turn / max(self.plan.t[k + 1] - self.plan.t[k], 1e-9)
 
     def rate(self, a: np.ndarray, t: float) -> np.ndarray:
         k, _ = self.node(t)
@@ -353,6 +368,7 @@ class PlanTracker:
         self._carrying = any(np.abs(plan.forces.get(h, np.zeros((1, 3)))).max() > 1e-3 for h in HANDS)
         box = env.scenario.manipulated_box
         self._box = (m.body(box).id, plan.objects[box]) if box in plan.objects else None
+        self._torso = m.body(c.TORSO_BODY).id
         self._palm_on_box: dict[str, np.ndarray] | None = None  # R_box^T R_palm at the grasp, per hand
         if self._box is not None:
             jnt = m.body_jntadr[self._box[0]]
@@ -679,6 +695,11 @@ class PlanTracker:
         R_ref = ref.rot["pelvis"][k if ref.node(t)[1] < 0.5 else k + 1]
         omega = Jr @ qd
         task(Jr, g.base_kp * _rotation_error(R_ref, d.xmat[1].reshape(3, 3)) - g.base_kd * omega, g.w_base)
+        if g.w_torso:  # the torso's attitude (the env's fall predicate reads its tilt), interpolated along the plan
+            _, Jr = self._jac(self._torso, d.xpos[self._torso])
+            R_ref, omega_ref = ref.torso_at(t)
+            e = _rotation_error(R_ref, d.xmat[self._torso].reshape(3, 3))
+            task(Jr, g.base_kp * e + g.base_kd * (omega_ref - Jr @ qd), g.w_torso)
         # Swing soles: their node positions interpolated (touchdown rows put the last swing node over the footstep).
         for f in SOLES:
             if f in stance:

@@ -11,6 +11,7 @@ checks it against the G1 model:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from locoman.tasks.spec import (
@@ -117,6 +118,34 @@ TROLLEY_PUSHING = Scenario(
 )
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (BASKET_RETRIEVAL, TROLLEY_PUSHING)}
+
+#: The range of :func:`trolley_pushing`'s deck heights [m]: above the wheels (0.12 m tall) and the platform's own
+#: thickness, and 0.1 m below the handle bar.
+S2_PLATFORM_HEIGHTS = (0.2, S2_TROLLEY.handle_height - 0.1)
+
+
+def trolley_pushing(platform_height: float | None = None) -> Scenario:
+    """S2 with the trolley's deck at ``platform_height`` [m] (None: :data:`TROLLEY_PUSHING`'s 0.26 m); the box's
+    target on the deck moves up with it. A higher deck is a variant for the planner's execution in physics: setting
+    the 5 kg box down on the 0.26 m deck, the plan's static waist pitch torque sits at 40 of the G1's 50 N m for the
+    3 s the box is lowered, and the tracked waist saturates (``benchmarks/execution.py --cases s2_squat``)."""
+    if platform_height is None or platform_height == S2_TROLLEY.platform_height:
+        return TROLLEY_PUSHING
+    lo, hi = S2_PLATFORM_HEIGHTS
+    if not lo <= platform_height <= hi:
+        raise ValueError(
+            f"platform_height must be in [{lo}, {hi:.2f}] m (wheels below, handle above), got {platform_height}"
+        )
+    trolley = dataclasses.replace(S2_TROLLEY, platform_height=float(platform_height))
+    target = dataclasses.replace(S2_BOX_ON_TROLLEY, pos=(*S2_BOX_ON_TROLLEY.pos[:2], trolley.platform_height))
+    return dataclasses.replace(
+        TROLLEY_PUSHING,
+        objects=tuple(trolley if o.name == trolley.name else o for o in TROLLEY_PUSHING.objects),
+        subtasks=tuple(
+            dataclasses.replace(s, target=target) if s.target == S2_BOX_ON_TROLLEY else s
+            for s in TROLLEY_PUSHING.subtasks
+        ),
+    )
 
 
 def get_scenario(name: str) -> Scenario:

@@ -54,3 +54,48 @@ def test_track_needs_a_torque_env_at_the_physics_rate():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="tracking_env"):
         track(env, plan)
+
+
+def test_torso_reference_follows_the_plan_along_the_geodesic_and_the_torso_task_tracks_it():
+    """The torso's planned attitude between two nodes is on the geodesic (half-way at mid-interval), equal to the
+    forward kinematics at the nodes; tracked with ``w_torso``, the torso of a plan that bows the waist by 0.3 rad
+    follows it within 0.025 rad in physics."""
+    import dataclasses
+
+    import mujoco
+
+    from locoman.envs import constants as c
+    from locoman.planner_agent.tracking import TrackingGains, _Reference
+
+    model = G1Symbolic()
+    plan = _standing_plan(model)
+    waist = 6 + c.JOINT_NAMES.index("waist_pitch_joint")
+    plan.q[:, waist] = np.linspace(0.0, 0.3, len(plan.t))
+    ref = _Reference(plan)
+    env = tracking_env("G1BasketRetrieval-v0")
+    env.reset(seed=0, options={"randomize_poses": False})
+    m, d = env.unwrapped.model, mujoco.MjData(env.unwrapped.model)
+    torso = m.body(c.TORSO_BODY).id
+
+    def tilt(R):
+        return float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
+
+    for k in (0, 5, 10):
+        d.qpos[: c.NQ_ROBOT] = G1Symbolic.to_mujoco(plan.q[k])[0]
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(ref.torso_at(plan.t[k])[0], d.xmat[torso].reshape(3, 3), atol=1e-9)
+    t_mid = 0.5 * (plan.t[4] + plan.t[5])
+    mid = tilt(ref.torso_at(t_mid)[0])
+    assert mid == pytest.approx(0.5 * (tilt(ref.rot["torso"][4]) + tilt(ref.rot["torso"][5])), abs=1e-4)
+    assert np.linalg.norm(ref.torso_at(t_mid)[1]) == pytest.approx(0.03 / (plan.t[5] - plan.t[4]), rel=0.05)
+
+    errors = []
+
+    def monitor(t, e):
+        R = e.unwrapped.data.xmat[torso].reshape(3, 3)
+        errors.append(abs(tilt(R) - tilt(ref.torso_at(min(t, plan.t[-1]))[0])))
+
+    gains = dataclasses.replace(TrackingGains(), w_torso=100.0)
+    rollout = track(env, plan, gains=gains, settle_s=0.2, monitor=monitor)
+    assert not rollout.fell and rollout.qp_failures == 0
+    assert max(errors) < 0.025, max(errors)  # 0.049 rad without the torso task

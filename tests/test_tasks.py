@@ -245,3 +245,24 @@ def test_s2_predicates_fire_in_success_configurations():
     result = env.evaluate()
     assert result["flags"]["trolley_pushed"] == pytest.approx(pushed, abs=1e-9)
     assert result["flags"]["box_on_trolley"] == 1.0 and result["success"]
+
+
+def test_s2_deck_height_variant_moves_the_deck_and_its_target_in_the_physics():
+    env = gymnasium.make("G1Trolley-v0", platform_height=0.45).unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    m, d = env.model, env.data
+    deck = m.geom("trolley_platform").id
+    assert d.geom_xpos[deck][2] + m.geom_size[deck][2] == pytest.approx(0.45, abs=1e-6)  # the deck's top face
+    assert env.scenario.subtasks[1].target.pos[2] == pytest.approx(0.45)
+    trolley = env.scenario.object("trolley")
+    # The box resting on the raised deck is on the trolley; at that height over the scenario's 0.26 m deck it is not.
+    raised = {"box": object_pose((*trolley.pos, 0.45 - 0.001), 0.0)}
+    env.set_robot_configuration(stand_qpos(0.0, 0.0, 0.0), raised)
+    assert env.evaluate()["flags"]["box_on_trolley"] == 1.0
+    default = gymnasium.make("G1Trolley-v0").unwrapped
+    default.reset(seed=0, options={"randomize_poses": False})
+    assert default.scenario.object("trolley").platform_height == 0.26
+    default.set_robot_configuration(stand_qpos(0.0, 0.0, 0.0), raised)
+    assert default.evaluate()["flags"]["box_on_trolley"] == 0.0
+    with pytest.raises(ValueError, match="platform_height must be in"):
+        gymnasium.make("G1Trolley-v0", platform_height=0.9)

@@ -46,7 +46,10 @@ the agent's cache):
   ``s2_squat``: ``s2_lowered`` with the place's torso 0.25 rad within the fall tilt (``place_tilt_margin``) and the
   waist's static torques within 40 N m (``place_waist_torque``): the box set down from a squat; ``s2_thighs``:
   ``s2_squat`` with the thighs' tops kept out of the torso (``place_thighs``); ``s2_squat_box``: ``s2_squat``'s plan
-  tracked with the held box's pose task at a tenth of its weight (``TrackingGains.w_box`` 10).
+  tracked with the held box's pose task at a tenth of its weight (``TrackingGains.w_box`` 10); ``s2_deck``:
+  the trolley's deck 0.45 m high (``platform_height``; 0.26 m in the scenario), ``s2_squat``'s settings less
+  ``legs_under_deck`` and ``place_standoff``; ``s2_deck_torso``: ``s2_deck`` tracked with the torso's attitude as a
+  task (``TrackingGains.w_torso`` 100).
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -57,7 +60,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
-        s2_thighs s2_squat_box] [--seeds 3] [--out FILE.json]
+        s2_thighs s2_squat_box s2_deck s2_deck_torso] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -78,6 +81,7 @@ import numpy as np  # noqa: E402
 
 import locoman  # noqa: E402
 from locoman.envs import constants as c  # noqa: E402
+from locoman.envs.base_env import EnvConfig  # noqa: E402
 from locoman.envs.disturbances import PelvisPush  # noqa: E402
 from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
@@ -89,6 +93,7 @@ from locoman.tasks.predicates import wrap_angle  # noqa: E402
 from locoman.tasks.spec import TrolleyObject  # noqa: E402
 
 SETTLE_S = 1.0  # [s] held after the plan's end before the final pose is measured
+S2_EPISODE_S = 120.0  # [s] the S2 episodes' step limit
 WALK_TOLERANCE = (0.10, 0.10)  # [m], [rad]: the issue's target for the walk's end
 CASES = (
     "walk",
@@ -113,6 +118,8 @@ CASES = (
     "s2_squat",
     "s2_thighs",
     "s2_squat_box",
+    "s2_deck",
+    "s2_deck_torso",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -155,6 +162,15 @@ THIGHS_CARRY = SQUAT_CARRY | {"place_thighs": True}
 # s2_squat_box: s2_squat's plan tracked with the held box's pose task at a tenth of its weight (TrackingGains.w_box
 # 10 instead of 100): at 100 it pulls the torso forward of the plan's as the box is lowered.
 SQUAT_BOX_GAINS = dataclasses.replace(SPIN_CARRY_GAINS, w_box=10.0)
+# s2_deck: the trolley's deck at DECK_HEIGHT instead of 0.26 m (``G1Trolley-v0``'s ``platform_height``), with
+# s2_squat's settings less the toes under the deck and the nearer stance (with them the carry to the raised deck
+# stops at its iteration limit): on the 0.26 m deck the plan's static waist pitch torque is at its 40 N m bound for
+# the 3 s the box is lowered, and the tracked waist pitch motor at the G1's 50 N m.
+DECK_HEIGHT = 0.45
+DECK_CARRY = {k: v for k, v in SQUAT_CARRY.items() if k not in ("legs_under_deck", "place_standoff")}
+# s2_deck_torso: s2_deck tracked with the torso's attitude as a task (TrackingGains.w_torso): in s2_deck the tracked
+# torso leans further than the plan's as the plan bows (the waist does not bend back as far as the plan's).
+TORSO_GAINS = dataclasses.replace(SPIN_CARRY_GAINS, w_torso=100.0)
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -248,9 +264,14 @@ def run_push(forces: list[float], cache: Path, gains=None) -> list[dict]:
     return rows
 
 
-def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = None, gains=None, **settings) -> dict:
-    """One S2 episode; ``settings``: further :class:`AgentConfig` fields (``grasp_height``, ``carry_momentum``)."""
-    env = make_env("G1Trolley-v0", mode)
+def _scenario_episode(
+    mode: str, until: str, cache: Path, grip: dict | None = None, gains=None, deck: float | None = None, **settings
+) -> dict:
+    """One S2 episode; ``deck``: the trolley's deck height [m] (None: the scenario's); ``settings``: further
+    :class:`AgentConfig` fields (``grasp_height``, ``carry_momentum``)."""
+    # The registered 60 s episode is shorter than the S2 plans (91 s): room for the whole plan.
+    steps = round(S2_EPISODE_S / (EnvConfig().sim_dt if mode == "tracked" else EnvConfig().ctrl_dt))
+    env = make_env("G1Trolley-v0", mode, platform_height=deck, max_episode_steps=steps)
     config = AgentConfig(until=until, grip=tuple((grip or {}).items()), **settings)
     agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache, gains=gains)
     obs, _ = env.reset(seed=0, options={"box_mass": 5.0, "robot_yaw": 0.6})
@@ -265,7 +286,8 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
         "step_adjust": None if gains is None else gains.step_adjust,
         **({"settings": settings, "grip_torsion": gains.grip_torsion} if settings else {}),
         **({"w_grip_spin": gains.w_grip_spin, "grip_cone_coupled": gains.grip_cone_coupled} if gains else {}),
-        **({"w_box": gains.w_box} if gains else {}),
+        **({"w_box": gains.w_box, "w_torso": gains.w_torso} if gains else {}),
+        **({"deck_m": deck} if deck is not None else {}),
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
         "plan_s": float(plan.t[-1]),
@@ -274,6 +296,7 @@ def _scenario_episode(mode: str, until: str, cache: Path, grip: dict | None = No
         "end_s": ep.sim_s,
         "subtasks_reached": ep.subtasks_reached,
         "success": ep.success,
+        "trolley_pushed_m": float(ep.info["flags"]["trolley_pushed"]),  # at the end, before a push: rolled away
         "act_ms": 1000 * ep.act_s,
         "real_time_factor": ep.real_time_factor,
         **monitor.summary(),
@@ -284,7 +307,8 @@ def _set_down(plan, model) -> dict | None:
     """What the plan does in the place's set-down (the deck takes the box's weight from the palms): the pelvis's
     height [m] and pitch [rad] at its first and last node, the waist pitch's and the left hip pitch's smallest values
     [rad] (negative: bent back; flexed), and at its first node how far the robot's own CoM (without the box) is ahead
-    of the midpoint of the ankle roll links along the pelvis's heading [m] (negative: behind the feet)."""
+    of the midpoint of the ankle roll links along the pelvis's heading [m] (negative: behind the feet); over the
+    lowering before it, the largest static waist pitch torque [N m] of its nodes (:func:`_static_torque`)."""
     phase = next(((a, b) for name, a, b in plan.phases if name == "place/set_down"), None)
     if phase is None:
         return None
@@ -297,7 +321,11 @@ def _set_down(plan, model) -> dict | None:
     feet = np.mean([d.xpos[model.body(f"{side}_ankle_roll_link").id] for side in ("left", "right")], axis=0)
     heading = np.array([np.cos(q[a, 5]), np.sin(q[a, 5])])
     waist, hip = (6 + c.JOINT_NAMES.index(f"{n}_joint") for n in ("waist_pitch", "left_hip_pitch"))
+    lower = next((range(a, b) for name, a, b in plan.phases if name == "place/lower"), range(0))
     return {
+        "lower_waist_static_max_nm": max(
+            (abs(_static_torque(model, plan, k, "waist_pitch_joint")) for k in lower), default=None
+        ),
         "t_s": [float(plan.t[a]), float(plan.t[b])],
         "pelvis_z_m": [float(q[a, 2]), float(q[b, 2])],
         "pelvis_pitch_rad": [float(q[a, 4]), float(q[b, 4])],
@@ -308,6 +336,20 @@ def _set_down(plan, model) -> dict | None:
     }
 
 
+def _static_torque(model, plan, k: int, joint: str) -> float:
+    """The torque [N m] at ``joint`` that holds the plan's node ``k`` still against gravity and the plan's palm
+    wrenches (MuJoCo's bias forces at zero velocity less the palms' Jacobians transposed times the wrenches)."""
+    d = mujoco.MjData(model)
+    d.qpos[: c.NQ_ROBOT] = G1Symbolic.to_mujoco(plan.q[k])[0]
+    mujoco.mj_forward(model, d)
+    tau = d.qfrc_bias.copy()
+    for site, hand in zip(c.HAND_SITES, ("left_hand", "right_hand"), strict=True):
+        jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        mujoco.mj_jacSite(model, d, jp, jr, model.site(site).id)
+        tau -= jp.T @ plan.forces[hand][k] + jr.T @ plan.moments[hand][k]
+    return float(tau[model.jnt_dofadr[model.joint(joint).id]])
+
+
 class _GripMonitor:
     """The box in the palms while both palm spheres touch it: its largest tilt (angle of its z axis from the
     vertical [deg], ``predicates.TIP_ANGLE`` ends the episode), how far it slid down between the palms [m]
@@ -315,7 +357,8 @@ class _GripMonitor:
     moved on the box (its sphere's centre in the box's frame, the farthest from the first grasped sample [m]), and
     the wrists' pitch and yaw motor torques: the largest [N m] and the share of the samples with one within 1 % of
     its limit; the waist pitch motor's share of those samples within 1 % of its limit and the first time it got
-    there [s]; and while the box is lowered (gripped, before it first touches the trolley) the largest error of the
+    there [s]; and while the box is lowered (gripped, before it first touches the trolley) the waist pitch motor's
+    median torque magnitude [N m] and the largest error of the
     torso's tilt from the vertical against the plan's (tracked minus planned [rad], positive: leaning further) and of
     the waist pitch joint (tracked minus planned [rad], positive: bent further forward), the plan's by forward
     kinematics of its configuration interpolated at the sample's time."""
@@ -327,7 +370,7 @@ class _GripMonitor:
         self.torso, self.trolley = m.body("torso_link").id, m.body(trolley).id
         self.place_s = next((float(plan.t[a]) for name, a, _ in plan.phases if name.startswith("place/")), np.inf)
         self.waist_q = 7 + c.JOINT_NAMES.index("waist_pitch_joint")
-        self.lowering, self.landed = [], False
+        self.lowering, self.lowering_waist, self.landed = [], [], False
         self.box = m.body(env.scenario.manipulated_box).id
         self.palms = [m.geom(g).id for g in c.HAND_GEOMS]
         wrists = [n for n in c.JOINT_NAMES if "wrist_pitch" in n or "wrist_yaw" in n]
@@ -358,6 +401,7 @@ class _GripMonitor:
             mujoco.mj_kinematics(m, ref)
             tilt = [float(np.arccos(np.clip(x.xmat[self.torso][8], -1.0, 1.0))) for x in (d, ref)]
             self.lowering.append((tilt[0] - tilt[1], float(d.qpos[self.waist_q] - ref.qpos[self.waist_q])))
+            self.lowering_waist.append(abs(float(d.actuator_force[self.waist])))
         self.tilt = max(self.tilt, float(np.degrees(np.arccos(np.clip(d.xmat[self.box][8], -1.0, 1.0)))))
         self.heights.append(float(d.xpos[self.box][2] - np.mean([d.geom_xpos[g][2] for g in self.palms])))
         self.wrist.append(np.abs(d.actuator_force[self.wrists]))
@@ -378,6 +422,7 @@ class _GripMonitor:
                 "waist_pitch_limit_first_s": None,
                 "lowering_torso_tilt_error_max_rad": None,
                 "lowering_waist_pitch_error_max_rad": None,
+                "lowering_waist_torque_median_nm": None,
             }
         wrist, on_box = np.array(self.wrist), np.array(self.on_box)
         return {
@@ -397,6 +442,7 @@ class _GripMonitor:
                     strict=True,
                 )
             ),
+            "lowering_waist_torque_median_nm": float(np.median(self.lowering_waist)) if self.lowering_waist else None,
         }
 
 
@@ -481,6 +527,12 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_squat_box": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SQUAT_BOX_GAINS, **SQUAT_CARRY)
+        ],
+        "s2_deck": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, DECK_HEIGHT, **DECK_CARRY)
+        ],
+        "s2_deck_torso": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, TORSO_GAINS, DECK_HEIGHT, **DECK_CARRY)
         ],
         "s2_lowered": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **LOWERED_CARRY)

@@ -11,14 +11,15 @@ Open loop (``execution.execute``) the G1 falls within ~1.5 s of any plan: nothin
                    f_min <= f_z <= f_cap(time since touchdown)
 
 over the joint accelerations ``qdd`` (35) and the stance-sole wrenches ``w`` (6 each, at the sole patch centres,
-world frame), with task accelerations ``a_i* = a_i,plan + Kp e_i + Kd e_i_dot`` for the CoM, the pelvis
-orientation, the swing soles (position + orientation), the palms (position + orientation) and the joint
-posture (the tasks' ``Jdot qd`` terms are left out: the plans move slowly; the contact rows keep theirs). The
-joint torques follow from the actuated rows, ``tau = M_j qdd + b_j - J_c,j^T w - J_h,j^T w_h``, clipped to the
-G1 limits. ``w_h`` are the plan's palm wrenches (the object's reaction, with the planned grip's squeeze; applied
-at the palm sphere's surface facing the object while grasping, where the box really pushes), plus an optional
-extra squeeze (``squeeze`` [N]). Stance and swing come from the plan's sole forces (in contact where the planned
-normal force exceeds ``contact_force`` [N]).
+world frame), with task accelerations ``a_i* = a_i,plan + Kp e_i + Kd e_i_dot`` for the CoM, the pelvis orientation
+(optionally the torso's too, ``TrackingGains.w_torso``: its planned attitude along the geodesic between the nodes,
+the tilt the envs' fall predicate reads), the swing soles (position + orientation), the palms (position +
+orientation) and the joint posture (the tasks' ``Jdot qd`` terms are left out: the plans move slowly; the contact
+rows keep theirs). The joint torques follow from the actuated rows, ``tau = M_j qdd + b_j - J_c,j^T w - J_h,j^T
+w_h``, clipped to the G1 limits. ``w_h`` are the plan's palm wrenches (the object's reaction, with the planned
+grip's squeeze; applied at the palm sphere's surface facing the object while grasping, where the box really pushes),
+plus an optional extra squeeze (``squeeze`` [N]). Stance and swing come from the plan's sole forces (in contact
+where the planned normal force exceeds ``contact_force`` [N]).
 
 Corrections from the measured state: a planned touchdown that has not been felt yet (``touchdown_force``)
 keeps the sole a swing foot descending onto its footstep instead of assuming it fixed; a sole that has just

@@ -15,6 +15,7 @@ difference between the engines and whether their iteration counts agree. The cac
 unless ``--cache-dir`` is given (it sets ``LOCOMAN_CACHE_DIR``). Writes JSON atomically.
 
     python benchmarks/solver_speed.py [--primitives walk pickup step_up] [--repeats 3]
+    python benchmarks/solver_speed.py --s2-only [--s2-engines baseline vm compiled_cold compiled_warm]
 
 ``--same-optimizer N`` instead solves each primitive N times on one optimizer per engine (vm and compiled; its NLP
 built once, as an evaluation grid reuses it) and reports each solve's seconds per iteration, evaluations and the
@@ -153,20 +154,26 @@ def run_same_optimizer(name: str, model: G1Symbolic, solves: int) -> dict:
 S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")  # the whole scenario
 
 
-def run_s2(model: G1Symbolic, mass: float, yaw: float, seed: int) -> dict:
+S2_ENGINES = ("baseline", "vm", "compiled_cold", "compiled_warm")
+
+
+def run_s2(model: G1Symbolic, mass: float, yaw: float, seed: int, engines=S2_ENGINES) -> dict:
     """One S2 cell (``benchmarks/scenarios.py``'s subtask chain from the env's reset state, :data:`S2_SUBTASKS`)
-    with the baseline and the vm engine, one run each: per subtask status, iterations and wall time [s], and the
-    cell's wall time."""
+    with each of ``engines`` (:data:`S2_ENGINES`), one run each: per subtask status, iterations and wall time [s],
+    and the cell's wall time. ``compiled_cold`` starts from the benchmark's cache (fresh unless ``--cache-dir``):
+    its wall time includes generating and compiling each subtask's node functions; ``compiled_warm`` then solves
+    the cell again with a new optimizer that loads them from that cache."""
     import gymnasium
 
     from locoman.planner_agent.trolley_scenario import plan_trolley_scenario
 
     row = {"box_mass": mass, "robot_yaw": yaw, "seed": seed, "subtasks": list(S2_SUBTASKS)}
-    for engine in ("baseline", "vm"):
+    for engine in engines:
         env = gymnasium.make("G1Trolley-v0").unwrapped
         env.reset(seed=seed, options={"box_mass": mass, "robot_yaw": yaw})
         t0 = time.perf_counter()
-        results = plan_trolley_scenario(env, TrajectoryOptimizer(model, ENGINES[engine]), subtasks=S2_SUBTASKS)
+        optimizer = TrajectoryOptimizer(model, ENGINES[engine.removesuffix("_cold").removesuffix("_warm")])
+        results = plan_trolley_scenario(env, optimizer, subtasks=S2_SUBTASKS)
         row[engine] = {
             "wall_s": time.perf_counter() - t0,
             "subtasks": [
@@ -175,7 +182,8 @@ def run_s2(model: G1Symbolic, mass: float, yaw: float, seed: int) -> dict:
                 for r in results
             ],
         }  # fmt: skip
-    row["speedup"] = row["baseline"]["wall_s"] / row["vm"]["wall_s"]
+    for engine in engines[1:]:
+        row[f"speedup_{engine}"] = row[engines[0]]["wall_s"] / row[engine]["wall_s"]
     return row
 
 
@@ -220,9 +228,13 @@ def main(argv: list[str] | None = None) -> dict:
         type=float,
         metavar=("MASS", "YAW", "SEED"),
         default=[5.0, 0.6, 0],
-        help="the S2 cell timed with the baseline and vm engines (box mass [kg], robot yaw [rad], reset seed)",
+        help="the S2 cell timed with --s2-engines (box mass [kg], robot yaw [rad], reset seed)",
     )
     ap.add_argument("--no-s2", action="store_true", help="skip the S2 cell")
+    ap.add_argument(
+        "--s2-only", action="store_true", help="only the S2 cell (default JSON: results/solver_speed_s2.json)"
+    )
+    ap.add_argument("--s2-engines", nargs="+", default=list(S2_ENGINES), choices=S2_ENGINES, help="the S2 cell's")
     ap.add_argument("--warm-one", choices=PRIMITIVES, help=argparse.SUPPRESS)  # one warm solve, JSON on stdout
     args = ap.parse_args(argv)
     if args.warm_one:
@@ -259,7 +271,7 @@ def main(argv: list[str] | None = None) -> dict:
         path = args.out or results / "solver_speed_same_optimizer.json"
         atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
         return out
-    rows = [run(p, model, args.repeats, p in args.fatrop) for p in args.primitives]
+    rows = [] if args.s2_only else [run(p, model, args.repeats, p in args.fatrop) for p in args.primitives]
     print(f"{'primitive':10} {'engine':14} {'wall_s':>8} {'build_s':>8} {'ipopt_s':>8} {'iter':>5} {'s/iter':>7}")
     for r in rows:
         for engine in ("baseline", "vm", "compiled_cold", "compiled_warm", "fatrop", "fatrop_widened"):
@@ -282,12 +294,13 @@ def main(argv: list[str] | None = None) -> dict:
     out = {"header": header, "rows": rows}
     if not args.no_s2:
         mass, yaw, seed = args.s2
-        out["s2"] = s2 = run_s2(model, mass, yaw, int(seed))
-        for engine in ("baseline", "vm"):
+        out["s2"] = s2 = run_s2(model, mass, yaw, int(seed), tuple(args.s2_engines))
+        for engine in args.s2_engines:
             steps = ", ".join(f"{t['name']} {t['iterations']} it {t['wall_s']:.0f} s" for t in s2[engine]["subtasks"])
-            print(f"S2 {mass} kg yaw {yaw} {engine:9} {s2[engine]['wall_s']:7.1f} s  ({steps})")
-        print(f"S2 speed-up {s2['speedup']:.2f}x")
-    path = args.out or results / "solver_speed.json"
+            print(f"S2 {mass} kg yaw {yaw} {engine:13} {s2[engine]['wall_s']:7.1f} s  ({steps})")
+        for engine in args.s2_engines[1:]:
+            print(f"S2 speed-up of {engine} over {args.s2_engines[0]}: {s2[f'speedup_{engine}']:.2f}x")
+    path = args.out or results / ("solver_speed_s2.json" if args.s2_only else "solver_speed.json")
     atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
     return out
 

@@ -49,8 +49,8 @@ G1TrolleyEnv.__doc__ = (
     ``box_on_trolley`` (box touches the platform, centred over it, off the floor), ``trolley_grasped`` (both
     palms within 6 cm of the handle), ``trolley_pushed`` (a distance: displacement along the trolley's initial
     heading [m]; achieved at 1 m). ``info['success']``: box on the trolley and trolley pushed >= 1 m.
-    ``gymnasium.make("G1Trolley-v0", platform_height=0.45)`` raises the deck (the box's target with it), a variant
-    in which the G1's 50 N m waist pitch motor is not what limits setting the box down.
+    ``gymnasium.make("G1Trolley-v0", platform_height=0.45)`` raises the deck (the box's target with it): a variant
+    for the planner's execution in physics (``benchmarks/execution.py --cases s2_deck``), not the paper's scene.
 
     ## Rewards
     The sum of named terms, each in ``info['reward_terms']``: ``alive``, ``upright``, ``progress``,

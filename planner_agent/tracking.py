@@ -114,7 +114,8 @@ class TrackingGains:
     contact_kd: float = 20.0
     w_com: float = 1000.0
     w_base: float = 50.0
-    # The torso's attitude (None of the shipped gains track it: 0 leaves it to the pelvis and waist posture tasks).
+    # The torso's attitude (0, the shipped gains: no task, the torso follows from the pelvis and waist tasks; 100 in
+    # ``benchmarks/execution.py --cases s2_deck_torso``).
     w_torso: float = 0.0
     w_swing: float = 100.0
     w_hand: float = 30.0

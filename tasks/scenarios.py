@@ -126,9 +126,9 @@ S2_PLATFORM_HEIGHTS = (0.2, S2_TROLLEY.handle_height - 0.1)
 
 def trolley_pushing(platform_height: float | None = None) -> Scenario:
     """S2 with the trolley's deck at ``platform_height`` [m] (None: :data:`TROLLEY_PUSHING`'s 0.26 m); the box's
-    target on the deck moves up with it. A higher deck is a variant for the planner's execution in physics: setting
-    the 5 kg box down on the 0.26 m deck, the plan's static waist pitch torque sits at 40 of the G1's 50 N m for the
-    3 s the box is lowered, and the tracked waist saturates (``benchmarks/execution.py --cases s2_squat``)."""
+    target on the deck moves up with it. A variant for the planner's execution in physics: setting the 5 kg box down
+    on the 0.26 m deck from a squat, the tracked robot falls (``benchmarks/execution.py --cases s2_squat``); on a
+    0.45 m deck it bows instead (``--cases s2_deck``)."""
     if platform_height is None or platform_height == S2_TROLLEY.platform_height:
         return TROLLEY_PUSHING
     lo, hi = S2_PLATFORM_HEIGHTS

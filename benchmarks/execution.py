@@ -49,7 +49,7 @@ the agent's cache):
   tracked with the held box's pose task at a tenth of its weight (``TrackingGains.w_box`` 10); ``s2_deck``:
   the trolley's deck 0.45 m high (``platform_height``; 0.26 m in the scenario), ``s2_squat``'s settings less
   ``legs_under_deck`` and ``place_standoff``; ``s2_deck_torso``: ``s2_deck`` tracked with the torso's attitude as a
-  task (``TrackingGains.w_torso`` 100).
+  task (``TrackingGains.w_torso`` 100); ``s2_squat_light``: ``s2_squat`` with the 2.5 kg box.
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -60,7 +60,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
-        s2_thighs s2_squat_box s2_deck s2_deck_torso] [--seeds 3] [--out FILE.json]
+        s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -120,6 +120,7 @@ CASES = (
     "s2_squat_box",
     "s2_deck",
     "s2_deck_torso",
+    "s2_squat_light",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -265,16 +266,23 @@ def run_push(forces: list[float], cache: Path, gains=None) -> list[dict]:
 
 
 def _scenario_episode(
-    mode: str, until: str, cache: Path, grip: dict | None = None, gains=None, deck: float | None = None, **settings
+    mode: str,
+    until: str,
+    cache: Path,
+    grip: dict | None = None,
+    gains=None,
+    deck: float | None = None,
+    box_mass: float = 5.0,
+    **settings,
 ) -> dict:
-    """One S2 episode; ``deck``: the trolley's deck height [m] (None: the scenario's); ``settings``: further
-    :class:`AgentConfig` fields (``grasp_height``, ``carry_momentum``)."""
+    """One S2 episode (the cell of ``box_mass`` [kg], robot yaw +0.6 rad); ``deck``: the trolley's deck height [m]
+    (None: the scenario's); ``settings``: further :class:`AgentConfig` fields (``grasp_height``, ``carry_momentum``)."""
     # The registered 60 s episode is shorter than the S2 plans (91 s): room for the whole plan.
     steps = round(S2_EPISODE_S / (EnvConfig().sim_dt if mode == "tracked" else EnvConfig().ctrl_dt))
     env = make_env("G1Trolley-v0", mode, platform_height=deck, max_episode_steps=steps)
     config = AgentConfig(until=until, grip=tuple((grip or {}).items()), **settings)
     agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache, gains=gains)
-    obs, _ = env.reset(seed=0, options={"box_mass": 5.0, "robot_yaw": 0.6})
+    obs, _ = env.reset(seed=0, options={"box_mass": box_mass, "robot_yaw": 0.6})
     plan = agent.reset(env)
     monitor = _GripMonitor(env.unwrapped, plan)
     ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S, on_step=monitor)
@@ -288,6 +296,7 @@ def _scenario_episode(
         **({"w_grip_spin": gains.w_grip_spin, "grip_cone_coupled": gains.grip_cone_coupled} if gains else {}),
         **({"w_box": gains.w_box, "w_torso": gains.w_torso} if gains else {}),
         **({"deck_m": deck} if deck is not None else {}),
+        "box_mass": box_mass,
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
         "plan_s": float(plan.t[-1]),
@@ -533,6 +542,11 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_deck_torso": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, TORSO_GAINS, DECK_HEIGHT, **DECK_CARRY)
+        ],
+        "s2_squat_light": lambda: [
+            _scenario_episode(
+                "tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, box_mass=2.5, **SQUAT_CARRY
+            )
         ],
         "s2_lowered": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **LOWERED_CARRY)

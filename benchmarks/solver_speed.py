@@ -19,7 +19,8 @@ unless ``--cache-dir`` is given (it sets ``LOCOMAN_CACHE_DIR``). Writes JSON ato
 
 ``--same-optimizer N`` instead solves each primitive N times on one optimizer per engine (vm and compiled; its NLP
 built once, as an evaluation grid reuses it) and reports each solve's seconds per iteration, evaluations and the
-rest apart: whether repeated solves in one process slow down. It writes only those rows (default
+rest apart: whether repeated solves in one process slow down (``--repeats`` such sequences, each on a new
+optimizer, and the median of their last-over-second ratios; default 1 here). It writes only those rows (default
 ``results/solver_speed_same_optimizer.json``).
 """
 
@@ -29,6 +30,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -138,16 +140,26 @@ def run(name: str, model: G1Symbolic, repeats: int = 3, fatrop: bool = False) ->
     return row
 
 
-def run_same_optimizer(name: str, model: G1Symbolic, solves: int) -> dict:
+def run_same_optimizer(name: str, model: G1Symbolic, solves: int, repeats: int = 1) -> dict:
     """``solves`` solves of primitive ``name`` on one optimizer per engine (vm, compiled), each row as
     :func:`_solve`'s; and the last solve's evaluation time per iteration over the second's (the first includes the
-    NLP's build)."""
+    NLP's build). With ``repeats`` > 1 the whole sequence is run that many times, each on a new optimizer: the rows
+    of the first under ``vm`` / ``compiled``, every sequence under ``vm_runs`` / ``compiled_runs``, the growth of
+    each in ``*_eval_growths`` and their median in ``*_eval_growth``."""
     row = {"primitive": name}
     for engine in ("vm", "compiled"):
-        opt = TrajectoryOptimizer(model, ENGINES[engine])
-        row[engine] = runs = [_solve(name, model, engine, optimizer=opt) for _ in range(solves)]
+        sequences = []
+        for _ in range(repeats):
+            opt = TrajectoryOptimizer(model, ENGINES[engine])
+            sequences.append([_solve(name, model, engine, optimizer=opt) for _ in range(solves)])
+        row[engine] = sequences[0]
+        if repeats > 1:
+            row[f"{engine}_runs"] = sequences
         if solves >= 3:
-            row[f"{engine}_eval_growth"] = runs[-1]["eval_s_per_iteration"] / runs[1]["eval_s_per_iteration"]
+            growths = [runs[-1]["eval_s_per_iteration"] / runs[1]["eval_s_per_iteration"] for runs in sequences]
+            row[f"{engine}_eval_growth"] = float(statistics.median(growths))
+            if repeats > 1:
+                row[f"{engine}_eval_growths"] = growths
     return row
 
 
@@ -211,7 +223,12 @@ def markdown_rows(rows: list[dict]) -> list[str]:
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--primitives", nargs="+", default=list(PRIMITIVES), choices=PRIMITIVES)
-    ap.add_argument("--repeats", type=int, default=3, help="solves per engine (median reported; cold: one)")
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=None,
+        help="solves per engine, median reported (cold: one; default 3); with --same-optimizer, sequences (default 1)",
+    )
     ap.add_argument("--cache-dir", type=Path, default=None, help="compiled-library cache (default: a fresh one)")
     ap.add_argument("--out", type=Path, default=None, help="JSON (default: results/solver_speed.json)")
     ap.add_argument("--same-optimizer", type=int, default=0, metavar="N", help="only N solves on one optimizer each")
@@ -237,6 +254,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--s2-engines", nargs="+", default=list(S2_ENGINES), choices=S2_ENGINES, help="the S2 cell's")
     ap.add_argument("--warm-one", choices=PRIMITIVES, help=argparse.SUPPRESS)  # one warm solve, JSON on stdout
     args = ap.parse_args(argv)
+    if args.repeats is None:
+        args.repeats = 1 if args.same_optimizer else 3
     if args.warm_one:
         n0 = codegen.counters["compiled"]
         row = _solve(args.warm_one, G1Symbolic(), "compiled")
@@ -262,11 +281,15 @@ def main(argv: list[str] | None = None) -> dict:
     results = Path(__file__).parent / "results"
     if args.same_optimizer:
         header["same_optimizer"] = args.same_optimizer
-        rows = [run_same_optimizer(p, model, args.same_optimizer) for p in args.primitives]
+        rows = [run_same_optimizer(p, model, args.same_optimizer, args.repeats) for p in args.primitives]
         for r in rows:
             for engine in ("vm", "compiled"):
                 per = ", ".join(f"{e['eval_s_per_iteration']:.4f}/{e['other_s_per_iteration']:.4f}" for e in r[engine])
                 print(f"{r['primitive']:10} {engine:9} eval/other s per iteration, solve by solve: {per}")
+                if f"{engine}_eval_growth" in r:
+                    growths = r.get(f"{engine}_eval_growths", [r[f"{engine}_eval_growth"]])
+                    print(f"{'':10} {engine:9} last/second evaluation per iteration: median "
+                          f"{r[f'{engine}_eval_growth']:.2f} of {', '.join(f'{g:.2f}' for g in growths)}")  # fmt: skip
         out = {"header": header, "same_optimizer": rows}
         path = args.out or results / "solver_speed_same_optimizer.json"
         atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))

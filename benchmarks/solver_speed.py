@@ -16,6 +16,7 @@ unless ``--cache-dir`` is given (it sets ``LOCOMAN_CACHE_DIR``). Writes JSON ato
 
     python benchmarks/solver_speed.py [--primitives walk pickup step_up] [--repeats 3]
     python benchmarks/solver_speed.py --s2-only [--s2-engines baseline vm compiled_cold compiled_warm]
+    python benchmarks/solver_speed.py --linear-solvers --cache-dir ~/.cache/locoman/compiled
 
 ``--same-optimizer N`` instead solves each primitive N times on one optimizer per engine (vm and compiled; its NLP
 built once, as an evaluation grid reuses it) and reports each solve's seconds per iteration, evaluations and the
@@ -58,6 +59,10 @@ ENGINES = {
     "fatrop_widened": Engine(solver="fatrop", fixed_width=2e-3),
 }
 FATROP_MAX_ITER = 100
+# IPOPT's linear solvers that this casadi build loads (MUMPS, its default, and SPRAL; the HSL and Pardiso ones need
+# libraries that are not on the package index), each under the compiled engine: ``--linear-solvers``.
+LINEAR_SOLVERS = {"mumps": "compiled", "spral": "compiled_spral"}
+ENGINES["compiled_spral"] = Engine(compiled=True, ipopt=(("linear_solver", "spral"),))
 
 
 def _problem(name: str, model: G1Symbolic):
@@ -138,6 +143,17 @@ def run(name: str, model: G1Symbolic, repeats: int = 3, fatrop: bool = False) ->
         for engine in ("fatrop", "fatrop_widened"):
             row[engine] = {**_solve(name, model, engine, FATROP_MAX_ITER), "max_iter": FATROP_MAX_ITER}
     return row
+
+
+def run_linear_solvers(name: str, model: G1Symbolic, repeats: int) -> dict:
+    """Primitive ``name`` on the compiled engine with each of :data:`LINEAR_SOLVERS` (median of ``repeats``,
+    interleaved; the libraries from the disk cache): IPOPT's time per iteration outside the evaluations is its
+    linear algebra."""
+    runs = {solver: [] for solver in LINEAR_SOLVERS}
+    for _ in range(repeats):
+        for solver, engine in LINEAR_SOLVERS.items():
+            runs[solver].append(_solve(name, model, engine))
+    return {"primitive": name, **{k: _median(v) for k, v in runs.items()}}
 
 
 def run_same_optimizer(name: str, model: G1Symbolic, solves: int, repeats: int = 1) -> dict:
@@ -252,6 +268,9 @@ def main(argv: list[str] | None = None) -> dict:
         "--s2-only", action="store_true", help="only the S2 cell (default JSON: results/solver_speed_s2.json)"
     )
     ap.add_argument("--s2-engines", nargs="+", default=list(S2_ENGINES), choices=S2_ENGINES, help="the S2 cell's")
+    ap.add_argument(
+        "--linear-solvers", action="store_true", help="only IPOPT's linear solvers (JSON: solver_speed_linear.json)"
+    )
     ap.add_argument("--warm-one", choices=PRIMITIVES, help=argparse.SUPPRESS)  # one warm solve, JSON on stdout
     args = ap.parse_args(argv)
     if args.repeats is None:
@@ -279,6 +298,20 @@ def main(argv: list[str] | None = None) -> dict:
     print("# solver_speed  " + "  ".join(f"{k}={v}" for k, v in header.items() if k != "engines"))
     model = G1Symbolic()
     results = Path(__file__).parent / "results"
+    if args.linear_solvers:
+        rows = [run_linear_solvers(p, model, args.repeats) for p in args.primitives]
+        for r in rows:
+            for solver in LINEAR_SOLVERS:
+                e = r[solver]
+                print(
+                    f"{r['primitive']:10} {solver:6} {e['status']} {e['iterations']} it, {e['s_per_iteration']:.4f} s "
+                    f"per iteration ({e['eval_s_per_iteration']:.4f} evaluating, {e['other_s_per_iteration']:.4f} "
+                    f"the rest), objective {e['objective']:.6f}"
+                )
+        out = {"header": header, "linear_solvers": rows}
+        path = args.out or results / "solver_speed_linear.json"
+        atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
+        return out
     if args.same_optimizer:
         header["same_optimizer"] = args.same_optimizer
         rows = [run_same_optimizer(p, model, args.same_optimizer, args.repeats) for p in args.primitives]

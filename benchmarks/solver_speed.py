@@ -236,6 +236,10 @@ def markdown_rows(rows: list[dict]) -> list[str]:
     return out
 
 
+def _write(path: Path, out: dict) -> None:
+    atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--primitives", nargs="+", default=list(PRIMITIVES), choices=PRIMITIVES)
@@ -273,6 +277,8 @@ def main(argv: list[str] | None = None) -> dict:
     )
     ap.add_argument("--warm-one", choices=PRIMITIVES, help=argparse.SUPPRESS)  # one warm solve, JSON on stdout
     args = ap.parse_args(argv)
+    if args.s2_only and args.no_s2:
+        ap.error("--s2-only and --no-s2 exclude each other")
     if args.repeats is None:
         args.repeats = 1 if args.same_optimizer else 3
     if args.warm_one:
@@ -309,8 +315,7 @@ def main(argv: list[str] | None = None) -> dict:
                     f"the rest), objective {e['objective']:.6f}"
                 )
         out = {"header": header, "linear_solvers": rows}
-        path = args.out or results / "solver_speed_linear.json"
-        atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
+        _write(args.out or results / "solver_speed_linear.json", out)
         return out
     if args.same_optimizer:
         header["same_optimizer"] = args.same_optimizer
@@ -324,8 +329,7 @@ def main(argv: list[str] | None = None) -> dict:
                     print(f"{'':10} {engine:9} last/second evaluation per iteration: median "
                           f"{r[f'{engine}_eval_growth']:.2f} of {', '.join(f'{g:.2f}' for g in growths)}")  # fmt: skip
         out = {"header": header, "same_optimizer": rows}
-        path = args.out or results / "solver_speed_same_optimizer.json"
-        atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
+        _write(args.out or results / "solver_speed_same_optimizer.json", out)
         return out
     rows = [] if args.s2_only else [run(p, model, args.repeats, p in args.fatrop) for p in args.primitives]
     print(f"{'primitive':10} {'engine':14} {'wall_s':>8} {'build_s':>8} {'ipopt_s':>8} {'iter':>5} {'s/iter':>7}")
@@ -356,8 +360,7 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"S2 {mass} kg yaw {yaw} {engine:13} {s2[engine]['wall_s']:7.1f} s  ({steps})")
         for engine in args.s2_engines[1:]:
             print(f"S2 speed-up of {engine} over {args.s2_engines[0]}: {s2[f'speedup_{engine}']:.2f}x")
-    path = args.out or results / ("solver_speed_s2.json" if args.s2_only else "solver_speed.json")
-    atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
+    _write(args.out or results / ("solver_speed_s2.json" if args.s2_only else "solver_speed.json"), out)
     return out
 
 

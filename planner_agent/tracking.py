@@ -54,6 +54,16 @@ a tangential load the pyramid alone allows (in diagnostic traces of the S2 place
 palm and off it; ``tests/test_planner_pickup.py`` loads a held box both ways, ``benchmarks/execution.py --cases
 s2_place``).
 
+The gripped box at rest (``TrackingGains.box_support_in_qp``, off by default): where the palms grip the box while it
+rests on a support and the plan keeps it still (the pick-up's grasp, the S2 set-down on the trolley's deck), the box
+stays in the QP as a handhold: its accelerations are zero (damped), the support's wrench on its bottom face joins the
+variables in that face's patch cone, and the palm forces are the QP's within their grip, so the robot may lean on
+the box (the S2 plans do, their own CoM behind the soles) only as far as the box's support and the palms' friction
+hold. Without it the plan's palm wrenches are applied as fixed forces, which the physics need not deliver. Two
+further rows bound what the QP may ask (``joint_torque_margin``: every motor within its limit, where the torques are
+otherwise clipped after the QP; ``joint_limit_horizon``: each joint's acceleration such that it stops within its
+range), dropped for a step where they make the QP infeasible (``PlanTracker.limit_rows_dropped`` counts them).
+
 Footsteps (``TrackingGains.step_adjust``, on in :data:`WALKING_GAINS`): the G1's soles are 6 cm wide, so the CoP
 can correct a lateral DCM error of a centimetre or two at most, which a single support of 0.75 s multiplies by
 e^(omega t) ~ 17. A swing sole therefore lands away from its planned footstep by a gain times the DCM error
@@ -156,6 +166,24 @@ class TrackingGains:
     grip_torsion: float = 0.01  # [m]
     w_grip: float = 1e-3
     arm_torque_margin: float = 0.9
+    # The gripped box resting on a support (the trolley's deck, the table) stays in the QP too: fixed where it rests
+    # (its accelerations zero but for damping), the support's wrench on its bottom face a variable in that face's
+    # patch cone (friction ``box_support_mu``, the CoP within ``cop_margin`` of the face), so the palms' forces are
+    # the QP's (a handhold that holds within its grip and the box's friction and tipping) instead of the plan's as
+    # fixed forces. False: the plan's palm wrenches once the box touches anything but the robot.
+    box_support_in_qp: bool = False
+    # The support's friction on the box in that cone: small, since the S2 trolley under it rolls freely along its
+    # heading (at the MJCF box's 0.8 the palms, letting go of the box, set the trolley rolling at 0.12 m/s; at 0.02,
+    # 0.04 m/s; benchmarks/execution.py --cases s2_handhold).
+    box_support_mu: float = 0.05
+    # Every motor within this fraction of its limit as QP rows, at every step (None: the arms' rows only, while the
+    # box is held; the other joints' torques are clipped after the QP, so the base rows assumed torques the physics
+    # did not apply). Rows dropped for a step where they make the QP infeasible, as the arms'.
+    joint_torque_margin: float | None = None
+    # The joints within their MJCF ranges as QP rows: each joint's acceleration such that, held for this horizon
+    # [s], it stops within its range (q + qd T + qdd T^2 / 2 in [lo, hi]); None: no rows (MuJoCo's limit then pushes
+    # back with a force the QP does not know). Dropped with the torque rows where they make the QP infeasible.
+    joint_limit_horizon: float | None = None
     # The held box: weight of each palm's spin acceleration about the grasp line equal to the box's (MuJoCo's
     # torsional friction holds the palm and the box together about n while the torsion is within its limit; the
     # torsion variable is its reaction). A soft task: a torsion at its limit lets them slip. None: the spin is free.
@@ -322,6 +350,28 @@ def _rotation_error(R_ref: np.ndarray, R: np.ndarray) -> np.ndarray:
     return err
 
 
+def _patch_cone(mu: float, X: float, Y: float) -> np.ndarray:
+    """Eq. (3) on a rectangular contact patch of half sizes ``X``, ``Y`` [m] as rows ``C w <= 0`` on its wrench
+    ``w = (f, m)`` in the patch frame (z its normal, the moment about the patch centre): f_z >= 0 (the first row,
+    whose bound the caller sets for a floor), the friction pyramid ``mu``, the CoP within the patch, torsion."""
+    return np.array(
+        [
+            [0, 0, -1, 0, 0, 0],
+            [1, 0, -mu, 0, 0, 0],
+            [-1, 0, -mu, 0, 0, 0],
+            [0, 1, -mu, 0, 0, 0],
+            [0, -1, -mu, 0, 0, 0],
+            [0, 0, -X, 0, 1, 0],
+            [0, 0, -X, 0, -1, 0],
+            [0, 0, -Y, 1, 0, 0],
+            [0, 0, -Y, -1, 0, 0],
+            [0, 0, -mu * max(X, Y), 0, 0, 1],
+            [0, 0, -mu * max(X, Y), 0, 0, -1],
+        ],
+        float,
+    )
+
+
 class PlanTracker:
     """Torques for the env's current state that track ``plan`` at time ``t`` (see the module docstring)."""
 
@@ -341,30 +391,17 @@ class PlanTracker:
         self.offset = {f: np.asarray(spec.offset) for f, spec in CONTACT_FRAMES.items()}
         self.torque_limit = env.torque_limit
         self._frictionloss = m.dof_frictionloss[6:NV_ROBOT].copy()
+        self._joint_range = np.array([m.jnt_range[m.joint(j).id] for j in c.JOINT_NAMES])  # (29, 2) [rad]
         # Eq. (3) on a stance sole as rows C w_local <= h: f_z >= f_min, friction pyramid, CoP within the margin,
         # torsional friction, and the touchdown cap on f_z (its bound is set per step).
-        g, (X, Y) = self.g, self.g.cop_margin * SOLE_HALF_SIZE
-        self._cone = np.array(
-            [
-                [0, 0, -1, 0, 0, 0],
-                [1, 0, -g.mu, 0, 0, 0],
-                [-1, 0, -g.mu, 0, 0, 0],
-                [0, 1, -g.mu, 0, 0, 0],
-                [0, -1, -g.mu, 0, 0, 0],
-                [0, 0, -X, 0, 1, 0],
-                [0, 0, -X, 0, -1, 0],
-                [0, 0, -Y, 1, 0, 0],
-                [0, 0, -Y, -1, 0, 0],
-                [0, 0, -g.mu * max(X, Y), 0, 0, 1],
-                [0, 0, -g.mu * max(X, Y), 0, 0, -1],
-                [0, 0, 1, 0, 0, 0],
-            ]
-        )
+        self._cone = np.vstack([_patch_cone(self.g.mu, *(self.g.cop_margin * SOLE_HALF_SIZE)), [0, 0, 1, 0, 0, 0]])
         self.nv = m.nv
         self._M = np.zeros((m.nv, m.nv))
         self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         self._tau = np.zeros(c.NUM_JOINTS)
         self.failures = 0
+        self.box_support: np.ndarray | None = None
+        self.limit_rows_dropped = 0  # steps solved without the torque and joint-range rows (they were infeasible)
         self._touched = {f: bool(plan.forces[f][min(1, plan.n_nodes - 1)][2] > self.g.contact_force) for f in SOLES}
         self._touchdown_t = dict.fromkeys(SOLES, -np.inf)
         self._carrying = any(np.abs(plan.forces.get(h, np.zeros((1, 3)))).max() > 1e-3 for h in HANDS)
@@ -527,18 +564,25 @@ class PlanTracker:
             for h in HANDS
         }
 
-    def _holds_box(self) -> bool:
-        """Whether the box rests on nothing but the robot (no contact with the world, the table, the trolley)."""
+    def _box_contact(self) -> str:
+        """The box's contacts: "" (no box, or ``box_in_qp`` off), "held" (it rests on nothing but the robot: no
+        contact with the world, the table, the trolley) or "supported" (it touches something else too)."""
         if self._box is None or not self.g.box_in_qp:
-            return False
+            return ""
         m, d, bid = self.env.model, self.env.data, self._box[0]
         for con in d.contact[: d.ncon]:
             b1, b2 = m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2]
             if bid in (b1, b2) and m.body_rootid[b2 if b1 == bid else b1] != self._robot_root:
-                return False
-        return True
+                return "supported"
+        return "held"
 
-    def _held_box_rows(self, t, palms, normals, cols, nx, H, r, eq_A, eq_b, ineq_G, ineq_h, gen) -> None:
+    def _box_planned_still(self, t: float) -> bool:
+        """Whether the plan keeps the box still over the interval at ``t`` (under 1 mm/s and 0.01 rad/s)."""
+        planned = self._box[1]
+        v, w = self.ref.rate(planned[:, :3], t), self.ref.rate(planned[:, 3:6], t)
+        return bool(np.linalg.norm(v) < 1e-3 and np.linalg.norm(w) < 1e-2)
+
+    def _held_box_rows(self, t, palms, normals, cols, nx, H, r, eq_A, eq_b, ineq_G, ineq_h, gen, support=None) -> None:
         """The held box's rows of the QP (appended in place): its task, its dynamics and the palms' contacts.
 
         Per hand ``h`` the variables ``cols[h]`` are the box's force on the palm ``f_h`` (world, at the palm
@@ -551,7 +595,12 @@ class PlanTracker:
             N_h = -n_h . f_h >= grip_f_min, |t_i . f_h| <= grip_mu N_h, |m_h| <= grip_torsion N_h
 
         and the box's pose task: its planned acceleration plus ``box_kp``/``box_kd`` feedback on its planned pose.
-        ``gen`` gets each hand block's generalized force on the robot (for the base rows and the torques)."""
+        ``gen`` gets each hand block's generalized force on the robot (for the base rows and the torques).
+
+        Resting on a support (``support``: the columns of its wrench ``w_s`` on the box, world frame, about the
+        centre of the box's bottom face), the box stays where it is instead of the pose task, ``qdd_b = -K_c qd_b``,
+        its dynamics gain ``+ J_s^T w_s``, and ``w_s`` keeps eq. (3) on the bottom face (the box's frame): friction
+        ``box_support_mu``, the CoP within ``cop_margin`` of the face, f_z >= 0."""
         g, m, d = self.g, self.env.model, self.env.data
         bid, planned = self._box
         dofs, nr = self._box_dofs, NV_ROBOT
@@ -571,8 +620,10 @@ class PlanTracker:
                 g.box_kp * _rotation_error(R_ref, d.xmat[bid].reshape(3, 3)) + g.box_kd * (w_ref - vel[3:]),
             ]
         )
-        H[box, box] += g.w_box * Jb.T @ Jb + g.w_reg * np.eye(6)
-        r[box] -= g.w_box * Jb.T @ a_box
+        H[box, box] += g.w_reg * np.eye(6)
+        if support is None:
+            H[box, box] += g.w_box * Jb.T @ Jb
+            r[box] -= g.w_box * Jb.T @ a_box
         # Its dynamics (MuJoCo's inertia and bias of its free joint; self._M is this step's full inertia).
         dyn = np.zeros((6, nx))
         dyn[:, box] = self._M[np.ix_(dofs, dofs)]
@@ -618,6 +669,24 @@ class PlanTracker:
             ineq_G.append(Gi)
             ineq_h.append(hi)
             H[sl, sl] += g.w_grip * np.eye(4)
+        if support is not None:
+            R = d.xmat[bid].reshape(3, 3)
+            geom = m.body_geomadr[bid]
+            half = m.geom_size[geom]  # the box geom's half sizes [m]
+            bottom = d.geom_xpos[geom] - half[2] * R[:, 2]
+            mujoco.mj_jac(m, d, jp, jr, bottom, bid)
+            dyn[:, support] = -np.vstack([jp[:, dofs], jr[:, dofs]]).T
+            still = np.zeros((6, nx))
+            still[:, box] = np.eye(6)
+            eq_A.append(still)
+            eq_b.append(-g.contact_kd * qd_b)
+            T = np.zeros((6, 6))  # world wrench -> box-frame wrench
+            T[:3, :3], T[3:, 3:] = R.T, R.T
+            Gi = np.zeros((11, nx))
+            Gi[:, support] = _patch_cone(g.box_support_mu, *(g.cop_margin * half[:2])) @ T
+            ineq_G.append(Gi)
+            ineq_h.append(np.zeros(11))
+            H[support, support] += g.w_grip * np.eye(6)
         eq_A.append(dyn)
         eq_b.append(-b_box)
 
@@ -651,7 +720,12 @@ class PlanTracker:
             weights.append(np.full(len(a), w))
 
         grasping = self._carrying and all(np.abs(self.plan.forces[h][kn]).max() > 1e-3 for h in HANDS)
-        held = grasping and self._holds_box()
+        contact = self._box_contact() if grasping else ""
+        held = contact == "held"
+        # The gripped box on its support where the plan keeps it still (TrackingGains.box_support_in_qp): in the QP as
+        # a fixed handhold. (Where the plan moves it, lifting it off the table, the plan's palm wrenches as before.)
+        resting = contact == "supported" and g.box_support_in_qp and self._box_planned_still(t)
+        in_qp = held or resting
         # CoM: planned acceleration from the plan's net force, plus feedback. Holding the box, the CoM of robot and
         # box (c_all, as the plan's Table I terms): the palm forces are internal to it, only the soles move it.
         Jc = np.zeros((3, self.nv))
@@ -739,7 +813,7 @@ class PlanTracker:
                 inward /= max(np.linalg.norm(inward), 1e-9)
                 target = target + g.grasp_depth * inward
                 grip_normals[h] = inward
-            if not held:  # a held box moves the palms (its task and the contact rows below)
+            if not in_qp:  # a held box moves the palms (its task and the contact rows below)
                 a = g.hand_kp * (target - palms[h]) + g.hand_kd * (v_ref - Jp @ qd)
                 task(Jp, a, g.w_hand)
             # The palm's orientation too: a palm sphere pressed on a face rolls up it if the wrist is left free.
@@ -751,7 +825,7 @@ class PlanTracker:
                 e_rot += n * (e_n - n @ e_rot)
                 omega_ref = omega_ref + n * (w_n - n @ omega_ref)
             task(Jr, g.hand_kp * e_rot + g.hand_kd * (omega_ref - Jr @ qd), g.w_hand_rotation)
-            if held:  # the QP's own palm forces (_held_box_rows) instead of the plan's
+            if in_qp:  # the QP's own palm forces (_held_box_rows) instead of the plan's
                 continue
             wrench = np.concatenate([self.plan.forces[h][kn] - g.squeeze * inward * grasping, self.plan.moments[h][kn]])
             if grasping:  # the box pushes on the palm sphere's surface, not its centre: a light hand feels the lever
@@ -769,13 +843,15 @@ class PlanTracker:
         weights.append(w_post)
 
         # QP over x = [qdd (35), box qdd (6, held), w (6 per stance sole), palm force (3) and torsion (1) per hand
-        # (held)]; tau = Tau x + tau0.
-        ns, nb = len(stance), 6 if held else 0
+        # (held), the support's wrench on the box (6, resting)]; tau = Tau x + tau0.
+        ns, nb = len(stance), 6 if in_qp else 0
         nq = NV_ROBOT + nb
         sole_cols = [slice(nq + 6 * i, nq + 6 * i + 6) for i in range(ns)]
-        nh = len(HANDS) if held else 0
+        nh = len(HANDS) if in_qp else 0
         hand_cols = {h: slice(nq + 6 * ns + 4 * i, nq + 6 * ns + 4 * i + 4) for i, h in enumerate(HANDS[:nh])}
         nx = nq + 6 * ns + 4 * nh
+        support = slice(nx, nx + 6) if resting else None
+        nx += 6 if resting else 0
         A = np.vstack(rows_A)
         a = np.concatenate(rows_a)
         W = np.concatenate(weights)
@@ -814,8 +890,8 @@ class PlanTracker:
             ineq_G.append(Gi)
             ineq_h.append(hi)
         ext = np.zeros(NV_ROBOT)
-        if held:
-            self._held_box_rows(t, palms, grip_normals, hand_cols, nx, H, r, eq_A, eq_b, ineq_G, ineq_h, gen)
+        if in_qp:
+            self._held_box_rows(t, palms, grip_normals, hand_cols, nx, H, r, eq_A, eq_b, ineq_G, ineq_h, gen, support)
         else:
             for J, wrench in hand_force.values():  # (6 x nv Jacobian at the contact point, world wrench)
                 ext += J.T @ wrench
@@ -830,10 +906,22 @@ class PlanTracker:
         eq_A.append(base)
         eq_b.append(-b[:6] + ext[:6])
         limits = []
-        if held:  # the arms' motors within their limits (the box's load is shared so that they can hold it)
+        if g.joint_torque_margin is not None:  # every motor within its limit (the arms' tighter margin while held)
+            lim = g.joint_torque_margin * self.torque_limit
+            if in_qp:
+                lim[15:] = np.minimum(lim[15:], g.arm_torque_margin * self.torque_limit[15:])
+            limits = [np.vstack([Tau, -Tau]), np.concatenate([lim - tau0, lim + tau0])]
+        elif in_qp:  # the arms' motors within their limits (the box's load is shared so that they can hold it)
             arms = slice(15, c.NUM_JOINTS)
             lim = g.arm_torque_margin * self.torque_limit[arms]
             limits = [np.vstack([Tau[arms], -Tau[arms]]), np.concatenate([lim - tau0[arms], lim + tau0[arms]])]
+        if g.joint_limit_horizon is not None:
+            T, qj, qdj = g.joint_limit_horizon, d.qpos[7 : c.NQ_ROBOT], qd[6:]
+            lo, hi = (2 * (self._joint_range[:, i] - qj - qdj * T) / T**2 for i in (0, 1))
+            sel = np.zeros((c.NUM_JOINTS, nx))
+            sel[:, 6:NV_ROBOT] = np.eye(c.NUM_JOINTS)
+            rows = [np.vstack([sel, -sel]), np.concatenate([hi, -lo])]
+            limits = [np.vstack([limits[0], rows[0]]), np.concatenate([limits[1], rows[1]])] if limits else rows
         x = None
         for rows in ([limits] if limits else []) + [[]]:  # without the torque rows if they make it infeasible
             G = ineq_G + [rows[0]] if rows else ineq_G
@@ -848,11 +936,14 @@ class PlanTracker:
                 solver="daqp",
             )
             if x is not None:
+                self.limit_rows_dropped += bool(limits) and not rows
                 break
         if x is None:
             self.failures += 1
             return self._tau
         qdd = x[:NV_ROBOT]
+        # The support's wrench on a gripped resting box (world, at its bottom face's centre), as the QP models it.
+        self.box_support = x[support].copy() if support is not None else None
         tau = Tau @ x + tau0
         # Arms: Coulomb friction compensation (the joints' dry friction, MJCF frictionloss 0.3 N m, is a constraint
         # force the dynamics rows above do not see; a wrist asked for less stays put) and, while the hands hold an
@@ -863,7 +954,7 @@ class PlanTracker:
         arms = slice(15, c.NUM_JOINTS)
         v_next = qd[6:][arms] + qdd[6:][arms] * self.env.config.ctrl_dt
         tau[arms] += self._frictionloss[arms] * np.tanh(v_next / g.friction_velocity)
-        if grasping and not held:
+        if grasping and not in_qp:
             q_imp = q_ref[7:].copy()
             for offset in arm_offsets.values():  # the impedance about the joints that turn the palm as targeted
                 q_imp += offset

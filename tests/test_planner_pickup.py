@@ -231,6 +231,44 @@ def test_pickup_is_tracked_in_physics_without_a_fall(solved):
     assert max(tilt) < 5.0, max(tilt)
 
 
+def test_a_gripped_box_at_rest_is_a_handhold_whose_support_wrench_the_physics_measures(solved):
+    """``TrackingGains.box_support_in_qp``: while the palms grip the box resting on the table where the plan keeps
+    it still (the grasp phase), the QP holds it fixed with the table's wrench on it a variable in the bottom face's
+    cone. The table's normal force the QP counts on is the one MuJoCo's contacts apply, within 5 N at the median
+    step (the box weighs 49 N; the palms' grip takes a share), and the pick-up still lifts the box."""
+    import mujoco
+
+    from locoman.planner_agent.tracking import PlanTracker
+
+    env, problem, model, plan, optimizer = solved
+    tenv = tracking_env("G1Trolley-v0")
+    tenv.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    m, d = tenv.model, tenv.data
+    box = m.body("box").id
+    objects = {n: np.concatenate([x[0, :3], [1.0, 0.0, 0.0, 0.0]]) for n, x in plan.objects.items()}
+    tenv.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[0])[0], objects)
+    tracker = PlanTracker(tenv, plan, TrackingGains(box_support_in_qp=True))
+    modelled, measured, f6 = [], [], np.zeros(6)
+    z0 = float(d.xpos[box][2])
+    for t in np.arange(0.0, plan.t[-1] + 1.0, tenv.config.ctrl_dt):
+        tau = tracker.torques(min(t, plan.t[-1]))
+        info = tenv.step((tau / tenv.torque_limit).astype(np.float32))[4]
+        assert not info["fallen"], t
+        if tracker.box_support is None:
+            continue
+        fz = 0.0  # the world's (table's) contact force on the box, vertical
+        for i, con in enumerate(d.contact[: d.ncon]):
+            pair = (m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2])
+            if box in pair and m.body_rootid[pair[0] if pair[1] == box else pair[1]] != m.body_rootid[1]:
+                mujoco.mj_contactForce(m, d, i, f6)
+                fz += (con.frame.reshape(3, 3).T @ f6[:3])[2] * (1.0 if pair[1] == box else -1.0)
+        modelled.append(tracker.box_support[2])
+        measured.append(fz)
+    assert len(modelled) > 100, len(modelled)  # the grasp phase, at 500 Hz
+    assert np.median(np.abs(np.subtract(modelled, measured))) < 5.0, (np.median(modelled), np.median(measured))
+    assert d.xpos[box][2] - z0 >= 0.165  # lifted, as with the plan's palm wrenches before the lift
+
+
 def _palm_turn_deg(plan, problem, model, hand, about_normal: bool = True) -> float:
     """Largest rotation [deg] of ``hand`` relative to the box since the grasp: about the gripped face's normal, or
     (``about_normal`` False) its whole angle."""

@@ -99,3 +99,54 @@ def test_torso_reference_follows_the_plan_along_the_geodesic_and_the_torso_task_
     rollout = track(env, plan, gains=gains, settle_s=0.2, monitor=monitor)
     assert not rollout.fell and rollout.qp_failures == 0
     assert max(errors) < 0.025, max(errors)  # 0.049 rad without the torso task
+
+
+def _track_steps(env, plan, gains, on_step=None) -> tuple[bool, object]:
+    """Track ``plan`` (+0.5 s) with ``gains`` from its first configuration; ``on_step(tracker, tau)`` after each
+    step. Returns (fell, tracker)."""
+    from locoman.planner_agent.tracking import PlanTracker
+
+    env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[0])[0])
+    tracker = PlanTracker(env, plan, gains)
+    for t in np.arange(0.0, plan.t[-1] + 0.5, env.config.ctrl_dt):
+        tau = tracker.torques(min(t, plan.t[-1]))
+        info = env.step((tau / env.torque_limit).astype(np.float32))[4]
+        if on_step is not None:
+            on_step(tracker, tau)
+        if info["fallen"]:
+            return True, tracker
+    return False, tracker
+
+
+def test_joint_rows_keep_the_motors_within_their_margin_and_the_waist_in_its_range():
+    """``joint_torque_margin``: the QP's leg and waist torques stay within that fraction of the motors' limits
+    (0.18 here; tracked without the rows, the stance of a plan that bows the waist beyond its 0.52 rad range asks
+    0.21 of an ankle's); ``joint_limit_horizon``: the waist stops nearer its range than MuJoCo's soft limit holds
+    it without the rows. Both without dropping the rows, and without a fall."""
+    from locoman.envs import constants as c
+    from locoman.planner_agent.tracking import TrackingGains
+
+    plan = _standing_plan(G1Symbolic())
+    waist = c.JOINT_NAMES.index("waist_pitch_joint")
+    plan.q[:, 6 + waist] = np.linspace(0.0, 0.8, len(plan.t))
+    env = tracking_env("G1BasketRetrieval-v0")
+    hi = env.model.jnt_range[env.model.joint("waist_pitch_joint").id, 1]
+    adr = env.model.jnt_qposadr[env.model.joint("waist_pitch_joint").id]
+    out = {}
+    for name, gains in (
+        ("free", TrackingGains()),
+        ("rows", TrackingGains(joint_torque_margin=0.18, joint_limit_horizon=0.05)),
+    ):
+        env.reset(seed=0, options={"randomize_poses": False})
+        ratio, waist_max = np.zeros(15), [-np.inf]
+
+        def on_step(tracker, tau, ratio=ratio, waist_max=waist_max):
+            ratio[:] = np.maximum(ratio, np.abs(tau[:15]) / env.torque_limit[:15])  # legs and waist
+            waist_max[0] = max(waist_max[0], env.data.qpos[adr])
+
+        fell, tracker = _track_steps(env, plan, gains, on_step)
+        assert not fell and tracker.failures == 0, name
+        out[name] = (ratio.max(), waist_max[0] - hi, tracker.limit_rows_dropped)
+    assert out["free"][0] > 0.2, out  # the rows below bind
+    assert out["rows"][0] <= 0.18 + 1e-6 and out["rows"][2] == 0, out
+    assert out["rows"][1] < out["free"][1] and out["rows"][1] < 0.0025, out

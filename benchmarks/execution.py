@@ -49,7 +49,11 @@ the agent's cache):
   tracked with the held box's pose task at a tenth of its weight (``TrackingGains.w_box`` 10); ``s2_deck``:
   the trolley's deck 0.45 m high (``platform_height``; 0.26 m in the scenario), ``s2_squat``'s settings less
   ``legs_under_deck`` and ``place_standoff``; ``s2_deck_torso``: ``s2_deck`` tracked with the torso's attitude as a
-  task (``TrackingGains.w_torso`` 100); ``s2_squat_light``: ``s2_squat`` with the 2.5 kg box.
+  task (``TrackingGains.w_torso`` 100); ``s2_squat_light``: ``s2_squat`` with the 2.5 kg box; ``s2_handhold``:
+  ``s2_squat`` with the robot's own CoM over its soles in the release (``place_own_com`` 0.5) and a 1.6 s release
+  (``place_release_s``), tracked in the place
+  with the gripped box at rest as a handhold in the QP, every motor and joint range as QP rows, and the torso's
+  attitude as a task in the set-down and the release (``HANDHOLD_GAINS``).
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -60,7 +64,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
-        s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light] [--seeds 3] [--out FILE.json]
+        s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold] [--seeds 3] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -121,6 +125,7 @@ CASES = (
     "s2_deck",
     "s2_deck_torso",
     "s2_squat_light",
+    "s2_handhold",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -172,6 +177,26 @@ DECK_CARRY = {k: v for k, v in SQUAT_CARRY.items() if k not in ("legs_under_deck
 # s2_deck_torso: s2_deck tracked with the torso's attitude as a task (TrackingGains.w_torso): in s2_deck the tracked
 # torso leans further than the plan's as the plan bows (the waist does not bend back as far as the plan's).
 TORSO_GAINS = dataclasses.replace(SPIN_CARRY_GAINS, w_torso=100.0)
+# s2_handhold: s2_squat's plan with the robot's own CoM within half the soles' half length of their midpoint in the
+# release (``place_own_com``; s2_squat lets go with it 6.4 cm behind, beyond the tracker's CoP margin, and falls back
+# when the release's planned momentum is not met) and the release over 1.6 s instead of 0.8 (``place_release_s``),
+# tracked in the place with the gripped box on the deck as a
+# handhold (``box_support_in_qp``: the plan leans on it, its own CoM 9 cm behind the soles in the set-down), every
+# motor and joint range in the QP (clipped after it, the waist pitch collapsed to its range at 50 N m), and the
+# torso's attitude in the set-down and the release (with it in the lowering too, the torso leans beyond the fall tilt
+# there; without it, the tracked waist bends back to its range as the robot stands up, and the robot falls back).
+HANDHOLD_CARRY = SQUAT_CARRY | {"place_own_com": 0.5, "place_release_s": 1.6}
+_PLACE_QP = dataclasses.replace(
+    SPIN_CARRY_GAINS, box_support_in_qp=True, joint_torque_margin=1.0, joint_limit_horizon=0.1
+)
+HANDHOLD_GAINS = dataclasses.replace(
+    SPIN_CARRY_GAINS,
+    phases=(
+        ("place", _PLACE_QP),
+        ("place/set_down", dataclasses.replace(_PLACE_QP, w_torso=100.0)),
+        ("place/release", dataclasses.replace(_PLACE_QP, w_torso=100.0)),
+    ),
+)
 
 
 def _walk_episode(mode: str, seed: int, cache: Path, force=None, config=None, gains=None, yaw: float = 0.0) -> dict:
@@ -547,6 +572,9 @@ def main(argv: list[str] | None = None) -> dict:
             _scenario_episode(
                 "tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, box_mass=2.5, **SQUAT_CARRY
             )
+        ],
+        "s2_handhold": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, **HANDHOLD_CARRY)
         ],
         "s2_lowered": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **LOWERED_CARRY)

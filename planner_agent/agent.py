@@ -164,7 +164,8 @@ class AgentConfig:
     ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum,
     carry_max_step [m], carry_step_duration [s], carry_turn, place_waist_torque [N m], place_upright,
     place_tilt_margin [rad], place_thighs, place_standoff [m], deck_inset [m], legs_under_deck, place_lower_s [s],
-    place_ramp: the trolley task's ``plan_trolley_scenario`` settings of those names (0 and False: the shipped plans);
+    place_ramp, place_own_com, place_release_s [s]: the trolley task's ``plan_trolley_scenario`` settings of those
+    names (0 and False: the shipped plans);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
     """
@@ -189,7 +190,9 @@ class AgentConfig:
     deck_inset: float = 0.0
     legs_under_deck: bool = False
     place_lower_s: float = 0.0
+    place_release_s: float = 0.0
     place_ramp: bool = False
+    place_own_com: float = 0.0
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -212,7 +215,9 @@ _TROLLEY_OPTIONS = (
     "deck_inset",
     "legs_under_deck",
     "place_lower_s",
+    "place_release_s",
     "place_ramp",
+    "place_own_com",
 )
 
 
@@ -381,7 +386,9 @@ class PlannerAgent:
                 deck_inset=cfg.deck_inset or DECK_EDGE_INSET,
                 legs_under_deck=cfg.legs_under_deck,
                 place_lower_s=cfg.place_lower_s or None,
+                place_release_s=cfg.place_release_s or None,
                 place_ramp=cfg.place_ramp,
+                place_own_com=cfg.place_own_com or None,
             )
             plan = chain(results)
         plan.scenario = env.scenario.name

@@ -242,7 +242,13 @@ class WholeBodyProblem:
     six joints (the leg's links and its sole's ground wrench, :data:`LEG_TORQUE_JOINTS`), as a fraction of their
     motors; inf (default): unbounded (the S2 place lowering a 5 kg box to the deck asked 1.02 times the left hip
     pitch's 88 N m by inverse dynamics in three cells of the grid); ``leg_torque_phases`` (None: all) the phases
-    whose nodes it bounds. ``upright``: the plan never meets the envs' fall predicate: at every node the pelvis at
+    whose nodes it bounds. ``own_com_margin`` (None: off): in double support the robot's own CoM (the objects it
+    holds not counted) stays ahead of or behind the soles' midpoint, along the left footstep's heading, by at most
+    this fraction of the sole's half length; ``own_com_phases`` (None: all) the phases whose nodes it holds. The
+    CoP limits hold ``c_all`` over the soles; a robot holding a box in front then has its own CoM behind them, and
+    when a support takes the box off its hands it must move that CoM forward at once (the S2 squat's, 5 cm behind
+    the ankles, hinged the plan forward in the set-down faster than the tracked waist follows). ``upright``: the
+    plan never meets the envs' fall predicate: at every node the pelvis at
     least :data:`UPRIGHT_HEIGHT_MARGIN` above ``constants.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT`` over the floor and the
     torso's tilt ``upright_tilt_margin`` [rad] (default :data:`UPRIGHT_TILT_MARGIN`) within
     ``constants.MAX_TORSO_TILT`` (off by default: the walks and the pick-up stay far from it; the S2 place lowering
@@ -305,6 +311,8 @@ class WholeBodyProblem:
     arm_torque_ratio: float = np.inf
     leg_torque_ratio: float = np.inf
     leg_torque_phases: tuple[str, ...] | None = None
+    own_com_margin: float | None = None
+    own_com_phases: tuple[str, ...] | None = None
     support_mu: float | None = None
     support_cop_margin: float = 1.0
     upright: bool = False
@@ -332,10 +340,12 @@ class WholeBodyProblem:
         if isinstance(self.keep_out_midpoints, float) or int(self.keep_out_midpoints) < 0:
             raise ValueError(f"keep_out_midpoints is a bool or a count >= 0, got {self.keep_out_midpoints!r}")
         phases = [ph.name for ph in self.schedule.phases]
-        for name in ("midpoint_phases", "leg_torque_phases"):
+        for name in ("midpoint_phases", "leg_torque_phases", "own_com_phases"):
             unknown = sorted(set(getattr(self, name) or ()) - set(phases))
             if unknown:
                 raise ValueError(f"{name}: {unknown} are not phases of the schedule {phases}")
+        if self.own_com_margin is not None and not 0 < self.own_com_margin <= 1:
+            raise ValueError(f"own_com_margin is a fraction in (0, 1] of a sole or None, got {self.own_com_margin!r}")
         if self.release_slip is not None and not self.release_slip >= 0:
             raise ValueError(f"release_slip is a distance >= 0 [m] or None, got {self.release_slip!r}")
         if not ((self.support_mu is None or self.support_mu > 0) and 0 < self.support_cop_margin <= 1):
@@ -420,6 +430,7 @@ class _Structure:
     waist_torque_max: float
     arm_torque_ratio: float
     leg_torque_ratio: float
+    own_com_margin: float | None
     upright: bool
     upright_tilt_margin: float
     keep_out_midpoints: int
@@ -452,6 +463,7 @@ class _Structure:
             prob.waist_torque_max,
             prob.arm_torque_ratio,
             prob.leg_torque_ratio,
+            prob.own_com_margin,
             prob.upright,
             prob.upright_tilt_margin if prob.upright else UPRIGHT_TILT_MARGIN,
             int(prob.keep_out_midpoints),
@@ -685,6 +697,14 @@ class TrajectoryOptimizer:
             ]
             if feet:
                 add(f"obstacle_{f}", cs.vertcat(*feet), 0.0, np.inf)
+
+        if st.own_com_margin is not None and all(f in st.frames for f in SOLES):
+            # The robot's own CoM (objects not counted) over the stance along its heading, so that it stays balanced
+            # when a support takes an object's weight off its hands.
+            tgt = par("target_left_sole")
+            mid = 0.5 * (foot_xy["left_sole"] + foot_xy["right_sole"])
+            ahead = (tgt[3] * (com[0] - mid[0]) + tgt[4] * (com[1] - mid[1])) / SOLE_HALF_SIZE[0]
+            add("own_com", ahead, -st.own_com_margin, st.own_com_margin)
 
         # Objects: their own dynamics, Newton's third law with the hands (eq. 6), grasps (eq. 4), grips.
         g_hand = {}
@@ -1239,6 +1259,9 @@ class TrajectoryOptimizer:
             # Table I's stance terms (CoM over the feet midpoint, leg symmetry) assume level feet: on a step (one
             # sole on the box) they fight the kinematics, so such nodes get the walking terms.
             P[PI["stance"], k] = float(len(support) == 2 and np.ptp(support) < 0.02)
+            own_com_here = prob.own_com_phases is None or ph.name in prob.own_com_phases
+            if "own_com" in groups and len(support) == 2 and own_com_here:
+                rows.append(groups["own_com"])
             if prob.capture_margin is not None:
                 nxt = sched.phases[i + 1] if last and k + 1 < N else None
                 stance = [s.frame for s in ph.contacts if s.frame in SOLES]

@@ -148,6 +148,12 @@ PLACE_LEG_TORQUE = 0.95  # [fraction of the motors' limits]
 # ... in the lowering and the set-down only (WholeBodyProblem.leg_torque_phases): bounded in the release as well,
 # the 2.5 kg, +0.6 rad cell's place stopped at its iteration limit (it converges in 142 without the bound).
 PLACE_LEG_TORQUE_PHASES = ("lower", "set_down")
+# The release's duration [s] (``plan_trolley_scenario(place_release_s=)``), one node per 0.1 s (see the schedule).
+PLACE_RELEASE_S = 0.8
+# [m] the shins' keep-out around where the box comes to rest, beyond its faces.
+PLACE_SHIN_CLEARANCE = 0.02
+# The phases whose nodes ``place_own_com`` holds.
+PLACE_OWN_COM_PHASES = ("release",)
 # Letting go of the box, the palms leave its faces and slide at most this far along them over the first interval
 # (WholeBodyProblem.release_slip): without it a palm swept 5.5 cm deep through its top edge there.
 RELEASE_SLIP = 0.03  # [m]
@@ -208,7 +214,9 @@ def plan_trolley_scenario(
     deck_inset: float = DECK_EDGE_INSET,
     legs_under_deck: bool = False,
     place_lower_s: float | None = None,
+    place_release_s: float | None = None,
     place_ramp: bool = False,
+    place_own_com: float | None = None,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -259,7 +267,13 @@ def plan_trolley_scenario(
     under the deck's edge and the stance come nearer the box. ``place_lower_s`` [s]: the lowering's duration (None:
     :data:`PLACE_LOWER_S`); ``place_ramp``: the box's reference height moves to the deck by a minimum-jerk profile over
     the lowering (``ObjectSupport.ramp``) instead of being the deck's height at every node (the plan then drops the
-    box 0.2 m in the first 0.25 s; tracked, the waist saturates: ``benchmarks/execution.py --cases s2_lowered``)."""
+    box 0.2 m in the first 0.25 s; tracked, the waist saturates: ``benchmarks/execution.py --cases s2_lowered``).
+    ``place_own_com``: in the release (:data:`PLACE_OWN_COM_PHASES`) the robot's own CoM (the box not counted) within
+    this fraction of the soles' half length along the heading from their midpoint (``WholeBodyProblem.own_com_margin``;
+    None: off, and the squat whose box counterweights the robot lets go with its own CoM 6.4 cm behind the soles'
+    midpoint, beyond the tracker's CoP margin: ``benchmarks/execution.py --cases s2_handhold``; held in the set-down
+    too, the place stops at its iteration limit); ``place_release_s`` [s]: the release's duration, from letting go
+    to standing (None: :data:`PLACE_RELEASE_S`)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -292,11 +306,15 @@ def plan_trolley_scenario(
         raise ValueError(f"deck_inset must be in [0, 0.1] m, got {deck_inset}")
     if place_lower_s is not None and not 1.0 <= place_lower_s <= 6.0:
         raise ValueError(f"place_lower_s must be in [1, 6] s, got {place_lower_s}")
+    if place_release_s is not None and not 0.5 <= place_release_s <= 4.0:
+        raise ValueError(f"place_release_s must be in [0.5, 4] s, got {place_release_s}")
     if place_tilt_margin is not None and not (place_upright and 0.0 <= place_tilt_margin < c.MAX_TORSO_TILT):
         raise ValueError(
             f"place_tilt_margin needs place_upright and a margin in [0, {c.MAX_TORSO_TILT}) rad, "
             f"got {place_tilt_margin}"
         )
+    if place_own_com is not None and not 0 < place_own_com <= 1:
+        raise ValueError(f"place_own_com must be in (0, 1] (of the sole's half length), got {place_own_com}")
     if place_waist_torque is not None and not 0 < place_waist_torque <= PLACE_WAIST_TORQUE:
         raise ValueError(f"place_waist_torque must be in (0, {PLACE_WAIST_TORQUE}] N m, got {place_waist_torque}")
     unknown = [s for s in subtasks if s not in SUBTASKS]
@@ -402,8 +420,11 @@ def plan_trolley_scenario(
     )
     # The shins out of where the box comes to rest (the shin rows keep out of a fixed box only): a knee in the squat
     # went 1 cm into it.
-    deck_box = Obstacle(f"{box.name}_on_deck", deck, tuple(np.asarray(box.size) / 2 + 0.02), ("shins",), yaw=box.yaw)
+    deck_box = Obstacle(
+        f"{box.name}_on_deck", deck, tuple(np.asarray(box.size) / 2 + PLACE_SHIN_CLEARANCE), ("shins",), yaw=box.yaw
+    )
     lower_s = place_lower_s or PLACE_LOWER_S
+    release_n = round((place_release_s or PLACE_RELEASE_S) / 0.1)
     lower_n = max(1, round(lower_s / PLACE_LOWER_NODE_S))
     lowered = ObjectSupport(box.name, "carried", deck[2], ramp=place_ramp)
     sched = Schedule(
@@ -413,7 +434,7 @@ def plan_trolley_scenario(
             # 0.1 s intervals: with 0.2 s ones (keep-out at their quarters) the 5 kg, +1.2 rad cell's right palm swept
             # 4.9 cm into the box's top edge between the checked points as the robot stood up (at their eighths
             # instead, the place stopped at its iteration limit in two cells)
-            double_support(8 * 0.1, 8, left, right, "release", (), (on_deck,)),
+            double_support(release_n * 0.1, release_n, left, right, "release", (), (on_deck,)),
         )
     )
     waist = place_waist_torque or min(PLACE_WAIST_TORQUE, held.get("waist_torque_max", math.inf))
@@ -434,6 +455,8 @@ def plan_trolley_scenario(
         leg_torque_ratio=PLACE_LEG_TORQUE,
         leg_torque_phases=PLACE_LEG_TORQUE_PHASES,
         cop_margin=0.6,
+        own_com_margin=place_own_com,
+        own_com_phases=PLACE_OWN_COM_PHASES,
         base_rate=5.0,
         name="place",
         # the carry's grip and wrist limits (it ends at them), the waist's within PLACE_WAIST_TORQUE or lower

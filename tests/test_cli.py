@@ -206,6 +206,10 @@ def test_grip_option_and_bad_grip_settings(capsys):
         plan_trolley_scenario(env, deck_inset=-0.01)
     with pytest.raises(ValueError, match=r"place_lower_s must be in \[1, 6\] s, got 0.5"):
         plan_trolley_scenario(env, place_lower_s=0.5)
+    with pytest.raises(ValueError, match=r"place_release_s must be in \[0.5, 4\] s, got 0.2"):
+        plan_trolley_scenario(env, place_release_s=0.2)
+    with pytest.raises(ValueError, match=r"place_own_com must be in \(0, 1\] \(of the sole's half length\), got 1.5"):
+        plan_trolley_scenario(env, place_own_com=1.5)
     with pytest.raises(ValueError, match=r"place_tilt_margin needs place_upright and a margin in \[0, 1.0\) rad"):
         plan_trolley_scenario(env, place_tilt_margin=0.25)  # without place_upright
     with pytest.raises(ValueError, match=r"place_tilt_margin needs place_upright.*got 1.2"):

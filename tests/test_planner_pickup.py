@@ -380,6 +380,48 @@ def test_leg_torque_ratio_keeps_the_stance_legs_torques_by_inverse_dynamics_with
     assert use_bounded.max() <= 0.2 + 0.01, dict(zip(joints, use_bounded, strict=True))
 
 
+def _own_com_ahead(plan, model, nodes) -> np.ndarray:
+    """The robot's own CoM (the box not counted) ahead of the soles' midpoint along the pelvis heading [m], at
+    ``nodes``, by MuJoCo's forward kinematics."""
+    import mujoco
+
+    from locoman.planner_agent.model import SOLE_CENTRE
+
+    m = model.mj_model
+    d = mujoco.MjData(m)
+    out = []
+    for k in nodes:
+        d.qpos[: c.NQ_ROBOT] = G1Symbolic.to_mujoco(plan.q[k])[0]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        soles = [
+            d.xpos[m.body(f"{s}_ankle_roll_link").id]
+            + d.xmat[m.body(f"{s}_ankle_roll_link").id].reshape(3, 3) @ SOLE_CENTRE
+            for s in ("left", "right")
+        ]
+        yaw = plan.q[k][5]
+        out.append(np.array([np.cos(yaw), np.sin(yaw)]) @ (d.subtree_com[1][:2] - np.mean(soles, axis=0)[:2]))
+    return np.array(out)
+
+
+def test_own_com_margin_keeps_the_robots_own_com_over_its_soles_while_it_holds_the_box(solved):
+    """``WholeBodyProblem.own_com_margin``: the CoP rows hold the CoM of robot and box over the soles, so a robot
+    holding the 5 kg box in front has its own CoM behind them (the pick-up's hold: measured 4.7 cm behind the soles'
+    midpoint); with the margin at 0.2 of the sole's 8.5 cm half length over the hold phase it stays within 1.7 cm
+    there, by forward kinematics at every node of that phase."""
+    from locoman.planner_agent.model import SOLE_HALF_SIZE
+
+    env, problem, model, plan, optimizer = solved
+    hold = problem.phase_nodes("hold")
+    bounded = optimizer.solve(dataclasses.replace(problem, own_com_margin=0.2, own_com_phases=("hold",)))
+    assert bounded.solver.status == "Solve_Succeeded", bounded.solver
+    free, held = _own_com_ahead(plan, model, hold), _own_com_ahead(bounded, model, hold)
+    assert free.min() < -0.2 * SOLE_HALF_SIZE[0] - 0.005, free
+    assert np.abs(held).max() <= 0.2 * SOLE_HALF_SIZE[0] + 1e-4, held
+    with pytest.raises(ValueError, match="own_com_phases"):
+        dataclasses.replace(problem, own_com_margin=0.2, own_com_phases=("no_such_phase",))
+
+
 def _pelvis_and_tilt(env, plan) -> tuple[float, float]:
     """The lowest pelvis height [m] and the largest torso tilt [rad] (the envs' fall predicate's two quantities)
     along ``plan`` replayed at 100 Hz."""

@@ -53,7 +53,8 @@ the agent's cache):
   ``s2_squat`` with the robot's own CoM over its soles in the release (``place_own_com`` 0.5) and a 1.6 s release
   (``place_release_s``), tracked in the place
   with the gripped box at rest as a handhold in the QP, every motor and joint range as QP rows, and the torso's
-  attitude as a task in the set-down and the release (``HANDHOLD_GAINS``).
+  attitude as a task in the set-down and the release (``HANDHOLD_GAINS``); ``s2_handhold_light``: ``s2_handhold``
+  with the 2.5 kg box.
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -64,7 +65,8 @@ of the control loop; planning excluded) on this machine. Writes JSON.
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
-        s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold] [--seeds 3] [--out FILE.json]
+        s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold s2_handhold_light] [--seeds 3]
+        [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -126,6 +128,7 @@ CASES = (
     "s2_deck_torso",
     "s2_squat_light",
     "s2_handhold",
+    "s2_handhold_light",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -575,6 +578,11 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_handhold": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, **HANDHOLD_CARRY)
+        ],
+        "s2_handhold_light": lambda: [
+            _scenario_episode(
+                "tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, box_mass=2.5, **HANDHOLD_CARRY
+            )
         ],
         "s2_lowered": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **LOWERED_CARRY)

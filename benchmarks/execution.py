@@ -54,7 +54,8 @@ the agent's cache):
   (``place_release_s``), tracked in the place
   with the gripped box at rest as a handhold in the QP, every motor and joint range as QP rows, and the torso's
   attitude as a task in the set-down and the release (``HANDHOLD_GAINS``); ``s2_handhold_light``: ``s2_handhold``
-  with the 2.5 kg box.
+  with the 2.5 kg box; ``s2_squat_handhold``: ``s2_squat``'s plan tracked with ``HANDHOLD_GAINS`` (the tracker's
+  part of ``s2_handhold`` alone).
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -65,7 +66,8 @@ of the control loop; planning excluded) on this machine. Writes JSON.
     python benchmarks/execution.py [--cases walk ablation push push_no_stepping push_ablation carry carry_held
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
-        s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold s2_handhold_light] [--seeds 3]
+        s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold s2_handhold_light
+        s2_squat_handhold] [--seeds 3]
         [--out FILE.json]
 """
 
@@ -129,6 +131,7 @@ CASES = (
     "s2_squat_light",
     "s2_handhold",
     "s2_handhold_light",
+    "s2_squat_handhold",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -578,6 +581,9 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_handhold": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, **HANDHOLD_CARRY)
+        ],
+        "s2_squat_handhold": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, **SQUAT_CARRY)
         ],
         "s2_handhold_light": lambda: [
             _scenario_episode(

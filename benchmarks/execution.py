@@ -55,7 +55,8 @@ the agent's cache):
   with the gripped box at rest as a handhold in the QP, every motor and joint range as QP rows, and the torso's
   attitude as a task in the set-down and the release (``HANDHOLD_GAINS``); ``s2_handhold_light``: ``s2_handhold``
   with the 2.5 kg box; ``s2_squat_handhold``: ``s2_squat``'s plan tracked with ``HANDHOLD_GAINS`` (the tracker's
-  part of ``s2_handhold`` alone).
+  part of ``s2_handhold`` alone); ``s2_handhold_yaw``: ``s2_handhold`` on the cell whose robot starts turned by
+  -0.6 rad.
 * ``carry_point``: the carry planned with ``trolley_scenario.POINT_GRIP`` (point contacts that do not spin on the
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
@@ -67,7 +68,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
         s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold s2_handhold_light
-        s2_squat_handhold] [--seeds 3]
+        s2_squat_handhold s2_handhold_yaw] [--seeds 3]
         [--out FILE.json]
 """
 
@@ -132,6 +133,7 @@ CASES = (
     "s2_handhold",
     "s2_handhold_light",
     "s2_squat_handhold",
+    "s2_handhold_yaw",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -304,16 +306,17 @@ def _scenario_episode(
     gains=None,
     deck: float | None = None,
     box_mass: float = 5.0,
+    yaw: float = 0.6,
     **settings,
 ) -> dict:
-    """One S2 episode (the cell of ``box_mass`` [kg], robot yaw +0.6 rad); ``deck``: the trolley's deck height [m]
+    """One S2 episode (the cell of ``box_mass`` [kg] and robot ``yaw`` [rad]); ``deck``: the trolley's deck height [m]
     (None: the scenario's); ``settings``: further :class:`AgentConfig` fields (``grasp_height``, ``carry_momentum``)."""
     # The registered 60 s episode is shorter than the S2 plans (91 s): room for the whole plan.
     steps = round(S2_EPISODE_S / (EnvConfig().sim_dt if mode == "tracked" else EnvConfig().ctrl_dt))
     env = make_env("G1Trolley-v0", mode, platform_height=deck, max_episode_steps=steps)
     config = AgentConfig(until=until, grip=tuple((grip or {}).items()), **settings)
     agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache, gains=gains)
-    obs, _ = env.reset(seed=0, options={"box_mass": box_mass, "robot_yaw": 0.6})
+    obs, _ = env.reset(seed=0, options={"box_mass": box_mass, "robot_yaw": yaw})
     plan = agent.reset(env)
     monitor = _GripMonitor(env.unwrapped, plan)
     ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S, on_step=monitor)
@@ -328,6 +331,7 @@ def _scenario_episode(
         **({"w_box": gains.w_box, "w_torso": gains.w_torso} if gains else {}),
         **({"deck_m": deck} if deck is not None else {}),
         "box_mass": box_mass,
+        "robot_yaw": yaw,
         "plan_status": agent.plan_status,
         "plan_subtasks": plan.parameters.get("subtasks"),
         "plan_s": float(plan.t[-1]),
@@ -584,6 +588,9 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_squat_handhold": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, **SQUAT_CARRY)
+        ],
+        "s2_handhold_yaw": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, yaw=-0.6, **HANDHOLD_CARRY)
         ],
         "s2_handhold_light": lambda: [
             _scenario_episode(

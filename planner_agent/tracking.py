@@ -172,9 +172,9 @@ class TrackingGains:
     # the QP's (a handhold that holds within its grip and the box's friction and tipping) instead of the plan's as
     # fixed forces. False: the plan's palm wrenches once the box touches anything but the robot.
     box_support_in_qp: bool = False
-    # The support's friction on the box in that cone: small, since the S2 trolley under it rolls freely along its
-    # heading (at the MJCF box's 0.8 the palms, letting go of the box, set the trolley rolling at 0.12 m/s; at 0.02,
-    # 0.04 m/s; benchmarks/execution.py --cases s2_handhold).
+    # The support's friction on the box in that cone: small, since the S2 trolley under it rolls almost freely (in
+    # diagnostic traces of s2_handhold's plan, with 0.5 the palms letting go of the box set the trolley rolling at
+    # about 0.12 m/s, with 0.02 at about 0.04 m/s).
     box_support_mu: float = 0.05
     # Every motor within this fraction of its limit as QP rows, at every step (None: the arms' rows only, while the
     # box is held; the other joints' torques are clipped after the QP, so the base rows assumed torques the physics
@@ -607,21 +607,20 @@ class PlanTracker:
         box = slice(nr, nr + 6)
         qd_b = d.qvel[dofs]
         jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        # The box's task at its body origin.
-        mujoco.mj_jac(m, d, jp, jr, d.xpos[bid], bid)
-        Jb = np.vstack([jp[:, dofs], jr[:, dofs]])
-        p_ref, v_ref = self.ref.lerp(planned[:, :3], t), self.ref.rate(planned[:, :3], t)
-        R_ref = rpy_matrix(self.ref.lerp(planned[:, 3:6], t))
-        w_ref = np.array([0.0, 0.0, self.ref.rate(planned[:, 5], t)])
-        vel = Jb @ qd_b
-        a_box = np.concatenate(
-            [
-                g.box_kp * (p_ref - d.xpos[bid]) + g.box_kd * (v_ref - vel[:3]),
-                g.box_kp * _rotation_error(R_ref, d.xmat[bid].reshape(3, 3)) + g.box_kd * (w_ref - vel[3:]),
-            ]
-        )
         H[box, box] += g.w_reg * np.eye(6)
-        if support is None:
+        if support is None:  # the box's task at its body origin
+            mujoco.mj_jac(m, d, jp, jr, d.xpos[bid], bid)
+            Jb = np.vstack([jp[:, dofs], jr[:, dofs]])
+            p_ref, v_ref = self.ref.lerp(planned[:, :3], t), self.ref.rate(planned[:, :3], t)
+            R_ref = rpy_matrix(self.ref.lerp(planned[:, 3:6], t))
+            w_ref = np.array([0.0, 0.0, self.ref.rate(planned[:, 5], t)])
+            vel = Jb @ qd_b
+            a_box = np.concatenate(
+                [
+                    g.box_kp * (p_ref - d.xpos[bid]) + g.box_kd * (v_ref - vel[:3]),
+                    g.box_kp * _rotation_error(R_ref, d.xmat[bid].reshape(3, 3)) + g.box_kd * (w_ref - vel[3:]),
+                ]
+            )
             H[box, box] += g.w_box * Jb.T @ Jb
             r[box] -= g.w_box * Jb.T @ a_box
         # Its dynamics (MuJoCo's inertia and bias of its free joint; self._M is this step's full inertia).
@@ -923,7 +922,7 @@ class PlanTracker:
             rows = [np.vstack([sel, -sel]), np.concatenate([hi, -lo])]
             limits = [np.vstack([limits[0], rows[0]]), np.concatenate([limits[1], rows[1]])] if limits else rows
         x = None
-        for rows in ([limits] if limits else []) + [[]]:  # without the torque rows if they make it infeasible
+        for rows in ([limits] if limits else []) + [[]]:  # without the torque and range rows if they are infeasible
             G = ineq_G + [rows[0]] if rows else ineq_G
             h_ = ineq_h + [rows[1]] if rows else ineq_h
             x = qpsolvers.solve_qp(

@@ -271,9 +271,9 @@ def plan_trolley_scenario(
     ``place_own_com``: in the release (:data:`PLACE_OWN_COM_PHASES`) the robot's own CoM (the box not counted) within
     this fraction of the soles' half length along the heading from their midpoint (``WholeBodyProblem.own_com_margin``;
     None: off, and the squat whose box counterweights the robot lets go with its own CoM 6.4 cm behind the soles'
-    midpoint, beyond the tracker's CoP margin: ``benchmarks/execution.py --cases s2_handhold``; held in the set-down
-    too, the place stops at its iteration limit); ``place_release_s`` [s]: the release's duration, from letting go
-    to standing (None: :data:`PLACE_RELEASE_S`)."""
+    midpoint (forward kinematics of ``benchmarks/execution.py --cases s2_squat``'s plan), beyond the tracker's CoP
+    margin of 5.1 cm; held in the set-down too, the place stopped at its iteration limit; ``--cases s2_handhold``);
+    ``place_release_s`` [s]: the release's duration, from letting go to standing (None: :data:`PLACE_RELEASE_S`)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:

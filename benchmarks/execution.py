@@ -61,6 +61,11 @@ the agent's cache):
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
 
+* ``trolley_push``: the push primitive alone (1 m, the 5 kg box on the deck), planned with the paper's prehensile
+  handle grasp and with the palm spheres' point contacts on top of the bar (``primitives.POINT_PUSH``), tracked from the
+  plan's first configuration with ``WALKING_GAINS`` and with the palm wrenches applied only while the palms touch:
+  the fall, the trolley's travel, its path and heading errors and the palms' contact with the handle.
+
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
 
@@ -68,7 +73,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
         s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold s2_handhold_light
-        s2_squat_handhold s2_handhold_yaw] [--seeds 3]
+        s2_squat_handhold s2_handhold_yaw trolley_push] [--seeds 3]
         [--out FILE.json]
 """
 
@@ -134,6 +139,7 @@ CASES = (
     "s2_handhold_light",
     "s2_squat_handhold",
     "s2_handhold_yaw",
+    "trolley_push",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -345,6 +351,90 @@ def _scenario_episode(
         "real_time_factor": ep.real_time_factor,
         **monitor.summary(),
     }
+
+
+# trolley_push: the push primitive's two handle contacts.
+TROLLEY_PUSHES = ("prehensile", "point")
+PUSH_SETTLE_S = 2.0  # [s] held after the push plan's end
+
+
+def run_trolley_push() -> list[dict]:
+    """The push primitive alone (1 m, the box on the deck: the trolley's dynamics carry it) planned from the
+    unrandomized S2 reset's trolley and tracked in physics from the plan's first configuration, per handle contact
+    (:data:`TROLLEY_PUSHES`: the prehensile grasp, ``primitives.POINT_PUSH``) and per tracking gains (the walking
+    gains, with the palm wrenches applied only while the palms touch): the fall, how far the trolley went, its
+    largest path and heading error against the plan before the end or the fall, and the share of control steps with
+    both palms on the handle."""
+    import time
+
+    from locoman.envs.rotations import rpy_to_quat
+    from locoman.planner_agent.primitives import POINT_PUSH, push_from_scenario
+    from locoman.planner_agent.problem import TrajectoryOptimizer
+    from locoman.planner_agent.tracking import PlanTracker, tracking_env
+
+    model = G1Symbolic()
+    felt = dataclasses.replace(WALKING_GAINS, felt_hand_wrenches=True)
+    rows = []
+    for contact in TROLLEY_PUSHES:
+        settings = POINT_PUSH if contact == "point" else {}
+        env = tracking_env("G1Trolley-v0").unwrapped
+        env.reset(seed=0, options={"randomize_poses": False})
+        trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
+        box = next(o for o in env.scenario.objects if o.name == env.scenario.manipulated_box)
+        b = env.model.body(trolley.name).id
+        deck = env.data.xpos[b].copy()
+        deck[2] = trolley.platform_height + trolley.platform_size[2] / 2 + 1e-3  # the deck's top, the box's origin
+        load = (box.mass, tuple(deck[:2]), box.mass * (box.size[0] ** 2 + box.size[1] ** 2) / 12)
+        problem = push_from_scenario(env, model, distance=1.0, load=load, **settings)
+        t0 = time.perf_counter()
+        plan = TrajectoryOptimizer(model).solve(problem)
+        solve_s = time.perf_counter() - t0
+        X = plan.objects[trolley.name]
+        for label, gains in (("WALKING_GAINS", WALKING_GAINS), ("WALKING_GAINS, felt_hand_wrenches", felt)):
+            env.reset(seed=0, options={"randomize_poses": False})
+            objects = {n: np.concatenate([x[0, :3], rpy_to_quat(x[0, 3:6])]) for n, x in plan.objects.items()}
+            objects[box.name] = np.concatenate([deck, rpy_to_quat((0.0, 0.0, 0.0))])
+            env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[0])[0], objects)
+            tracker = PlanTracker(env, plan, gains)
+            palms = [env.model.geom(g).id for g in c.HAND_GEOMS]
+            bar = env.model.geom(f"{trolley.name}_handle").id
+            on_bar, path_err, yaw_err, act_s, fall = [], [], [], [], None
+            heading = np.array([np.cos(X[0, 5]), np.sin(X[0, 5])])
+            for t in np.arange(0.0, plan.t[-1] + PUSH_SETTLE_S, env.config.ctrl_dt):
+                t_act = time.perf_counter()
+                tau = tracker.torques(min(t, plan.t[-1]))
+                act_s.append(time.perf_counter() - t_act)
+                _, _, _, _, info = env.step((tau / env.torque_limit).astype(np.float32))
+                pairs = {frozenset((con.geom1, con.geom2)) for con in env.data.contact[: env.data.ncon]}
+                on_bar.append(all(frozenset((p, bar)) in pairs for p in palms))
+                te = min(t + env.config.ctrl_dt, plan.t[-1])
+                ref = np.array([np.interp(te, plan.t, X[:, i]) for i in (0, 1, 5)])
+                R = env.data.xmat[b].reshape(3, 3)
+                path_err.append(float(np.linalg.norm(env.data.xpos[b][:2] - ref[:2])))
+                yaw_err.append(abs(float(wrap_angle(np.arctan2(R[1, 0], R[0, 0]) - ref[2]))))
+                if info["fallen"]:
+                    fall = float(t)
+                    break
+            flags = env.evaluate()["flags"]
+            rows.append(
+                {
+                    "handle_contact": contact,
+                    "settings": {k: v for k, v in settings.items() if k != "handle_contact"},
+                    "gains": label,
+                    "plan_status": plan.solver.status,
+                    "plan_solve_s": solve_s,
+                    "plan_s": float(plan.t[-1]),
+                    "fell": fall is not None,
+                    "fall_s": fall,
+                    "trolley_pushed_m": float((env.data.xpos[b][:2] - X[0, :2]) @ heading),
+                    "box_on_trolley": bool(flags["box_on_trolley"]),
+                    "max_path_error_m": max(path_err),
+                    "max_heading_error_rad": max(yaw_err),
+                    "palms_on_handle": float(np.mean(on_bar)),
+                    "act_ms": 1000 * float(np.median(act_s)),
+                }
+            )
+    return rows
 
 
 def _set_down(plan, model) -> dict | None:
@@ -600,6 +690,7 @@ def main(argv: list[str] | None = None) -> dict:
         "s2_lowered": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, SPIN_CARRY_GAINS, **LOWERED_CARRY)
         ],
+        "trolley_push": run_trolley_push,
         "s2_brisk": lambda: [
             _scenario_episode(mode, "push", args.cache, POINT_CARRY_GRIP, SPIN_CARRY_GAINS, **BRISK_CARRY)
             for mode in ("open_loop", "tracked")

@@ -236,14 +236,15 @@ def _side(s: str, y: float) -> float:
     return y if s == "left" else -y
 
 
+#: Each hand's wrist links as spheres (the palm sphere aside): what must stay off a bar the palm pushes on.
+WRIST_SPHERES = {
+    f"{s}_hand": ((f"{s}_wrist_yaw_link", (0.021, 0.0, 0.0), 0.04), (f"{s}_wrist_pitch_link", (0.023, 0.0, 0.0), 0.035))
+    for s in ("left", "right")
+}
 SELF_SPHERE_PAIRS = tuple(
     (a, b)
     for s in ("left", "right")
-    for a in (
-        (f"{s}_wrist_yaw_link", (0.10, 0.0, 0.0), 0.04),
-        (f"{s}_wrist_yaw_link", (0.021, 0.0, 0.0), 0.04),
-        (f"{s}_wrist_pitch_link", (0.023, 0.0, 0.0), 0.035),
-    )
+    for a in ((f"{s}_wrist_yaw_link", (0.10, 0.0, 0.0), 0.04), *WRIST_SPHERES[f"{s}_hand"])
     for b in (
         (f"{s}_hip_roll_link", (0.036, 0.0, -0.02), 0.055),
         (f"{s}_hip_roll_link", (0.036, 0.0, -0.11), 0.055),

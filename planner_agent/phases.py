@@ -8,9 +8,10 @@ a footstep plan); :func:`plan_footsteps` plans footsteps to a target base pose (
 Contact kinds (paper Sec. IV-A): ``"patch"`` (a sole on a surface: 6-D wrench, friction cone and CoP limits),
 ``"grip"`` (a palm pressing a face of an object, eqs. 4 and 6: the G1's fingerless hands hold by friction, the
 force in a friction pyramid about the face normal, a bounded moment), ``"prehensile"`` (a grasp: any wrench, no
-friction constraints, the paper's handle grasp) and ``"point"`` (a hand pushing on a surface: force only, friction
-cone). A hand contact on an object names it (``obj``) and the grasp point relative to the object's centre
-(``pos``, world-aligned: the objects keep their orientation).
+friction constraints, the paper's handle grasp) and ``"point"`` (a palm sphere pushing on a trolley's handle bar:
+force only, in a friction pyramid about the bar's normal, torsion). A hand contact on an object names it (``obj``)
+and the grasp point relative to the object's centre (``pos``, world-aligned: the objects keep their orientation;
+on a trolley, in its chassis frame).
 
 Objects (:class:`ObjectSupport`): per phase, how each object of the problem is supported: ``"resting"`` on its
 support (a support force, no motion; a trolley parked), ``"carried"`` by the hands that hold it (free, its weight

@@ -452,6 +452,18 @@ def with_object_mass(problem: WholeBodyProblem, name: str, mass: float) -> Whole
     return dataclasses.replace(problem, objects=objects)
 
 
+#: The push with what the G1's palm spheres can apply (:func:`push_from_scenario`'s settings): point contacts on top
+#: of the bar, each pressing 5-15 N on it and nothing along it, the soles 0.36 m behind the palms (at the default 0.30
+#: the right foot steps 2 cm into the rear right tyre in kinematic replay).
+POINT_PUSH = {
+    "handle_contact": "point",
+    "palm_angle": np.pi / 2,
+    "handle_side_force": 0.0,
+    "handle_normal_force": (5.0, 15.0),
+    "standoff": 0.36,
+}
+
+
 def push_from_scenario(
     env,
     model: G1Symbolic | None = None,
@@ -466,6 +478,9 @@ def push_from_scenario(
     reach_nodes: int = 5,
     grasp_y: tuple[float, float] | None = None,
     load: tuple[float, tuple[float, float], float] | None = None,
+    handle_contact: str = "prehensile",
+    palm_angle: float = 0.0,
+    coast: bool = False,
     **kw,
 ) -> WholeBodyProblem:
     """Push the S2 trolley ``distance`` [m] along its heading, from where the env placed it: the robot stands
@@ -485,7 +500,15 @@ def push_from_scenario(
     None: at +-0.35 of the handle's width.
 
     ``load``: (mass [kg], world position (x, y) [m], yaw inertia [kg m^2]) of a rigid load on the deck (the placed
-    box): the trolley's dynamics carry it (:meth:`TrolleyModel.with_load`). None: the empty trolley."""
+    box): the trolley's dynamics carry it (:meth:`TrolleyModel.with_load`). None: the empty trolley.
+
+    ``handle_contact``: ``"prehensile"`` (the paper's grasp: any wrench on the palm) or ``"point"`` (what the G1's
+    fingerless palm spheres can do in physics: push on the bar, the force in the friction pyramid of the problem's
+    ``grip_mu`` about the bar's normal at the palm, no moment but torsional friction). ``palm_angle`` [rad]: where
+    round the bar the palm sphere's centre is, from straight behind it (0) up to on top of it (pi / 2): on the rear
+    the palms can only push the trolley, from above they also brake it by friction while they press down.
+    ``coast``: the ``stop`` lets go of the handle and the trolley rolls on (not at rest at the end; what palms
+    that cannot brake it do)."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
     from locoman.planner_agent.trolley import TrolleyModel
 
@@ -502,7 +525,12 @@ def push_from_scenario(
         trolley = trolley.with_load(m_load, (float(centre[0]), float(centre[1])), i_load)
     heading = np.array([np.cos(yaw), np.sin(yaw)])
     R2 = np.array([[heading[0], -heading[1]], [heading[1], heading[0]]])
-    back = spec.handle_radius + c.HAND_SPHERE_RADIUS  # palm centres behind the bar's axis [m]
+    if handle_contact not in ("prehensile", "point"):
+        raise ValueError(f"handle_contact is 'prehensile' or 'point', got {handle_contact!r}")
+    if not 0.0 <= palm_angle <= np.pi / 2:
+        raise ValueError(f"palm_angle is in [0, pi/2] rad (behind the bar to on top of it), got {palm_angle!r}")
+    # The palm centres on the bar's circle grown by the palm radius, chassis frame: behind (-x) and above (+z) it.
+    back = (spec.handle_radius + c.HAND_SPHERE_RADIUS) * np.array([-np.cos(palm_angle), 0.0, np.sin(palm_angle)])
     bar = spec.handle_grasp_points()  # (2, 3) grasp points on the bar's axis, chassis frame
     if grasp_y is not None:
         if not all(abs(y) <= spec.handle_width / 2 for y in grasp_y) or grasp_y[0] <= grasp_y[1]:
@@ -510,11 +538,12 @@ def push_from_scenario(
                 f"grasp_y {grasp_y} must be left > right within the handle's +-{spec.handle_width / 2:.2f} m"
             )
         bar[:, 1] = grasp_y
-    grasp = bar - [back, 0.0, 0.0]  # (2, 3) palm centres, chassis frame
+    grasp = bar + back  # (2, 3) palm centres, chassis frame
 
     def palm_targets(x_xy: np.ndarray) -> dict:
-        """Palm surface points on the bar's rear side and their outward normal, trolley origin at ``x_xy``."""
-        normal = np.array([-heading[0], -heading[1], 0.0])
+        """Palm surface points on the bar and their outward normal, trolley origin at ``x_xy``."""
+        n_c = back / np.linalg.norm(back)
+        normal = np.array([*(R2 @ n_c[:2]), n_c[2]])
         out = {}
         for hand, g in zip(("left_hand", "right_hand"), bar, strict=True):
             axis = np.array([*(x_xy + R2 @ g[:2]), g[2]])
@@ -539,7 +568,7 @@ def push_from_scenario(
     mid0 = 0.5 * (np.array(left.pos[:2]) + right.pos[:2])
     goal = mid0 + distance * heading
     steps = plan_footsteps(Pose2D(*mid0, yaw), Pose2D(*goal, yaw), max_step=max_step, width=width)
-    hands = tuple(ContactSpec(h, "prehensile", tuple(g), obj=spec.name) for h, g in zip(HANDS, grasp, strict=True))
+    hands = tuple(ContactSpec(h, handle_contact, tuple(g), obj=spec.name) for h, g in zip(HANDS, grasp, strict=True))
     rolling = (ObjectSupport(spec.name, "rolling"),)
     grasp_phase = double_support(grasp_nodes * 0.2, grasp_nodes, left, right, "grasp", hands)
     push = with_contacts(walk(left, right, steps, step_duration, nodes_per_step), hands, rolling)
@@ -550,7 +579,7 @@ def push_from_scenario(
         last["left"],
         last["right"],
         "stop",
-        hands,
+        () if coast else hands,
         (ObjectSupport(spec.name, "rolling", push=distance),),
     )
     sched = Schedule((grasp_phase,)) + push + stop
@@ -567,7 +596,7 @@ def push_from_scenario(
     return WholeBodyProblem(
         sched,
         q0,
-        trolleys=(TrolleySpec(trolley, x0),),
+        trolleys=(TrolleySpec(trolley, x0, at_rest_end=not coast),),
         q_guess=sole_ik_guess(sched, q0, hands_at),
         **settings,
     )

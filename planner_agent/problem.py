@@ -33,7 +33,12 @@ phase). Rows of node ``k`` (nonlinear in node k, linear in node k-1):
   ``support_cop_margin`` of the face, torsional friction); carried: no support;
 * trolleys (:mod:`trolley`): planar pose and velocity, momentum ``h_t`` and the rear axle's lateral force as node
   variables; rolling: eq. (1) for the chassis under the palm forces and eq. (7a) (no lateral velocity of the rear
-  axle); parked: at rest; a prehensile handle grasp puts each palm at its grasp point (eq. 4, no cone);
+  axle); parked: at rest; a handle contact puts each palm at its grasp point (eq. 4): ``"prehensile"`` (the
+  paper's grasp) with no cone, ``"point"`` (the palm sphere on the bar, what the G1's fingerless hands can do) with
+  its force in the friction pyramid of ``grip_mu`` about the bar's normal at the palm, the normal force within
+  ``handle_normal_force`` and along the bar within ``handle_side_force``, no moment about the contact point but
+  torsion, and the wrist links off the bar (eq. 11 against its cylinder, :data:`collision.WRIST_SPHERES`); the
+  trolley at rest at the end unless its :class:`TrolleySpec` lets it coast;
 * hands on a box, eq. (4): ``r_hand - (p_o + R_z(yaw_o) offset) + s = 0``; eq. (6), Newton's third law: the robot's
   hand wrenches enter eq. (1) and, negated, the object's dynamics; a ``"grip"`` keeps each palm force in a
   friction pyramid about the face normal (``grip_mu``), with a normal force that builds up over a grasp of a
@@ -74,6 +79,7 @@ from locoman.planner_agent.collision import (
     FOOT_SPHERES,
     SHIN_SPHERES,
     THIGH_SPHERES,
+    WRIST_SPHERES,
     Obstacle,
     ellipsoid_penetration,
     homotopy_row,
@@ -183,10 +189,12 @@ class ObjectSpec:
 class TrolleySpec:
     """A trolley: its planar model (:class:`trolley.TrolleyModel`, from the env's MJCF) and start pose ``x0`` =
     (px, py, yaw) world [m, m, rad] (body origin), at rest. Hands grasp it at chassis-frame points (the palm
-    centres, ``ContactSpec.pos``), which replace the model's handle points for eqs. (1) and (4)."""
+    centres, ``ContactSpec.pos``), which replace the model's handle points for eqs. (1) and (4). ``at_rest_end``:
+    at rest at the schedule's last node (False: it may still roll, e.g. let go of and coasting)."""
 
     model: TrolleyModel
     x0: tuple[float, float, float]
+    at_rest_end: bool = True
 
     @property
     def name(self) -> str:
@@ -212,7 +220,12 @@ class WholeBodyProblem:
 
     Hands: palm wrenches within ``hand_force_max`` [N] and ``hand_moment_max`` [N m] per axis; eq. (4) slack
     within ``grasp_slack_bound`` [m]; ``grip_mu``: friction of a ``"grip"`` contact (the palm spheres have 1.2 in
-    the MJCF; tracked, 0.7 and 0.6 lifted the box 15.5 cm at most, 0.5 19.3 cm); ``wrist_torque_max``: static
+    the MJCF; tracked, 0.7 and 0.6 lifted the box 15.5 cm at most, 0.5 19.3 cm) and of a ``"point"`` palm on a
+    trolley's handle; ``handle_side_force``: such a palm's force along the bar [N] at most (each): a palm on a
+    handle that leans on it sideways for balance needs the trolley to stay put under it (the tracked push fell
+    sideways when it did not); ``handle_normal_force``: its force along the bar's normal within (min, max) [N]: a
+    palm kept pressed does not lose the bar, a bounded load leaves the robot balancing on its own feet;
+    ``wrist_torque_max``: static
     wrist pitch / yaw torque of the palm wrenches [N m] (limit 5 N m: half is left to the tracker).
     ``grip_patch``: half side [m] of the palm's patch on a gripped face in eq. (3), which bounds the palm moment
     about the contact point on the face by ``grip_patch * f_n`` about the face's tangents and ``grip_mu *
@@ -306,6 +319,8 @@ class WholeBodyProblem:
     grip_patch: float | None = None
     grip_spin: bool = False
     grip_roll: bool = False
+    handle_side_force: float = np.inf
+    handle_normal_force: tuple[float, float] = (0.0, np.inf)
     wrist_torque_max: float = 2.5
     waist_torque_max: float = np.inf
     arm_torque_ratio: float = np.inf
@@ -356,6 +371,13 @@ class WholeBodyProblem:
         for name in ("arm_torque_ratio", "leg_torque_ratio"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} is a fraction > 0 of the motor limits, got {getattr(self, name)!r}")
+        lo, hi = self.handle_normal_force
+        if not 0 <= lo < hi:
+            raise ValueError(
+                f"handle_normal_force is (min, max) [N] with 0 <= min < max, got {self.handle_normal_force!r}"
+            )
+        if not self.handle_side_force >= 0:
+            raise ValueError(f"handle_side_force is a force bound >= 0 [N] (inf: none), got {self.handle_side_force!r}")
         if self.grip_patch is not None and not self.grip_patch >= 0:
             raise ValueError(f"grip_patch is a half side >= 0 [m] (0: a point) or None, got {self.grip_patch!r}")
         names = [o.name for o in self.objects] + [t.name for t in self.trolleys]
@@ -368,8 +390,12 @@ class WholeBodyProblem:
                 if spec.frame in HANDS:
                     if spec.obj not in names:
                         raise ValueError(f"phase {ph.name!r}: {spec.frame} holds {spec.obj!r}; objects: {names}")
-                    if spec.kind not in ("grip", "prehensile"):
-                        raise ValueError(f"phase {ph.name!r}: hand contacts are 'grip' or 'prehensile'")
+                    on_trolley = spec.obj in {t.name for t in self.trolleys}
+                    valid = ("point", "prehensile") if on_trolley else ("grip", "prehensile")
+                    if spec.kind not in valid:
+                        raise ValueError(
+                            f"phase {ph.name!r}: {spec.frame} on {spec.obj!r} is {spec.kind!r}; valid: {list(valid)}"
+                        )
         trolleys = {t.name for t in self.trolleys}
         for ph, sup in zip(self.schedule.phases, self.schedule.supports(tuple(names)), strict=True):
             for name, s in sup.items():
@@ -426,6 +452,8 @@ class _Structure:
     grip_patch: float | None
     grip_spin: bool
     grip_roll: bool
+    handle_side_force: float
+    handle_normal_force: tuple[float, float]
     wrist_torque_max: float
     waist_torque_max: float
     arm_torque_ratio: float
@@ -459,6 +487,8 @@ class _Structure:
             prob.grip_patch,
             prob.grip_spin,
             prob.grip_roll,
+            prob.handle_side_force,
+            tuple(prob.handle_normal_force),
             prob.wrist_torque_max,
             prob.waist_torque_max,
             prob.arm_torque_ratio,
@@ -564,6 +594,26 @@ def _support_wrench(plan: Plan, name: str) -> np.ndarray:
     made before it had six components stored (N, 4): force and yaw moment."""
     f = np.asarray(plan.parameters.get("support_force", {}).get(name, np.zeros((plan.n_nodes, 6))), float)
     return np.hstack([f[:, :3], np.zeros((len(f), 2)), f[:, 3:]]) if f.shape[1] == 4 else f
+
+
+def _point_contact(f, tau, n, t1, t2, mu: float) -> tuple[cs.SX, cs.SX]:
+    """A palm sphere's point contact on a surface of outward normal ``n`` (unit, tangents ``t1``, ``t2``; world)
+    with the wrench ``f``, ``tau`` on the palm at the sphere's centre: (rows ``>= 0``: the normal force, the friction
+    pyramid of ``mu`` and the torsional friction ``c.HAND_FRICTION[1]`` about ``n``; rows ``= 0``: no moment about the
+    tangents at the contact point ``r_hand - radius n``, where the wrench really acts)."""
+    fn = cs.dot(f, n)
+    tau_c = tau + c.HAND_SPHERE_RADIUS * cs.cross(n, f)
+    tors = c.HAND_FRICTION[1] * fn
+    cone = cs.vertcat(
+        fn,
+        mu * fn - cs.dot(f, t1),
+        mu * fn + cs.dot(f, t1),
+        mu * fn - cs.dot(f, t2),
+        mu * fn + cs.dot(f, t2),
+        tors - cs.dot(tau_c, n),
+        tors + cs.dot(tau_c, n),
+    )
+    return cone, cs.vertcat(cs.dot(tau_c, t1), cs.dot(tau_c, t2))
 
 
 def _rot_z(yaw):
@@ -706,6 +756,10 @@ class TrajectoryOptimizer:
             ahead = (tgt[3] * (com[0] - mid[0]) + tgt[4] * (com[1] - mid[1])) / SOLE_HALF_SIZE[0]
             add("own_com", ahead, -st.own_com_margin, st.own_com_margin)
 
+        def body_pose(name, q=q):
+            T = mdl.kd.forward_kinematics(name, mdl.base_transform(q), q[6:])
+            return T[:3, :3], T[:3, 3]
+
         # Objects: their own dynamics, Newton's third law with the hands (eq. 6), grasps (eq. 4), grips.
         g_hand = {}
         trolleys = {t.name: t for t in st.trolleys}
@@ -719,6 +773,29 @@ class TrajectoryOptimizer:
                 target = get(f"p_{o}") + off
             add(f"grasp_{hnd}_{o}", pos[hnd] - target + get(f"s_{hnd}"))
             if o in trolleys:
+                if kind == "point":  # the palm sphere pushing on the bar: a point contact about the bar's normal
+                    g = trolleys[o].grasp_points[HANDS.index(hnd)]
+                    R_t = _rot_z(get(f"x_{o}")[2])
+                    n = R_t @ trolleys[o].handle_normal(g)
+                    t1 = R_t @ np.array([0.0, 1.0, 0.0])  # along the bar
+                    cone, point = _point_contact(f_h, tau_h, n, t1, cs.cross(n, t1), st.grip_mu)
+                    lo, hi = st.handle_normal_force
+                    cone = cs.vertcat(cone[0] - lo, cone[1:])  # the normal force, at least lo
+                    if np.isfinite(hi):
+                        cone = cs.vertcat(cone, hi - cs.dot(f_h, n))
+                    if np.isfinite(st.handle_side_force):
+                        side = st.handle_side_force
+                        cone = cs.vertcat(cone, side - cs.dot(f_h, t1), side + cs.dot(f_h, t1))
+                    add(f"cone_{hnd}_{o}", cone, 0.0, np.inf)
+                    add(f"point_{hnd}_{o}", point)
+                    # eq. (11) for the bar: the wrist links off it, only the palm sphere on it (chassis xz plane)
+                    x_o, (ax, az), r_bar = get(f"x_{o}"), trolleys[o].handle_axis, trolleys[o].handle_radius
+                    clear = []
+                    for body, offset, radius in WRIST_SPHERES[hnd]:
+                        R_b, r_b = body_pose(body)
+                        p_c = R_t.T @ (r_b + R_b @ np.asarray(offset) - cs.vertcat(x_o[0], x_o[1], 0.0))
+                        clear.append((p_c[0] - ax) ** 2 + (p_c[2] - az) ** 2 - (r_bar + radius) ** 2)
+                    add(f"bar_clear_{hnd}_{o}", cs.vertcat(*clear), 0.0, np.inf)
                 continue
             # The held face's outward normal (the object pushes the palm along it): the palm centre's direction from
             # the box centre for a grasp on the face's centre line, else the face's own normal.
@@ -738,18 +815,15 @@ class TrajectoryOptimizer:
                 grip = [fn - par(f"grip_min_{hnd}_{o}")]
                 grip += [mu_g * fn - cs.dot(f_h, t1), mu_g * fn + cs.dot(f_h, t1)]
                 grip += [mu_g * fn - cs.dot(f_h, t2), mu_g * fn + cs.dot(f_h, t2)]
-                if st.grip_patch is not None:  # eq. (3) for the palm's patch on the face: CoP and torsion limits
-                    # The moment about the contact point on the face, r_c = r_hand - radius n: the planned wrench
-                    # acts at the palm sphere's centre.
-                    tau_c = tau_h + c.HAND_SPHERE_RADIUS * cs.cross(n, f_h)
+                if st.grip_patch is not None and st.grip_patch > 0:  # eq. (3) for the palm's patch on the face
+                    tau_c = tau_h + c.HAND_SPHERE_RADIUS * cs.cross(n, f_h)  # the moment about the contact point
                     X = st.grip_patch
-                    if X > 0:
-                        limits = ((t1, X * fn), (t2, X * fn), (n, mu_g * X * fn))
-                    else:  # a point contact (the palm sphere): no moment about the face's tangents, torsion only
-                        add(f"point_{hnd}_{o}", cs.vertcat(cs.dot(tau_c, t1), cs.dot(tau_c, t2)))
-                        limits = ((n, c.HAND_FRICTION[1] * fn),)
-                    for axis, limit in limits:
+                    for axis, limit in ((t1, X * fn), (t2, X * fn), (n, mu_g * X * fn)):  # CoP and torsion limits
                         grip += [limit - cs.dot(tau_c, axis), limit + cs.dot(tau_c, axis)]
+                elif st.grip_patch is not None:  # a point contact (the palm sphere)
+                    cone, point = _point_contact(f_h, tau_h, n, t1, t2, mu_g)
+                    grip += [cone[-2:]]  # its torsion rows (the force rows are the pyramid above)
+                    add(f"point_{hnd}_{o}", point)
                 add(f"grip_{hnd}_{o}", cs.vertcat(*grip), 0.0, np.inf)
                 # Gripping a resting object: no drag along its support (the face's horizontal tangent).
                 add(f"slide_{hnd}_{o}", cs.dot(f_h, t1), -RESTING_GRIP_DRAG, RESTING_GRIP_DRAG)
@@ -834,10 +908,6 @@ class TrajectoryOptimizer:
             add(f"dynamics_{o}", g_t[[i for i in range(g_t.shape[0]) if i not in definition]])
             start = par(f"start_{o}")
             add(f"push_{o}", cs.dot(x_t[:2] - start[:2], start[2:4]) - start[4], 0.0, np.inf)  # along the heading
-
-        def body_pose(name, q=q):
-            T = mdl.kd.forward_kinematics(name, mdl.base_transform(q), q[6:])
-            return T[:3, :3], T[:3, 3]
 
         def keep_out(q, objects):
             """Eqs. (11)-(13) for configuration ``q`` and object centres ``objects``: (rows of robot parts vs
@@ -1377,12 +1447,19 @@ class TrajectoryOptimizer:
                 for s in hands_on:
                     if s.obj != t.name:
                         continue
-                    if s.kind != "prehensile":
-                        raise ValueError(f"phase {ph.name!r}: a handle grasp is 'prehensile', got {s.kind!r}")
+                    if s.kind not in ("prehensile", "point"):
+                        raise ValueError(
+                            f"phase {ph.name!r}: a handle contact is 'prehensile' or 'point', got {s.kind!r}"
+                        )
                     P[PI[f"on_{s.frame}_{t.name}"], k] = 1.0
+                    named = ("grasp", "cone", "point", "bar_clear")
                     rows += [
                         groups[g]
-                        for g in (f"grasp_{s.frame}_{t.name}", f"wrist_torque_{s.frame}", f"arm_torque_{s.frame}")
+                        for g in (
+                            *(f"{n_}_{s.frame}_{t.name}" for n_ in named),
+                            f"wrist_torque_{s.frame}",
+                            f"arm_torque_{s.frame}",
+                        )
                         if g in groups
                     ]
                     if sup.mode == "resting":  # a parked trolley would roll: no horizontal push on it
@@ -1401,8 +1478,9 @@ class TrajectoryOptimizer:
             lbw[WI[f"v_{o.name}"], -1] = ubw[WI[f"v_{o.name}"], -1] = 0.0  # at rest at the end
             lbw[WI[f"r_{o.name}"].start + 1, -1] = ubw[WI[f"r_{o.name}"].start + 1, -1] = 0.0
         for t in prob.trolleys:
-            x_end = WI[f"x_{t.name}"].start
-            lbw[x_end + 3 : x_end + 6, -1] = ubw[x_end + 3 : x_end + 6, -1] = 0.0
+            if t.at_rest_end:
+                x_end = WI[f"x_{t.name}"].start
+                lbw[x_end + 3 : x_end + 6, -1] = ubw[x_end + 3 : x_end + 6, -1] = 0.0
         return node_rows, P, lbw, ubw
 
     # ---------------------------------------------------------------------------------------------------------

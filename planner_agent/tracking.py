@@ -64,6 +64,17 @@ further rows bound what the QP may ask (``joint_torque_margin``: every motor wit
 otherwise clipped after the QP; ``joint_limit_horizon``: each joint's acceleration such that it stops within its
 range), dropped for a step where they make the QP infeasible (``PlanTracker.limit_rows_dropped`` counts them).
 
+The trolley's handle: the box's grip logic above (the grasp line between the palms, the squeeze, the palms' spin on
+the box, the arm impedance about the planned joints) is for palms whose planned positions are on the planned box
+(within 5 cm of its faces). Palms the plan puts elsewhere with a force, on the handle, target their planned point
+on the handle carried from the planned trolley's pose to the measured one (position, height and yaw), pressed
+``grasp_depth`` along the plan's force on them, so that they stay on the bar where the trolley really is. With
+``felt_hand_wrenches`` a palm's planned wrench enters the QP only while the palm touches something. In the S2
+whole plan the prehensile handle grasp's wrenches (pulls and lifts the palm spheres cannot apply) still fell the
+robot at the push's start; the push planned with the palms' point contacts (``primitives.push_from_scenario(...,
+handle_contact="point")``) is tracked with both palms on the bar and the trolley on its path for its first 2.5 s,
+and falls 3-4 s in (``tests/test_planner_push.py``, ``benchmarks/execution.py --cases trolley_push``).
+
 Footsteps (``TrackingGains.step_adjust``, on in :data:`WALKING_GAINS`): the G1's soles are 6 cm wide, so the CoP
 can correct a lateral DCM error of a centimetre or two at most, which a single support of 0.75 s multiplies by
 e^(omega t) ~ 17. A swing sole therefore lands away from its planned footstep by a gain times the DCM error
@@ -100,6 +111,7 @@ from locoman.envs.g1_model import load_g1_spec
 from locoman.envs.rotations import rpy_to_quat
 from locoman.planner_agent.model import CONTACT_FRAMES, SOLE_HALF_SIZE, G1Symbolic, rpy_matrix
 from locoman.planner_agent.plan import Plan
+from locoman.tasks.spec import TrolleyObject
 
 NV_ROBOT = 6 + c.NUM_JOINTS
 SOLES = ("left_sole", "right_sole")
@@ -184,6 +196,10 @@ class TrackingGains:
     # [s], it stops within its range (q + qd T + qdd T^2 / 2 in [lo, hi]); None: no rows (MuJoCo's limit then pushes
     # back with a force the QP does not know). Dropped with the torque rows where they make the QP infeasible.
     joint_limit_horizon: float | None = None
+    # The plan's palm wrenches (outside the held box's rows) applied only while the palm touches something outside
+    # the robot: a palm that reaches the trolley's handle late would otherwise feel the handle's planned push in the
+    # QP and lean into it (the S2 push fell forward so). False: from the plan's contact time on.
+    felt_hand_wrenches: bool = False
     # The held box: weight of each palm's spin acceleration about the grasp line equal to the box's (MuJoCo's
     # torsional friction holds the palm and the box together about n while the torsion is within its limit; the
     # torsion variable is its reaction). A soft task: a torsion at its limit lets them slip. None: the spin is free.
@@ -392,6 +408,7 @@ class PlanTracker:
         self.torque_limit = env.torque_limit
         self._frictionloss = m.dof_frictionloss[6:NV_ROBOT].copy()
         self._joint_range = np.array([m.jnt_range[m.joint(j).id] for j in c.JOINT_NAMES])  # (29, 2) [rad]
+        self._palm_geom = {h: m.geom(g).id for h, g in zip(HANDS, c.HAND_GEOMS, strict=True)}
         # Eq. (3) on a stance sole as rows C w_local <= h: f_z >= f_min, friction pyramid, CoP within the margin,
         # torsional friction, and the touchdown cap on f_z (its bound is set per step).
         self._cone = np.vstack([_patch_cone(self.g.mu, *(self.g.cop_margin * SOLE_HALF_SIZE)), [0, 0, 1, 0, 0, 0]])
@@ -415,6 +432,8 @@ class PlanTracker:
                 raise ValueError(f"the manipulated box {box!r} must be a free body to be held in the tracking QP")
             self._box_dofs = np.arange(m.jnt_dofadr[jnt], m.jnt_dofadr[jnt] + 6)
         self._robot_root = m.body_rootid[1]
+        trolleys = [o for o in env.scenario.objects if isinstance(o, TrolleyObject) and o.name in plan.objects]
+        self._trolley = (m.body(trolleys[0].name).id, plan.objects[trolleys[0].name]) if trolleys else None
 
     @staticmethod
     def _phase_gains(plan: Plan, gains: TrackingGains) -> list[TrackingGains]:
@@ -576,6 +595,44 @@ class PlanTracker:
                 return "supported"
         return "held"
 
+    def _grips_box(self, k: int) -> bool:
+        """Whether both palms' planned positions at node ``k`` are within 5 cm of the planned box's surface."""
+        if self._box is None:
+            return False
+        m, (bid, planned) = self.env.model, self._box
+        geom = m.body_geomadr[bid]
+        R = rpy_matrix(planned[k, 3:6])
+        centre = planned[k, :3] + R @ m.geom_pos[geom]
+        for h in HANDS:
+            local = R.T @ (self.ref.frames[h][k] - centre)
+            if np.linalg.norm(np.maximum(np.abs(local) - m.geom_size[geom], 0.0)) > 0.05:
+                return False
+        return True
+
+    def _on_handle(self, t: float, target: np.ndarray, v_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A palm target on the trolley's handle (world position, velocity at ``t``) moved from the planned trolley's
+        pose to the measured one (planar: position and yaw), so that a palm that pushes the trolley stays on the bar
+        where the trolley really is, ahead of or behind the plan."""
+        bid, planned = self._trolley
+        d = self.env.data
+        p_ref, yaw_ref = self.ref.lerp(planned[:, :3], t), float(self.ref.lerp(planned[:, 5], t))
+        R = d.xmat[bid].reshape(3, 3)
+        turn = np.arctan2(R[1, 0], R[0, 0]) - yaw_ref
+        c_, s_ = np.cos(turn), np.sin(turn)
+        Rz = np.array([[c_, -s_, 0.0], [s_, c_, 0.0], [0.0, 0.0, 1.0]])
+        # (its height too: the tyres sink a few millimetres into the floor, the planar model's chassis does not)
+        return Rz @ (target - p_ref) + d.xpos[bid], Rz @ v_ref
+
+    def _palm_touching(self, hand: str) -> bool:
+        """Whether ``hand``'s palm geom touches anything outside the robot."""
+        m, d, geom = self.env.model, self.env.data, self._palm_geom[hand]
+        for con in d.contact[: d.ncon]:
+            if geom in (con.geom1, con.geom2):
+                other = con.geom2 if con.geom1 == geom else con.geom1
+                if m.body_rootid[m.geom_bodyid[other]] != self._robot_root:
+                    return True
+        return False
+
     def _box_planned_still(self, t: float) -> bool:
         """Whether the plan keeps the box still over the interval at ``t`` (under 1 mm/s and 0.01 rad/s)."""
         planned = self._box[1]
@@ -719,7 +776,10 @@ class PlanTracker:
             weights.append(np.full(len(a), w))
 
         grasping = self._carrying and all(np.abs(self.plan.forces[h][kn]).max() > 1e-3 for h in HANDS)
-        contact = self._box_contact() if grasping else ""
+        # The palms grip the box (its faces' grip: the grasp line, the squeeze, the box's attitude), or something
+        # else (the trolley's handle: each palm pressed along its planned push).
+        grip_box = grasping and self._grips_box(kn)
+        contact = self._box_contact() if grip_box else ""
         held = contact == "held"
         # The gripped box on its support where the plan keeps it still (TrackingGains.box_support_in_qp): in the QP as
         # a fixed handhold. (Where the plan moves it, lifting it off the table, the plan's palm wrenches as before.)
@@ -800,18 +860,23 @@ class PlanTracker:
         targets = ref.frames_at(t, hands) if hands else {}
         hand_force = {}
         palms = {h: self._frame_position(h) for h in HANDS}
-        spin = self._grip_spin(t, grasping, palms)
+        spin = self._grip_spin(t, grip_box, palms)
         arm_offsets, grip_normals = {}, {}
         for h in hands:
             Jp, Jr = self._jac(h)
             target, v_ref, R_ref, omega_ref = targets[h]
             inward = np.zeros(3)
-            if grasping:
+            if grip_box:
                 other = HANDS[1 - HANDS.index(h)]
                 inward = palms[other] - palms[h]
                 inward /= max(np.linalg.norm(inward), 1e-9)
                 target = target + g.grasp_depth * inward
                 grip_normals[h] = inward
+            elif grasping:  # into what the palm pushes on, against the planned reaction
+                if self._trolley is not None:
+                    target, v_ref = self._on_handle(t, target, v_ref)
+                f = self.plan.forces[h][kn]
+                target = target - g.grasp_depth * f / max(np.linalg.norm(f), 1e-9)
             if not in_qp:  # a held box moves the palms (its task and the contact rows below)
                 a = g.hand_kp * (target - palms[h]) + g.hand_kd * (v_ref - Jp @ qd)
                 task(Jp, a, g.w_hand)
@@ -826,8 +891,10 @@ class PlanTracker:
             task(Jr, g.hand_kp * e_rot + g.hand_kd * (omega_ref - Jr @ qd), g.w_hand_rotation)
             if in_qp:  # the QP's own palm forces (_held_box_rows) instead of the plan's
                 continue
-            wrench = np.concatenate([self.plan.forces[h][kn] - g.squeeze * inward * grasping, self.plan.moments[h][kn]])
-            if grasping:  # the box pushes on the palm sphere's surface, not its centre: a light hand feels the lever
+            wrench = np.concatenate([self.plan.forces[h][kn] - g.squeeze * inward * grip_box, self.plan.moments[h][kn]])
+            if g.felt_hand_wrenches and not self._palm_touching(h):  # no object there yet: nothing to push against
+                continue
+            if grip_box:  # the box pushes on the palm sphere's surface, not its centre: a light hand feels the lever
                 Jp, _ = self._jac(self.body[h], palms[h] + c.HAND_SPHERE_RADIUS * inward)
             hand_force[h] = (np.vstack([Jp, Jr]), wrench)
         # Posture.
@@ -953,7 +1020,7 @@ class PlanTracker:
         arms = slice(15, c.NUM_JOINTS)
         v_next = qd[6:][arms] + qdd[6:][arms] * self.env.config.ctrl_dt
         tau[arms] += self._frictionloss[arms] * np.tanh(v_next / g.friction_velocity)
-        if grasping and not in_qp:
+        if grip_box and not in_qp:  # (not on a trolley's handle: its palm targets follow the measured trolley)
             q_imp = q_ref[7:].copy()
             for offset in arm_offsets.values():  # the impedance about the joints that turn the palm as targeted
                 q_imp += offset

@@ -106,6 +106,9 @@ class TrolleyModel:
     vertical axis through its CoM [kg m^2] (casters at zero swivel, counted as rigid); com: planar CoM offset
     from the body origin; com_height [m] (for reference: not used by the planar dynamics); rear_axle: midpoint
     of the fixed-axle wheels; grasp_points: left and right palm points on the handle (x, y, z), shape (2, 3);
+    handle_axis: (x, z) of the handle bar's axis (the bar runs along y) and handle_radius [m], for the outward
+    normal at a palm that pushes on it (:meth:`handle_normal`) and what stays off it (None: unknown, a model built
+    by hand);
     wheel_pos: wheel centres (x, y), fixed-axle wheels first; wheel_radius [m]; wheel_spin_mass: ``(I_spin +
     armature) / r^2`` per wheel [kg]; wheel_damping: spin joint damping ``/ r^2`` per wheel [N s/m]; fixed_axle:
     per wheel, whether it is on the rear axle (else a caster).
@@ -123,6 +126,8 @@ class TrolleyModel:
     wheel_spin_mass: tuple[float, ...]
     wheel_damping: tuple[float, ...]
     fixed_axle: tuple[bool, ...]
+    handle_axis: tuple[float, float] | None = None
+    handle_radius: float | None = None
 
     # ----------------------------------------------------------------------------------------------------------
     # Construction from the env.
@@ -207,6 +212,8 @@ class TrolleyModel:
             wheel_spin_mass=tuple(float(w[3]) for w in wheels),
             wheel_damping=tuple(float(w[4] / r**2) for w in wheels),
             fixed_axle=tuple(bool(w[1]) for w in wheels),
+            handle_axis=tuple(float(v) for v in spec.handle_grasp_points()[0, [0, 2]]),
+            handle_radius=float(spec.handle_radius),
         )
 
     def with_load(self, mass: float, centre: tuple[float, float], yaw_inertia: float) -> TrolleyModel:
@@ -236,9 +243,19 @@ class TrolleyModel:
         g = np.asarray(self.grasp_points)
         return np.column_stack([np.asarray(x[:2]) + g[:, :2] @ R.T, g[:, 2]])
 
+    def handle_normal(self, point) -> np.ndarray:
+        """The handle bar's outward unit normal (3,), chassis frame, towards ``point`` (chassis frame [m], e.g. a palm
+        sphere's centre against the bar): the direction from the bar's axis, across it (in the chassis xz plane)."""
+        if self.handle_axis is None:
+            raise ValueError(f"trolley {self.name!r}: the handle's axis is unknown (build the model with from_model)")
+        n = np.array([point[0] - self.handle_axis[0], 0.0, point[2] - self.handle_axis[1]])
+        if np.linalg.norm(n) < 1e-6:
+            raise ValueError(f"trolley {self.name!r}: the point {tuple(point)} is on the handle's axis, no normal")
+        return n / np.linalg.norm(n)
+
     def grasp_points_world_sx(self, x: cs.SX) -> list[cs.SX]:
-        """Grasp points world [m] (each (3,)) at the symbolic planar state ``x``: the palm targets of the
-        prehensile handle grasp (eq. (4), no cone)."""
+        """Grasp points world [m] (each (3,)) at the symbolic planar state ``x``: the palm targets of a handle
+        contact (eq. (4))."""
         c, s = cs.cos(x[2]), cs.sin(x[2])
         return [cs.vertcat(x[0] + c * g[0] - s * g[1], x[1] + s * g[0] + c * g[1], g[2]) for g in self.grasp_points]
 

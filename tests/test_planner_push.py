@@ -1,5 +1,6 @@
 """The S2 trolley push on the one problem builder: a prehensile handle grasp, the trolley rolling on its chassis
-(eq. 7), walking behind it; the plan satisfies the env's own predicates in kinematic replay."""
+(eq. 7), walking behind it; the plan satisfies the env's own predicates in kinematic replay. And the push with the
+palm spheres' point contacts on the bar (what the G1's fingerless hands can do in physics), planned and tracked."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ pytest.importorskip("casadi")
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
+from locoman.envs import constants as c  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
 from locoman.planner_agent.consistency import (  # noqa: E402
     contact_report,
@@ -19,8 +21,9 @@ from locoman.planner_agent.consistency import (  # noqa: E402
     kinematic_replay,
 )
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.primitives import push_from_scenario  # noqa: E402
+from locoman.planner_agent.primitives import POINT_PUSH, push_from_scenario  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
+from locoman.planner_agent.tracking import WALKING_GAINS, PlanTracker, tracking_env  # noqa: E402
 from locoman.planner_agent.trolley import rear_axle_lateral_speed  # noqa: E402
 
 from helpers import assert_penetration_within  # noqa: E402
@@ -76,3 +79,117 @@ def test_plan_satisfies_the_env_predicates(solved):
     )
     flags = env.evaluate()["flags"]
     assert flags["trolley_grasped"] and flags["trolley_pushed"] >= 1.0 - 1e-3, flags
+
+
+@pytest.fixture(scope="module")
+def point_solved():
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    model = G1Symbolic()
+    problem = push_from_scenario(env, model, distance=1.0, **POINT_PUSH)
+    plan = TrajectoryOptimizer(model).solve(problem)
+    return env, model, problem, plan
+
+
+def _handle_frames(problem, plan, k):
+    """The bar's outward normal at the left palm, the bar's direction and the heading (world) at node ``k``."""
+    trolley = problem.trolleys[0]
+    yaw = plan.objects[trolley.name][k, 5]
+    c_, s_ = np.cos(yaw), np.sin(yaw)
+    Rz = np.array([[c_, -s_, 0.0], [s_, c_, 0.0], [0.0, 0.0, 1.0]])
+    g = problem.schedule.phases[-1].contact("left_hand").pos
+    return Rz @ trolley.model.handle_normal(g), Rz[:, 1], Rz[:, 0]
+
+
+def test_point_push_plans_only_forces_a_palm_sphere_can_apply(point_solved):
+    """Every node a palm is on the bar: its normal force within the bounds, the rest in the friction pyramid, none
+    along the bar and no moment but torsion about the contact point; the palms brake the trolley by friction."""
+    env, model, problem, plan = point_solved
+    assert plan.solver.status == "Solve_Succeeded", plan.solver
+    assert dynamics_residual(plan, model) <= 1e-6
+    mu, r = problem.grip_mu, c.HAND_SPHERE_RADIUS
+    brake = 0.0
+    for hand in ("left_hand", "right_hand"):
+        nodes = np.flatnonzero(plan.parameters["in_contact"][hand])
+        assert len(nodes) >= plan.n_nodes - 2
+        for k in nodes:
+            n, bar, heading = _handle_frames(problem, plan, k)
+            f, tau = plan.forces[hand][k], plan.moments[hand][k]
+            fn = f @ n
+            assert 5.0 - 1e-5 <= fn <= 15.0 + 1e-5, (hand, k, fn)
+            assert abs(f @ bar) <= 1e-5
+            assert np.linalg.norm(f - fn * n) <= np.sqrt(2) * mu * fn + 1e-5  # inside the pyramid's corners
+            tau_c = tau + r * np.cross(n, f)
+            assert np.linalg.norm(tau_c - (tau_c @ n) * n) <= 1e-5
+            brake = max(brake, f @ heading)  # a palm pushed forward: it holds the trolley back
+    assert brake >= 1.0
+    X = plan.objects[problem.trolleys[0].name]
+    assert (X[-1, :2] - X[0, :2]) @ np.array([np.cos(X[0, 5]), np.sin(X[0, 5])]) >= 1.0 - 1e-6
+    assert np.abs(np.asarray(plan.parameters["trolley_state"][problem.trolleys[0].name])[-1, 3:6]).max() <= 1e-6
+    assert_penetration_within(kinematic_replay(env, plan), plan)
+
+
+def test_tracked_point_push_keeps_the_palms_on_the_bar(point_solved):
+    """Its first 2.5 s tracked in physics (planned footsteps' DCM walk, the palms' targets on the measured
+    trolley): both palm spheres on the handle in >= 90 % of the steps (99 %; the tracker's box-grip logic on the
+    handle kept them there in 83 %), the trolley within 6 cm of its planned path and 0.1 rad of its heading."""
+    _, _, problem, plan = point_solved
+    env = tracking_env("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    objects = {n: np.concatenate([x[0, :3], rpy_to_quat(x[0, 3:6])]) for n, x in plan.objects.items()}
+    env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[0])[0], objects)
+    tracker = PlanTracker(env, plan, WALKING_GAINS)
+    name = problem.trolleys[0].name
+    b, X = env.model.body(name).id, plan.objects[name]
+    palms = [env.model.geom(g).id for g in c.HAND_GEOMS]
+    bar = env.model.geom(f"{name}_handle").id
+    on_bar, err, yaw_err = [], [], []
+    for t in np.arange(0.0, 2.5, env.config.ctrl_dt):
+        _, _, _, _, info = env.step((tracker.torques(t) / env.torque_limit).astype(np.float32))
+        assert not info["fallen"], t
+        pairs = {frozenset((con.geom1, con.geom2)) for con in env.data.contact[: env.data.ncon]}
+        on_bar.append(all(frozenset((p, bar)) in pairs for p in palms))
+        te = t + env.config.ctrl_dt
+        ref = np.array([np.interp(te, plan.t, X[:, i]) for i in (0, 1, 5)])
+        R = env.data.xmat[b].reshape(3, 3)
+        err.append(np.linalg.norm(env.data.xpos[b][:2] - ref[:2]))
+        yaw_err.append(abs(np.arctan2(R[1, 0], R[0, 0]) - ref[2]))
+    assert np.mean(on_bar) >= 0.9, np.mean(on_bar)
+    assert max(err) <= 0.06 and max(yaw_err) <= 0.1, (max(err), max(yaw_err))
+    assert env.data.xpos[b][0] - X[0, 0] >= 0.2  # pushed
+
+
+def test_coasting_push_lets_go_of_a_rolling_trolley():
+    """Palms behind the bar push it only: with ``coast`` the stop lets go and the trolley rolls on."""
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    model = G1Symbolic()
+    kw = POINT_PUSH | {"palm_angle": 0.0, "handle_normal_force": (2.0, 8.0)}
+    problem = push_from_scenario(env, model, distance=1.0, coast=True, **kw)
+    plan = TrajectoryOptimizer(model).solve(problem)
+    assert plan.solver.status == "Solve_Succeeded", plan.solver
+    state = np.asarray(plan.parameters["trolley_state"][problem.trolleys[0].name])
+    heading = np.array([np.cos(state[0, 2]), np.sin(state[0, 2])])
+    assert (state[-1, :2] - state[0, :2]) @ heading >= 1.0 - 1e-6
+    assert state[-1, 3:5] @ heading >= 0.05  # still rolling
+    first_stop = dict((n, a) for n, a, _ in plan.phases)["stop"]
+    for hand in ("left_hand", "right_hand"):
+        in_contact = np.asarray(plan.parameters["in_contact"][hand], bool)
+        assert not in_contact[first_stop:].any()
+        on = np.flatnonzero(in_contact)
+        f_heading = plan.forces[hand][on, :2] @ heading
+        assert f_heading.max() <= 1e-6  # the bar only ever pushes the palm back
+
+
+def test_push_settings_are_checked():
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    model = G1Symbolic()
+    with pytest.raises(ValueError, match="handle_contact"):
+        push_from_scenario(env, model, handle_contact="grip")
+    with pytest.raises(ValueError, match="palm_angle"):
+        push_from_scenario(env, model, palm_angle=2.0)
+    with pytest.raises(ValueError, match="handle_normal_force"):
+        push_from_scenario(env, model, handle_contact="point", handle_normal_force=(5.0, 2.0))
+    with pytest.raises(ValueError, match="handle_side_force"):
+        push_from_scenario(env, model, handle_contact="point", handle_side_force=-1.0)

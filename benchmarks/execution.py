@@ -61,6 +61,8 @@ the agent's cache):
   box) and wrists at 2.5 N m, the palms 5 cm above the box's centre, ``carry_momentum``; tracked with the held box
   in the QP (``POINT_CARRY_GAINS``).
 
+* ``s2_handhold_point``: ``s2_handhold`` with the push planned on the palm spheres' point contacts
+  (``AgentConfig.push_contact="point"``) and its palm wrenches applied only while the palms touch.
 * ``trolley_push``: the push primitive alone (1 m, the 5 kg box on the deck), planned with the paper's prehensile
   handle grasp and with the palm spheres' point contacts on top of the bar (``primitives.POINT_PUSH``), tracked from the
   plan's first configuration with ``WALKING_GAINS`` and with the palm wrenches applied only while the palms touch:
@@ -73,7 +75,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
         s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold s2_handhold_light
-        s2_squat_handhold s2_handhold_yaw trolley_push] [--seeds 3]
+        s2_squat_handhold s2_handhold_yaw trolley_push s2_handhold_point] [--seeds 3]
         [--out FILE.json]
 """
 
@@ -140,6 +142,7 @@ CASES = (
     "s2_squat_handhold",
     "s2_handhold_yaw",
     "trolley_push",
+    "s2_handhold_point",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
 # within half their 5 N m, the grasp 5 cm above the box's centre, the carry's angular-momentum terms; tracked with
@@ -210,6 +213,14 @@ HANDHOLD_GAINS = dataclasses.replace(
         ("place/set_down", dataclasses.replace(_PLACE_QP, w_torso=100.0)),
         ("place/release", dataclasses.replace(_PLACE_QP, w_torso=100.0)),
     ),
+)
+
+# s2_handhold_point: s2_handhold with the push planned on the palm spheres' point contacts (``push_contact``), the
+# push's palm wrenches applied only while the palms touch.
+HANDHOLD_POINT_CARRY = HANDHOLD_CARRY | {"push_contact": "point"}
+HANDHOLD_POINT_GAINS = dataclasses.replace(
+    HANDHOLD_GAINS,
+    phases=(*HANDHOLD_GAINS.phases, ("push", dataclasses.replace(SPIN_CARRY_GAINS, felt_hand_wrenches=True))),
 )
 
 
@@ -675,6 +686,9 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_handhold": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, **HANDHOLD_CARRY)
+        ],
+        "s2_handhold_point": lambda: [
+            _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_POINT_GAINS, **HANDHOLD_POINT_CARRY)
         ],
         "s2_squat_handhold": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, **SQUAT_CARRY)

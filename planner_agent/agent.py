@@ -164,8 +164,9 @@ class AgentConfig:
     ``tuple(trolley_scenario.PATCH_GRIP.items())``; empty: the shipped ones); grasp_height [m], carry_momentum,
     carry_max_step [m], carry_step_duration [s], carry_turn, place_waist_torque [N m], place_upright,
     place_tilt_margin [rad], place_thighs, place_standoff [m], deck_inset [m], legs_under_deck, place_lower_s [s],
-    place_ramp, place_own_com, place_release_s [s]: the trolley task's ``plan_trolley_scenario`` settings of those
-    names (0 and False: the shipped plans);
+    place_ramp, place_own_com, place_release_s [s], push_contact: the trolley task's ``plan_trolley_scenario``
+    settings of those names (0 and False: the shipped plans; ``"point"``: the push with the palm spheres' point
+    contacts on the handle, ``trolley_scenario.PUSH_CONTACTS``);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
     """
@@ -193,6 +194,7 @@ class AgentConfig:
     place_release_s: float = 0.0
     place_ramp: bool = False
     place_own_com: float = 0.0
+    push_contact: str = "prehensile"
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -244,9 +246,10 @@ class PlannerAgent:
         self.task, self.mode = task, mode
         self.config = config or AgentConfig()
         if task == "trolley":
-            from locoman.planner_agent.trolley_scenario import SUBTASKS
+            from locoman.planner_agent.trolley_scenario import PUSH_CONTACTS, SUBTASKS
 
             _check("until (a subtask of S2)", self.config.until, SUBTASKS)
+            _check("push_contact", self.config.push_contact, PUSH_CONTACTS)
         self._given = Plan.load(plan) if isinstance(plan, str | os.PathLike) else plan
         self.cache_dir = None if cache_dir is False else Path(cache_dir or default_cache_dir())
         self.optimizer, self.gains = optimizer, gains
@@ -321,6 +324,8 @@ class PlannerAgent:
             for name in _TROLLEY_OPTIONS:  # each only when set, as the grip
                 if getattr(cfg, name):
                     settings[name] = getattr(cfg, name)
+            if cfg.push_contact != "prehensile":
+                settings["push_contact"] = cfg.push_contact
         state = {
             "task": self.task,
             "planner": planner_fingerprint(),
@@ -389,6 +394,7 @@ class PlannerAgent:
                 place_release_s=cfg.place_release_s or None,
                 place_ramp=cfg.place_ramp,
                 place_own_com=cfg.place_own_com or None,
+                push_contact=cfg.push_contact,
             )
             plan = chain(results)
         plan.scenario = env.scenario.name

@@ -46,6 +46,7 @@ from locoman.planner_agent.phases import ObjectSupport, Pose2D, Schedule, double
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.planner_agent.primitives import (
     PICKUP_WEIGHTS,
+    POINT_PUSH,
     pickup_from_scenario,
     push_from_scenario,
     sole_footsteps,
@@ -58,6 +59,7 @@ from locoman.planner_agent.transcription import Iteration
 from locoman.tasks.spec import TrolleyObject
 
 SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
+PUSH_CONTACTS = ("prehensile", "point")  # the push's palms on the handle (plan_trolley_scenario's push_contact)
 # Walking with the box: slower steps and turns than empty-handed (measured: with the walk's 0.6 s steps, 0.3 rad
 # turns and the pick-up's grip (0.5) and wrist limit (2.5 N m) IPOPT stalled at 300 iterations, violation 0.4,
 # on the grip and wrist rows of the turn), the grip at 0.7 (the palms have 1.2) and the wrists at 4 of their 5 N m.
@@ -217,6 +219,7 @@ def plan_trolley_scenario(
     place_release_s: float | None = None,
     place_ramp: bool = False,
     place_own_com: float | None = None,
+    push_contact: str = "prehensile",
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
@@ -273,7 +276,10 @@ def plan_trolley_scenario(
     None: off, and the squat whose box counterweights the robot lets go with its own CoM 6.4 cm behind the soles'
     midpoint (forward kinematics of ``benchmarks/execution.py --cases s2_squat``'s plan), beyond the tracker's CoP
     margin of 5.1 cm; held in the set-down too, the place stopped at its iteration limit; ``--cases s2_handhold``);
-    ``place_release_s`` [s]: the release's duration, from letting go to standing (None: :data:`PLACE_RELEASE_S`)."""
+    ``place_release_s`` [s]: the release's duration, from letting go to standing (None: :data:`PLACE_RELEASE_S`).
+    ``push_contact``: the push's palms on the handle, ``"prehensile"`` (the paper's grasp) or ``"point"`` (the palm
+    spheres on top of the bar, ``primitives.POINT_PUSH``'s contact settings; the walk to the handle stands the soles
+    0.355 m behind them, as that standoff does)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -313,6 +319,8 @@ def plan_trolley_scenario(
             f"place_tilt_margin needs place_upright and a margin in [0, {c.MAX_TORSO_TILT}) rad, "
             f"got {place_tilt_margin}"
         )
+    if push_contact not in PUSH_CONTACTS:
+        raise ValueError(f"push_contact must be one of {list(PUSH_CONTACTS)}, got {push_contact!r}")
     if place_own_com is not None and not 0 < place_own_com <= 1:
         raise ValueError(f"place_own_com must be in (0, 1] (of the sole's half length), got {place_own_com}")
     if place_waist_torque is not None and not 0 < place_waist_torque <= PLACE_WAIST_TORQUE:
@@ -509,11 +517,11 @@ def plan_trolley_scenario(
         )
         if not solve("to_handle", problem):
             return out
-    handle = {}
+    handle = {k: v for k, v in POINT_PUSH.items() if k != "standoff"} if push_contact == "point" else {}
     if "trolley_grasped" in guides:  # the keyframe's contacts, along the bar
         points = guides["trolley_grasped"].contacts  # on the handle (checked by _keyframe_guides)
         ys = [float(np.clip(points[h][1], -trolley.handle_width / 2, trolley.handle_width / 2)) for h in HANDS]
-        handle = {"grasp_y": tuple(ys)}
+        handle["grasp_y"] = tuple(ys)
     # The box rides the deck where the place left it: its mass and inertia join the trolley's (rigidly: the chained
     # plan carries it with the deck, :func:`chain`'s riders; its friction use there is reported, not a row).
     load = (box.mass, box.centre[:2], box.yaw_inertia)

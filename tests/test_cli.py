@@ -181,6 +181,7 @@ def test_grip_option_and_bad_grip_settings(capsys):
     import gymnasium
 
     from locoman.cli import _grip
+    from locoman.planner_agent.agent import AgentConfig, PlannerAgent
     from locoman.planner_agent.primitives import pickup_from_scenario
     from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP, plan_trolley_scenario
 
@@ -210,6 +211,10 @@ def test_grip_option_and_bad_grip_settings(capsys):
         plan_trolley_scenario(env, place_release_s=0.2)
     with pytest.raises(ValueError, match=r"place_own_com must be in \(0, 1\] \(of the sole's half length\), got 1.5"):
         plan_trolley_scenario(env, place_own_com=1.5)
+    with pytest.raises(ValueError, match=r"push_contact must be one of \['prehensile', 'point'\], got 'hook'"):
+        plan_trolley_scenario(env, push_contact="hook")
+    with pytest.raises(ValueError, match=r"unknown push_contact 'hook'; valid: \['prehensile', 'point'\]"):
+        PlannerAgent("trolley", "tracked", config=AgentConfig(push_contact="hook"))
     with pytest.raises(ValueError, match=r"place_tilt_margin needs place_upright and a margin in \[0, 1.0\) rad"):
         plan_trolley_scenario(env, place_tilt_margin=0.25)  # without place_upright
     with pytest.raises(ValueError, match=r"place_tilt_margin needs place_upright.*got 1.2"):

@@ -22,6 +22,11 @@ from locoman.io import atomic_write  # noqa: E402
 
 # trolley_scenario.SUBTASKS (tested equal), here without importing the planner's optional dependencies.
 S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
+PUSH_CONTACTS = ("prehensile", "point")  # --push-contact: trolley_scenario.PUSH_CONTACTS
+PUSH_CONTACT_HELP = (
+    "the S2 push's palms on the handle: prehensile (the paper's grasp, any wrench) or point (the palm spheres on top "
+    "of the bar, what the fingerless hands can apply: primitives.POINT_PUSH)"
+)
 GRIPS = ("shipped", "patch", "point")  # --grip: the shipped settings, trolley_scenario.PATCH_GRIP or POINT_GRIP
 GRIP_HELP = (
     "how the plans hold the box; shipped: the grip of the published figures; patch: the palms as eq. (3) patches "
@@ -192,7 +197,8 @@ def _plan(args: argparse.Namespace) -> int:
         walking = AgentConfig().walking
         problem = primitives.walk_problem(model, distance=args.distance or 1.5, turn=args.turn, **walking)
     elif args.primitive == "push":
-        problem = primitives.push_from_scenario(env, model, distance=args.distance or 1.0)
+        point = primitives.POINT_PUSH if args.push_contact == "point" else {}
+        problem = primitives.push_from_scenario(env, model, distance=args.distance or 1.0, **point)
     else:
         problem = primitives.step_up_from_scenario(env, model)
     engine = Engine(compiled=args.compiled, solver=args.solver)
@@ -254,6 +260,7 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
         max_iter=args.max_iter,
         on_iteration=on_iteration,
         grip=_grip(args.grip),
+        push_contact=args.push_contact,
         **guidance,
     )
     done = [r for r in results if r.plan.solver.success]
@@ -380,7 +387,7 @@ def _agent(args: argparse.Namespace) -> int:
     from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env
 
     env = make_env(args.env, args.mode, width=args.width, height=args.height)
-    config = AgentConfig(until=args.until, grip=tuple(_grip(args.grip).items()))
+    config = AgentConfig(until=args.until, grip=tuple(_grip(args.grip).items()), push_contact=args.push_contact)
     agent = PlannerAgent(args.task, args.mode, config=config, cache_dir=args.cache)
     obs, _ = env.reset(seed=args.seed, options={"box_mass": args.box_mass, "robot_yaw": args.yaw})
     print(f"planning {args.task} from the reset state of {args.env} (seed {args.seed}, yaw {args.yaw} rad) ...")
@@ -586,6 +593,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=GRIPS,
         help="--task: " + GRIP_HELP,
     )
+    p.add_argument("--push-contact", default="prehensile", choices=PUSH_CONTACTS, help=PUSH_CONTACT_HELP)
     p.add_argument(
         "--keyframes",
         default=None,
@@ -690,6 +698,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=GRIPS,
         help="trolley: " + GRIP_HELP,
     )
+    p.add_argument("--push-contact", default="prehensile", choices=PUSH_CONTACTS, help="trolley: " + PUSH_CONTACT_HELP)
     p.add_argument("--box-mass", type=float, default=5.0, help="reset option box_mass [kg]")
     p.add_argument("--yaw", type=float, default=0.0, help="reset option robot_yaw [rad]")
     p.add_argument("--seed", type=int, default=0, help="reset seed (the pose noise)")

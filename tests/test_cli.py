@@ -157,12 +157,13 @@ def test_plan_task_trolley_with_keyframes(tmp_path, capsys):
 def test_agent_runs_an_episode_and_names_the_failure(tmp_path, capsys):
     """``locoman agent``: the walk planned from the reset state (cached in --cache), executed open loop (the mode
     that falls: exit code 1, the env's failure named) with a 25 fps video up to the fall; the S2 subtask list the
-    CLI offers is the planner's."""
+    CLI offers is the planner's, and so are its push contacts."""
     pytest.importorskip("casadi")
-    from locoman.cli import S2_SUBTASKS
+    from locoman.cli import PUSH_CONTACTS, S2_SUBTASKS
+    from locoman.planner_agent.trolley_scenario import PUSH_CONTACTS as PLANNER_PUSH_CONTACTS
     from locoman.planner_agent.trolley_scenario import SUBTASKS
 
-    assert S2_SUBTASKS == SUBTASKS
+    assert S2_SUBTASKS == SUBTASKS and PUSH_CONTACTS == PLANNER_PUSH_CONTACTS
     vid = tmp_path / "agent.mp4"
     args = ["agent", "--task", "walk", "--mode", "open_loop", "--yaw", "-0.6", "--cache", str(tmp_path / "plans")]
     rc = main([*args, "--video", str(vid), "--width", "96", "--height", "64"])
@@ -189,6 +190,10 @@ def test_grip_option_and_bad_grip_settings(capsys):
     with pytest.raises(SystemExit):
         main(["agent", "--task", "trolley", "--grip", "firm"])
     assert "invalid choice: 'firm'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["plan", "--primitive", "push", "--push-contact", "hook", "--out", "x.npz"])
+    err = capsys.readouterr().err
+    assert "invalid choice: 'hook'" in err and "prehensile" in err and "point" in err
     env = gymnasium.make("G1Trolley-v0").unwrapped
     env.reset(seed=0)
     with pytest.raises(ValueError, match="grip_squeeze.*not WholeBodyProblem settings.*grip_patch"):

@@ -87,6 +87,7 @@ import json
 import os
 import platform
 import sys
+import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -99,11 +100,20 @@ import locoman  # noqa: E402
 from locoman.envs import constants as c  # noqa: E402
 from locoman.envs.base_env import EnvConfig  # noqa: E402
 from locoman.envs.disturbances import PelvisPush  # noqa: E402
+from locoman.envs.rotations import rpy_to_quat  # noqa: E402
 from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
 from locoman.planner_agent.agent import AgentConfig, PlannerAgent, default_cache_dir, make_env  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.tracking import FIXED_FOOTSTEP_GAINS, WALKING_GAINS, TrackingGains  # noqa: E402
+from locoman.planner_agent.primitives import POINT_PUSH, push_from_scenario  # noqa: E402
+from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
+from locoman.planner_agent.tracking import (  # noqa: E402
+    FIXED_FOOTSTEP_GAINS,
+    WALKING_GAINS,
+    PlanTracker,
+    TrackingGains,
+    tracking_env,
+)
 from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
 from locoman.tasks.predicates import wrap_angle  # noqa: E402
 from locoman.tasks.spec import TrolleyObject  # noqa: E402
@@ -376,13 +386,6 @@ def run_trolley_push() -> list[dict]:
     gains, with the palm wrenches applied only while the palms touch): the fall, how far the trolley went, its
     largest path and heading error against the plan before the end or the fall, and the share of control steps with
     both palms on the handle."""
-    import time
-
-    from locoman.envs.rotations import rpy_to_quat
-    from locoman.planner_agent.primitives import POINT_PUSH, push_from_scenario
-    from locoman.planner_agent.problem import TrajectoryOptimizer
-    from locoman.planner_agent.tracking import PlanTracker, tracking_env
-
     model = G1Symbolic()
     felt = dataclasses.replace(WALKING_GAINS, felt_hand_wrenches=True)
     rows = []

@@ -222,8 +222,9 @@ class WholeBodyProblem:
     within ``grasp_slack_bound`` [m]; ``grip_mu``: friction of a ``"grip"`` contact (the palm spheres have 1.2 in
     the MJCF; tracked, 0.7 and 0.6 lifted the box 15.5 cm at most, 0.5 19.3 cm) and of a ``"point"`` palm on a
     trolley's handle; ``handle_side_force``: such a palm's force along the bar [N] at most (each): a palm on a
-    handle that leans on it sideways for balance needs the trolley to stay put under it (the tracked push fell
-    sideways when it did not); ``handle_normal_force``: its force along the bar's normal within (min, max) [N]: a
+    handle that leans on it sideways for balance needs the trolley to stay put under it (in a diagnostic trace of
+    the push planned without the bound, tracked, the trolley turned under the palms and the robot fell sideways);
+    ``handle_normal_force``: its force along the bar's normal within (min, max) [N]: a
     palm kept pressed does not lose the bar, a bounded load leaves the robot balancing on its own feet;
     ``wrist_torque_max``: static
     wrist pitch / yaw torque of the palm wrenches [N m] (limit 5 N m: half is left to the tracker).

@@ -596,7 +596,7 @@ class PlanTracker:
         return "held"
 
     def _grips_box(self, k: int) -> bool:
-        """Whether both palms' planned positions at node ``k`` are within 5 cm of the planned box's surface."""
+        """Whether both palms' planned positions at node ``k`` are within 5 cm of the planned box (its geom)."""
         if self._box is None:
             return False
         m, (bid, planned) = self.env.model, self._box
@@ -611,7 +611,7 @@ class PlanTracker:
 
     def _on_handle(self, t: float, target: np.ndarray, v_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A palm target on the trolley's handle (world position, velocity at ``t``) moved from the planned trolley's
-        pose to the measured one (planar: position and yaw), so that a palm that pushes the trolley stays on the bar
+        pose to the measured one (position, height and yaw), so that a palm that pushes the trolley stays on the bar
         where the trolley really is, ahead of or behind the plan."""
         bid, planned = self._trolley
         d = self.env.data

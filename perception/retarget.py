@@ -6,6 +6,7 @@ human's planar foot positions and hip line, and the human's joint angles. The G1
     min  sum_hands w_h |p_palm - (contact + r n)|^2 + sum_feet w_f |p_foot - target_foot|^2
          + w_o |log(R_foot^T R_foot_target)|^2 + w_b |log(R_pelvis^T R_pelvis_target)|^2
          + w_c |(c_xy - (p_left_foot + p_right_foot)_xy / 2)|^2 + w_q |q_joints - q_human|^2
+         [+ w_t |log(R_torso^T R_torso_target)|^2, with ``RetargetConfig.torso_pitch`` set]
     s.t. joint limits (mink ConfigurationLimit),
 
 with the foot height set by the task (its support surface), the foot pitch given (flat by default), the foot
@@ -50,6 +51,10 @@ class RetargetConfig:
     com_cost: float = 0.0  # the whole-body CoM over the feet's midpoint, horizontally (KEYFRAME_RETARGET)
     posture_cost: float = 0.05
     foot_pitch: float = 0.0  # [rad]
+    # The torso's attitude: pitched forward by this much [rad] about the heading's lateral axis (None: no term). A
+    # reach to the floor needs the bow from the hips: with the pelvis held level the IK squats straight down.
+    torso_pitch: float | None = None
+    torso_cost: float = 2.0
     iterations: int = 300
     dt: float = 0.05
     tolerance: float = 1e-4  # stop when the velocity norm falls below this [rad/s]
@@ -239,6 +244,14 @@ class Retargeter:
             )
         )
         tasks.append(pelvis)
+        if cfg.torso_pitch is not None:
+            torso = mink.FrameTask(c.TORSO_BODY, "body", position_cost=0.0, orientation_cost=cfg.torso_cost)
+            torso.set_target(
+                mink.SE3.from_rotation_and_translation(
+                    mink.SO3.from_rpy_radians(0.0, cfg.torso_pitch, targets.yaw), np.zeros(3)
+                )
+            )
+            tasks.append(torso)
         if cfg.com_cost > 0:  # statically balanced: the CoM above the feet's midpoint (its height is free)
             com = mink.ComTask(cost=[cfg.com_cost, cfg.com_cost, 0.0])
             com.set_target(np.array([*np.mean([named[f][1][:2] for f in ("left_foot", "right_foot")], axis=0), 0.0]))

@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 
 from locoman.envs import constants as c
+from locoman.perception.retarget import RetargetConfig
 from locoman.planner_agent.collision import Obstacle
 from locoman.planner_agent.model import NQ, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.phases import (
@@ -92,7 +93,7 @@ def sole_ik_guess(schedule: Schedule, q0: np.ndarray, hands=None) -> np.ndarray:
     """(N, 35) per node a whole-body IK pose with the soles at their footsteps or on the swing profile (bent knees,
     arms as in ``q0``, base yaw the mean of the footsteps'), node 0 at ``q0``. ``hands``: ``k -> {hand: (palm
     surface point (3,), outward normal (3,))}``, palm targets of node k (e.g. on a handle that moves along)."""
-    from locoman.perception.retarget import RetargetConfig, Retargeter, RetargetTargets
+    from locoman.perception.retarget import Retargeter, RetargetTargets
 
     ik = Retargeter(RetargetConfig(posture_cost=0.5, iterations=100))
     bent = bent_knee_joints(np.concatenate([c.STAND_JOINT_POS[12:15], q0[21:]]))
@@ -327,6 +328,8 @@ def pickup_from_scenario(
     grasp_points: dict[str, tuple[float, float, float]] | None = None,
     grasp_height: float = 0.0,
     held_keep_out: str = "superellipsoid",
+    leg_clearance: float | None = None,
+    retarget=None,
     **kw,
 ) -> WholeBodyProblem:
     """The pick-up primitive in a scenario env (S2: the box on the table; S1: the box on the floor), in double
@@ -373,7 +376,7 @@ def pickup_from_scenario(
     q0 = standing_q0(model, x=centre[0] - standoff, y=centre[1]) if q0 is None else np.asarray(q0, float)
     left, right = sole_footsteps(model, q0)
     soles = {"left_foot": np.asarray(left.pos), "right_foot": np.asarray(right.pos)}
-    ik = Retargeter()
+    ik = Retargeter(retarget)
 
     def keyframe(out: float, up: float, initial=None):
         """IK with the palm *surface points* ``out`` [m] outside the side faces and ``up`` [m] above the grasp."""
@@ -420,6 +423,9 @@ def pickup_from_scenario(
     half = tuple(np.asarray(box.size) / 2)
     obstacles = [Obstacle(box.name, tuple(centre), half, ("upper_body", "palms"), box.name, shape=held_keep_out)]
     obstacles += list(table_obstacles(env, table_margin, legs=False))
+    if leg_clearance is not None:
+        grown = tuple(float(x) for x in np.asarray(half) + leg_clearance)
+        obstacles.append(Obstacle(f"{box.name}_legs", tuple(centre), grown, ("feet", "shins", "thighs"), box.name))
     settings = {
         "objects": (
             ObjectSpec(
@@ -443,6 +449,32 @@ def pickup_from_scenario(
     }
     settings.update(kw)
     return WholeBodyProblem(sched, q0, q_guess=np.array(guess), **settings)
+
+
+# The pick-up of a box from the floor (the S1 box, 0.22 m high; ``pickup_from_scenario(env, **FLOOR_PICKUP)``): the
+# palms 9 cm above the side faces' centres (20 cm over the floor, 2 cm under the top edge), the soles 0.38 m behind the
+# grasp line (at the pick-up's 0.35 the toes start 2 cm from the box's near face, inside the legs' 2 cm keep-out),
+# the legs kept out of the box, and the warm start's IK bowing the torso 0.95 rad from the hips with the CoM over the
+# soles (with the pelvis held level the IK squats straight down to 0.24 m, with the torso term at 2 instead of 10 to
+# 0.21 m; from either guess IPOPT stopped at its 300-iteration limit, in diagnostic runs). The rows of
+# the S2 place's squat: the waist within 45 N m, the legs and arms within 0.95 of their motors, the wrists out of the
+# thighs and the thighs out of the torso, and the env's fall predicate never met (``upright``).
+FLOOR_PICKUP = {
+    "grasp_height": 0.09,
+    "standoff": 0.38,
+    "leg_clearance": 0.02,
+    "retarget": RetargetConfig(
+        pelvis_orientation_cost=0.0, com_cost=1.0, posture_cost=0.01, torso_pitch=0.95, torso_cost=10.0
+    ),
+    "waist_torque_max": 45.0,
+    "leg_torque_ratio": 0.95,
+    "arm_torque_ratio": 0.95,
+    "wrist_thigh_collision": True,
+    "thigh_torso_collision": True,
+    "upright": True,
+    "grip_spin": True,
+    "grip_patch": 0.0,
+}
 
 
 def with_object_mass(problem: WholeBodyProblem, name: str, mass: float) -> WholeBodyProblem:

@@ -680,6 +680,13 @@ class TrajectoryOptimizer:
 
         penalties: list = []  # eq. (12) terms, each gated like the rows of its group would be
 
+        def in_obstacle(ob: Obstacle, point):
+            """``point`` (world) and the centre to test it against, in ``ob``'s axes at node k: an obstacle attached
+            to an object follows that object's planned centre and yaw."""
+            if ob.attached_to:
+                return _rot_z(get(f"r_{ob.attached_to}")[0]).T @ (point - get(f"p_{ob.attached_to}")), np.zeros(3)
+            return ob.local(point)
+
         def collide(ob: Obstacle, point, centre, radius, gate=1.0) -> list:
             """The keep-out of a robot sphere (centre ``point``, ``radius``) from ``ob`` (box centre ``centre``, in the
             box's axes) in ``ob``'s form: a row (eqs. 11, 13a; returned) or a cost term gated by ``gate`` (eq. 12)."""
@@ -744,7 +751,7 @@ class TrajectoryOptimizer:
                 for ob in st.obstacles
                 if "feet" in ob.parts
                 for off, rad in FOOT_SPHERES
-                for row in collide(ob, *ob.local(origin + R @ np.asarray(off)), rad, par(f"swing_{f}"))
+                for row in collide(ob, *in_obstacle(ob, origin + R @ np.asarray(off)), rad, par(f"swing_{f}"))
             ]
             if feet:
                 add(f"obstacle_{f}", cs.vertcat(*feet), 0.0, np.inf)
@@ -973,7 +980,7 @@ class TrajectoryOptimizer:
                 for ob in st.obstacles
                 if "shins" in ob.parts
                 for off, rad in SHIN_SPHERES
-                for row in collide(ob, *ob.local(pk + Rk @ np.asarray(off)), rad)
+                for row in collide(ob, *in_obstacle(ob, pk + Rk @ np.asarray(off)), rad)
             ]
         if shins:  # a knee bent over the box edge
             add("obstacle_shins", cs.vertcat(*shins), 0.0, np.inf)

@@ -426,7 +426,7 @@ def plan_trolley_scenario(
         box.name,
         shape=held_keep_out,
     )
-    # The shins out of where the box comes to rest (the shin rows keep out of a fixed box only): a knee in the squat
+    # The shins out of where the box comes to rest (a fixed keep-out there, grown by the clearance): a knee in the squat
     # went 1 cm into it.
     deck_box = Obstacle(
         f"{box.name}_on_deck", deck, tuple(np.asarray(box.size) / 2 + PLACE_SHIN_CLEARANCE), ("shins",), yaw=box.yaw

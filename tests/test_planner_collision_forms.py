@@ -5,12 +5,14 @@ from __future__ import annotations
 import dataclasses
 
 import gymnasium
+import mujoco
 import numpy as np
 import pytest
 
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
+from locoman.envs.g1_model import load_g1_spec  # noqa: E402
 from locoman.planner_agent.collision import (  # noqa: E402
     FORMS,
     HOMOTOPY_WEIGHT,
@@ -26,7 +28,7 @@ from locoman.planner_agent.collision import (  # noqa: E402
 )
 from locoman.planner_agent.consistency import kinematic_replay  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.primitives import step_up_from_scenario  # noqa: E402
+from locoman.planner_agent.primitives import pickup_from_scenario, step_up_from_scenario  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer, _Structure  # noqa: E402
 
 from helpers import assert_penetration_within  # noqa: E402
@@ -174,3 +176,32 @@ def test_a_turned_obstacle_keeps_out_in_its_own_axes():
     assert float(scaled_penetration(local, centre, half, r, order=8)) < 0  # inside
     aligned = Obstacle("b", (1.0, 2.0, 0.5), half)
     assert float(scaled_penetration(*aligned.local(point), half, r, order=8)) > 0  # outside
+
+
+def test_an_attached_obstacle_keeps_the_shins_out_of_its_object_where_it_is_planned(model):
+    """An obstacle attached to the S1 box keeps the shins out of the box at its planned pose at each node, not at
+    the pose it was built with (the shin and swing-foot rows had tested against the latter: in a floor pick-up the
+    knees went 8 cm into the lifted box with their rows satisfied). The robot stands at the pick-up's standoff: with
+    the box variable where the box is, the rows hold; with it moved onto the left knee (and turned), they do not."""
+    env = gymnasium.make("G1BasketRetrieval-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    prob = pickup_from_scenario(env, model, avoid_collisions=False)
+    box = prob.objects[0]
+    legs = Obstacle("box_legs", box.centre, tuple(np.asarray(box.size) / 2), ("shins",), box.name)
+    L, G, info = TrajectoryOptimizer(model).stage_functions(_Structure.of(dataclasses.replace(prob, obstacles=(legs,))))
+    W, P = info["W"], info["P"]
+    w = np.zeros(max(s.stop for s in W.values()))
+    w[W["q"]], w[W["dt"]] = prob.q0, 0.2
+    p = np.zeros(max(s.stop for s in P.values()))
+
+    def shin_rows(box_centre, yaw):
+        w[W["p_box"]], w[W["r_box"]] = box_centre, (yaw, 0.0)
+        return np.array(G(w, w, p)).ravel()[info["rows"]["obstacle_shins"]]
+
+    assert shin_rows(box.centre, box.yaw).min() > 0.0  # the box 0.35 m ahead: clear
+    m = load_g1_spec().compile()
+    d = mujoco.MjData(m)
+    d.qpos[:] = G1Symbolic.to_mujoco(prob.q0)[0]
+    mujoco.mj_kinematics(m, d)
+    knee = d.body("left_knee_link").xpos.copy()
+    assert shin_rows(knee, 0.3).min() < 0.0  # the box moved onto the knee: inside

@@ -22,6 +22,7 @@ from locoman.io import atomic_write  # noqa: E402
 
 # trolley_scenario.SUBTASKS (tested equal), here without importing the planner's optional dependencies.
 S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
+S1_SUBTASKS = ("approach", "pickup", "carry", "place", "step_up", "basket")  # basket_scenario.SUBTASKS, tested
 PUSH_CONTACTS = ("prehensile", "point")  # --push-contact: trolley_scenario.PUSH_CONTACTS
 PUSH_CONTACT_HELP = (
     "the S2 push's palms on the handle: prehensile (the paper's grasp, any wrench) or point (the palm spheres on top "
@@ -182,6 +183,8 @@ def _plan(args: argparse.Namespace) -> int:
 
     if args.task == "trolley":
         return _plan_trolley(args, model)
+    if args.task == "basket_retrieval":
+        return _plan_basket(args, model)
     print(f"building the {args.primitive} NLP and solving with IPOPT (MUMPS) ...", flush=True)
     if args.primitive in ("pickup", "push"):
         env_id, reset = "G1Trolley-v0", {"randomize_poses": False, "box_mass": args.box_mass}
@@ -218,7 +221,11 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
     env_id, reset = "G1Trolley-v0", {"box_mass": args.box_mass, "robot_yaw": args.yaw}
     env = gymnasium.make(env_id, width=args.width, height=args.height).unwrapped
     env.reset(seed=args.seed, options=reset)
-    subtasks = SUBTASKS[: SUBTASKS.index(args.until) + 1]
+    until = args.until or SUBTASKS[-1]
+    if until not in SUBTASKS:
+        print(f"--until {until} is not an S2 subtask; choose one of {', '.join(SUBTASKS)}")
+        return 2
+    subtasks = SUBTASKS[: SUBTASKS.index(until) + 1]
     print(
         f"S2 from the reset state ({args.box_mass} kg, yaw {args.yaw} rad): subtasks {', '.join(subtasks)}", flush=True
     )
@@ -282,6 +289,51 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
     code = _report_and_save(args, env, env_id, reset, model, plan, 0.4)
     holistic_failed = holistic and not plan.parameters.get("holistic", False)
     return code if len(done) == len(subtasks) and not holistic_failed else 1
+
+
+def _plan_basket(args: argparse.Namespace, model) -> int:
+    """S1 from the env's reset state: the subtasks in order (``basket_scenario.SUBTASKS``), then one chained plan."""
+    import gymnasium
+
+    from locoman.planner_agent.basket_scenario import plan_basket_scenario
+    from locoman.planner_agent.problem import TrajectoryOptimizer
+    from locoman.planner_agent.transcription import Engine
+    from locoman.planner_agent.trolley_scenario import chain
+
+    until = args.until or S1_SUBTASKS[-1]
+    if until not in S1_SUBTASKS:
+        print(f"--until {until} is not an S1 subtask; choose one of {', '.join(S1_SUBTASKS)}")
+        return 2
+    trolley_only = {
+        "--keyframes": args.keyframes is not None,
+        "--holistic": args.holistic,
+        "--grip": args.grip != "shipped",
+        "--push-contact": args.push_contact != "prehensile",
+    }
+    if any(trolley_only.values()):
+        given = ", ".join(k for k, v in trolley_only.items() if v)
+        print(f"{given}: for --task trolley only (S1 plans with the IK keyframes and the floor grip)")
+        return 2
+    env_id, reset = "G1BasketRetrieval-v0", {"box_mass": args.box_mass, "robot_yaw": args.yaw}
+    env = gymnasium.make(env_id, width=args.width, height=args.height).unwrapped
+    env.reset(seed=args.seed, options=reset)
+    subtasks = S1_SUBTASKS[: S1_SUBTASKS.index(until) + 1]
+    print(f"S1 from the reset state ({args.box_mass} kg, yaw {args.yaw} rad): subtasks {', '.join(subtasks)}")
+
+    def progress(name, plan):
+        s = plan.solver
+        print(f"  {name}: {s.status} after {s.iterations} iterations, {s.wall_s:.1f} s ({plan.n_nodes} nodes)")
+
+    opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled, solver=args.solver))
+    results = plan_basket_scenario(env, opt, subtasks=subtasks, progress=progress, max_iter=args.max_iter)
+    done = [r for r in results if r.plan.solver.success]
+    if not done:
+        print("no subtask converged: nothing to save")
+        return 1
+    plan = chain(done)
+    env.reset(seed=args.seed, options=reset)
+    code = _report_and_save(args, env, env_id, reset, model, plan, 0.4)
+    return code if len(done) == len(subtasks) else 1
 
 
 def _report_and_save(args, env, env_id: str, reset: dict, model, plan, mu: float) -> int:
@@ -576,16 +628,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--task",
-        choices=["trolley"],
-        help="plan scenario S2 from the env's reset state (--box-mass, --yaw, --seed) subtask by subtask, chained "
-        "into one plan, instead of a --primitive",
+        choices=["trolley", "basket_retrieval"],
+        help="plan scenario S2 (trolley) or S1 (basket_retrieval) from the env's reset state (--box-mass, --yaw, "
+        "--seed) subtask by subtask, chained into one plan, instead of a --primitive",
     )
     p.add_argument("--yaw", type=float, default=0.0, help="--task: the robot's initial yaw [rad]")
     p.add_argument(
         "--until",
-        default="push",
-        choices=S2_SUBTASKS,
-        help="--task: the last subtask to plan",
+        default=None,
+        choices=list(dict.fromkeys(S2_SUBTASKS + S1_SUBTASKS)),
+        help="--task: the last subtask to plan (default: the task's last; trolley: "
+        f"{', '.join(S2_SUBTASKS)}; basket_retrieval: {', '.join(S1_SUBTASKS)})",
     )
     p.add_argument(
         "--grip",

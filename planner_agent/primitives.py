@@ -245,18 +245,23 @@ def step_up_problem(
     nodes_per_shift: int = 4,
     capture_margin: float | None = 0.5,
     onto: float | None = None,
+    q0: np.ndarray | None = None,
+    down: bool = True,
     **kw,
 ) -> WholeBodyProblem:
     """Step up onto a box of ``height`` [m] and ``depth`` [m] whose near face is ``box_x`` [m] ahead of the
     soles' midpoint at ``start`` (x, y) [m], facing +x (the S1 box: 0.22 m high, 0.36 m deep), stand on it with
     both feet, and step back down. Quasi-static by default (``capture_margin``, see :class:`WholeBodyProblem`):
     the weight moves between the feet in double-support phases of ``shift_duration`` [s]. ``onto`` [m]: the
-    sole centres land this far past the near face (None: over the middle of the top)."""
-    q0 = standing_q0(model, *start)
+    sole centres land this far past the near face (None: over the middle of the top). ``q0``: the start
+    configuration (at rest, soles flat; e.g. where a place ended), its soles' midpoint then ``box_x`` behind the box
+    along +x (``start`` is not used); None: bent knees at ``start``. ``down``: then step back down (False: the plan
+    ends standing on the box, both soles on its top)."""
+    q0 = standing_q0(model, *start) if q0 is None else np.asarray(q0, float)
     left, right = sole_footsteps(model, q0)
     ahead = box_x + (depth / 2 if onto is None else onto)
     up = {s.side: Footstep(s.side, (s.pos[0] + ahead, s.pos[1], height), s.yaw) for s in (left, right)}
-    down = {"left": left, "right": right}
+    floor = {"left": left, "right": right}
 
     def step(name, stance, start, end):
         return single_support(name, step_duration, nodes_per_step, stance, start, end, clearance)
@@ -271,12 +276,17 @@ def step_up_problem(
             shift("ds_up1", left, up["right"]),
             step("up_left", up["right"], left, up["left"]),
             shift("on_box", up["left"], up["right"]),
-            step("down_left", up["right"], up["left"], down["left"]),
-            shift("ds_down1", down["left"], up["right"]),
-            step("down_right", down["left"], up["right"], down["right"]),
-            shift("stop", down["left"], down["right"]),
         )
     )
+    if down:
+        sched = sched + Schedule(
+            (
+                step("down_left", up["right"], up["left"], floor["left"]),
+                shift("ds_down1", floor["left"], up["right"]),
+                step("down_right", floor["left"], up["right"], floor["right"]),
+                shift("stop", floor["left"], floor["right"]),
+            )
+        )
     return locomotion_problem(model, sched, q0, name="step_up", capture_margin=capture_margin, **kw)
 
 
@@ -330,6 +340,7 @@ def pickup_from_scenario(
     held_keep_out: str = "superellipsoid",
     leg_clearance: float | None = None,
     retarget=None,
+    obj: str | None = None,
     **kw,
 ) -> WholeBodyProblem:
     """The pick-up primitive in a scenario env (S2: the box on the table; S1: the box on the floor), in double
@@ -351,11 +362,16 @@ def pickup_from_scenario(
     and the table top, and the palms out of the box before the grasp and out of the table: eq. (11) as hard
     constraints at the nodes and half nodes; ``held_keep_out``: the box's keep-out shape (``collision.SHAPES``: the
     order-8 superellipsoid, or the exact ``"rounded_box"``). The table top is grown by ``table_margin`` [m] on every
-    side: a tracked arm lags its plan by a centimetre or two; a wrist that touches the table drags on it."""
+    side: a tracked arm lags its plan by a centimetre or two; a wrist that touches the table drags on it.
+    ``leg_clearance`` [m] (None: off): the feet, shins and thighs kept out of the box grown by this much, at its
+    planned pose (a squat over a box on the floor brings the knees to it). ``retarget``: the warm start's IK settings
+    (``perception.retarget.RetargetConfig``; None: its defaults, the pelvis held level). :data:`FLOOR_PICKUP` sets
+    both for the S1 box on the floor. ``obj``: the scenario object to pick up, a box-shaped one (None: the
+    scenario's manipulated box; e.g. S1's basket on its shelf)."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
 
     model = model or G1Symbolic()
-    box = env.scenario.object(env.scenario.manipulated_box)
+    box = env.scenario.object(obj or env.scenario.manipulated_box)
     b = env.model.body(box.name).id
     centre = env.data.xpos[b] + np.array([0.0, 0.0, box.size[2] / 2])
     box_yaw = float(np.arctan2(env.data.xmat[b][3], env.data.xmat[b][0]))  # the reset's yaw noise

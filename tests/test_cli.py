@@ -240,3 +240,21 @@ def test_grip_option_and_bad_grip_settings(capsys):
         pickup_from_scenario(env, grip_patch=-0.01)
     with pytest.raises(ValueError, match="grasp_height.*grasp_points given"):
         pickup_from_scenario(env, grasp_height=0.05, grasp_points={"left_hand": (0, 0, 0), "right_hand": (0, 0, 0)})
+
+
+def test_plan_basket_retrieval_checks_its_options(capsys):
+    """``locoman plan --task basket_retrieval``: the subtasks it offers are the planner's
+    (``basket_scenario.SUBTASKS``); an S2-only subtask or S2-only settings are refused (exit code 2) with the valid
+    choices, before any solve."""
+    pytest.importorskip("casadi")
+    from locoman.cli import S1_SUBTASKS
+    from locoman.planner_agent.basket_scenario import SUBTASKS
+
+    assert S1_SUBTASKS == SUBTASKS
+    base = ["plan", "--task", "basket_retrieval", "--out", "unused.npz"]
+    assert main([*base, "--until", "push"]) == 2
+    assert "not an S1 subtask; choose one of approach, pickup, carry, place, step_up, basket" in capsys.readouterr().out
+    assert main([*base, "--holistic", "--grip", "point"]) == 2
+    assert "--holistic, --grip: for --task trolley only" in capsys.readouterr().out
+    assert main(["plan", "--task", "trolley", "--until", "basket", "--out", "unused.npz"]) == 2
+    assert "not an S2 subtask; choose one of approach, pickup, carry, place, to_handle, push" in capsys.readouterr().out

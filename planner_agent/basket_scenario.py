@@ -1,0 +1,314 @@
+"""S1 (basket retrieval) planned from the env's reset state, subtask by subtask (paper Sec. V; issue 11, in progress).
+
+The scenario's subtasks, in order (:data:`SUBTASKS`): walk to the box on the floor (``approach``), pick it up from the
+floor and stand up with it (``pickup``, ``primitives.FLOOR_PICKUP``), carry it to the stance in front of the shelf
+(``carry``), set it down there (``place``), step onto it (``step_up``) and take the basket off the shelf's top
+(``basket``). Each subtask is a problem of the one builder solved from where the previous one ended (at rest), as
+``trolley_scenario`` does for S2; :func:`trolley_scenario.chain` joins them. Not yet: keyframes from perception
+(S1's synthetic demonstrator cannot reach the box on the floor, so S1's keyframe set is not shipped), the paper's
+collision forms (the hard rows of eq. (11) throughout), a holistic solve (eq. 14) and execution in physics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from locoman.envs import constants as c
+from locoman.planner_agent.collision import Obstacle
+from locoman.planner_agent.model import G1Symbolic
+from locoman.planner_agent.phases import ObjectSupport, Pose2D, Schedule, double_support
+from locoman.planner_agent.plan import Plan
+from locoman.planner_agent.primitives import (
+    FLOOR_PICKUP,
+    pickup_from_scenario,
+    sole_footsteps,
+    sole_midpoint,
+    standing_q0,
+    step_up_problem,
+    walk_to,
+)
+from locoman.planner_agent.problem import TrajectoryOptimizer, WholeBodyProblem
+from locoman.planner_agent.trolley_scenario import (
+    CARRY,
+    CARRY_WEIGHTS,
+    PLACE_LOWER_NODE_S,
+    PLACE_WEIGHTS,
+    RELEASE_SLIP,
+    REST_DEPTH,
+    SubtaskResult,
+    _box_state,
+    _yaw,
+)
+from locoman.tasks.spec import BasketObject, ShelfObject
+
+SUBTASKS = ("approach", "pickup", "carry", "place", "step_up", "basket")
+
+# The pick-up lifts the box this far [m] (its bottom from the floor to 0.8 m, near the S2 box's 0.92 m in its carry)
+# while the robot stands up from the squat, over 14 nodes of the lift (2.8 s): with FLOOR_PICKUP's 0.2 m the robot
+# ends the pick-up in its squat, torso bowed 0.95 rad, no posture to walk in; carried at 0.45 m (diagnostic runs) the
+# box's top edge pressed 3.7 cm into the left hip's roll link, which no keep-out sphere covers, in the carry's steps.
+FLOOR_LIFT = 0.8
+FLOOR_PICKUP_NODES = (8, 3, 14, 3)
+# The pick-up's iteration limit: the 0.8 m lift converged in 291 iterations in a diagnostic run.
+PICKUP_MAX_ITER = 600
+# The place: the box lowered from its carried height to the floor over this long [s] (one node per
+# trolley_scenario.PLACE_LOWER_NODE_S), set down (3 nodes, 0.6 s), let go (0.1 s nodes, RELEASE_S) and the robot
+# standing up beside it (STAND_S, 0.25 s nodes).
+PLACE_LOWER_S = 3.0
+RELEASE_S = 0.8
+STAND_S = 2.0
+# The step-up onto the placed box: the sole centres land this far past its near face [m], and the swing feet and
+# shins keep out of it grown by STEP_UP_MARGIN (primitives.step_up_from_scenario's settings).
+STEP_UP_ONTO = 0.13
+STEP_UP_MARGIN = 0.03
+# The basket: each palm on the outer face of a side wall this far below its rim [m], lifted this far [m] (the env's
+# basket_lifted asks for lift_height, 5 cm), the shelf kept out of the arms and torso grown by BASKET_SHELF_MARGIN
+# (the arm spheres do not reach the elbow mesh's edge: with none, an elbow went 1.4 cm into the top board).
+BASKET_BELOW_RIM = 0.02
+BASKET_LIFT = 0.08
+BASKET_SHELF_MARGIN = 0.015
+# The box on the floor kept out of the walking robot's feet and shins, grown by this much [m].
+FLOOR_BOX_CLEARANCE = 0.03
+
+
+def _shelf_obstacles(env, margin: float = 0.03) -> tuple[Obstacle, ...]:
+    """Each shelf of the scenario as an eq. (11) obstacle for every robot part, grown by ``margin`` [m]."""
+    out = []
+    for obj in env.scenario.objects:
+        if isinstance(obj, ShelfObject):
+            half = tuple(float(s) / 2 + margin for s in obj.size)
+            out.append(Obstacle(obj.name, (*obj.pos, obj.size[2] / 2), half, yaw=float(obj.yaw)))
+    return tuple(out)
+
+
+def plan_basket_scenario(
+    env,
+    optimizer: TrajectoryOptimizer | None = None,
+    subtasks: tuple[str, ...] = SUBTASKS,
+    progress: Callable[[str, Plan], None] | None = None,
+    max_iter: int = 300,
+    walking: dict | None = None,
+) -> list[SubtaskResult]:
+    """Plan S1 from ``env``'s current (reset) state (a ``G1BasketRetrieval-v0`` env): the subtasks ``subtasks``, a
+    prefix of :data:`SUBTASKS`, each solved from where the previous one ended; ``progress(name, plan)`` is called
+    after each subtask. A subtask that does not converge ends the chain (its plan, with the solver's status, is the
+    last one returned). ``walking``: ``primitives.walk_to`` settings for the approach (e.g. ``step_duration``).
+
+    ``approach``: to the pick-up stance, ``FLOOR_PICKUP["standoff"]`` behind the box's grasp line along its heading,
+    the box kept out of the feet and shins (:data:`FLOOR_BOX_CLEARANCE`); ``pickup``: ``FLOOR_PICKUP`` with the lift
+    :data:`FLOOR_LIFT`; ``carry``: the box held as lifted to the placing stance, the same standoff behind the
+    scenario's box target (``Subtask("box_placed").target``) facing the shelf, with S2's carry settings; ``place``:
+    :func:`_floor_place`; ``step_up``: :func:`_step_up`; ``basket``: :func:`_basket`."""
+    unknown = [s for s in subtasks if s not in SUBTASKS]
+    if unknown:
+        raise ValueError(f"unknown S1 subtasks {unknown}; valid, in order: {list(SUBTASKS)}")
+    if list(subtasks) != list(SUBTASKS[: len(subtasks)]):
+        raise ValueError(f"subtasks must be a prefix of {list(SUBTASKS)}, got {list(subtasks)}")
+    opt = optimizer or TrajectoryOptimizer()
+    model: G1Symbolic = opt.model
+    walking = dict(walking or {})
+    box_spec = env.scenario.object(env.scenario.manipulated_box)
+    box_pos = env.data.xpos[env.model.body(box_spec.name).id].copy()
+    box_yaw = _yaw(env, box_spec.name)
+    standoff = FLOOR_PICKUP["standoff"]
+    shelves = _shelf_obstacles(env)
+    out: list[SubtaskResult] = []
+    q = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
+
+    def solve(name: str, problem: WholeBodyProblem, limit: int) -> bool:
+        nonlocal q
+        plan = opt.solve(problem, max_iter=limit)
+        plan.scenario = env.scenario.name
+        out.append(SubtaskResult(name, problem, plan))
+        if progress is not None:
+            progress(name, plan)
+        q = plan.q[-1]
+        return plan.solver.success
+
+    heading = np.array([math.cos(box_yaw), math.sin(box_yaw)])
+    if "approach" in subtasks:
+        xy = box_pos[:2] - standoff * heading
+        grown = tuple(float(s) / 2 + FLOOR_BOX_CLEARANCE for s in box_spec.size)
+        on_floor = Obstacle(f"{box_spec.name}_on_floor", (*box_pos[:2], box_spec.size[2] / 2), grown, ("feet", "shins"))
+        problem = walk_to(model, q, Pose2D(*xy, box_yaw), obstacles=(on_floor, *shelves), name="approach", **walking)
+        if not solve("approach", problem, max_iter):
+            return out
+    if "pickup" not in subtasks:
+        return out
+    settings = {**FLOOR_PICKUP, "lift": FLOOR_LIFT, "nodes": FLOOR_PICKUP_NODES}
+    pickup = pickup_from_scenario(env, model, q0=q, **settings)
+    # The held box keeps the arms out by ARM_SPHERES too, as in S2 (the wrists went 2.9 cm into it in the lift).
+    arms = tuple(
+        dataclasses.replace(o, parts=(*o.parts, "arms")) if o.attached_to == box_spec.name and "palms" in o.parts else o
+        for o in pickup.obstacles
+    )
+    if not solve("pickup", dataclasses.replace(pickup, obstacles=arms), max(max_iter, PICKUP_MAX_ITER)):
+        return out
+    if "carry" not in subtasks:
+        return out
+    box = _box_state(out[-1].plan, out[-1].problem.objects[0])
+    grips = tuple(s for s in out[-1].problem.schedule.phases[-1].contacts if s.obj == box.name)
+    keep_out = tuple(o for o in out[-1].problem.obstacles if o.attached_to == box.name)  # the box, moving with it
+    target = next(s.target for s in env.scenario.subtasks if s.name == "box_placed")
+    facing = float(target.yaw)
+    stance = np.asarray(target.pos[:2], float) - standoff * np.array([math.cos(facing), math.sin(facing)])
+    problem = walk_to(
+        model,
+        q,
+        Pose2D(*stance, facing),
+        hands=grips,
+        supports=(ObjectSupport(box.name, "carried", box.centre[2]),),
+        objects=(box,),
+        obstacles=(*keep_out, *shelves),
+        name="carry",
+        weights=CARRY_WEIGHTS,
+        arm_range=None,
+        mu=0.4,
+        **CARRY,
+    )
+    if not solve("carry", problem, max_iter) or "place" not in subtasks:
+        return out
+    box = _box_state(out[-1].plan, box)
+    if not solve("place", _floor_place(env, model, q, box, grips, target, shelves), max(max_iter, PICKUP_MAX_ITER)):
+        return out
+    if "step_up" not in subtasks:
+        return out
+    box = _box_state(out[-1].plan, box)
+    if not solve("step_up", _step_up(model, q, box, shelves), max_iter) or "basket" not in subtasks:
+        return out
+    solve("basket", _basket(env, model, q), max(max_iter, PICKUP_MAX_ITER))
+    return out
+
+
+def _basket(env, model: G1Symbolic, q: np.ndarray) -> WholeBodyProblem:
+    """The basket taken off the shelf's top from ``q`` (standing on the box, facing the shelf):
+    ``primitives.pickup_from_scenario`` on the basket, the palms on its side walls :data:`BASKET_BELOW_RIM` under
+    the rim, lifted :data:`BASKET_LIFT`; the shelf (its bounding box) kept out of the upper body and arms."""
+    basket = next(o for o in env.scenario.objects if isinstance(o, BasketObject))
+    x, y, z = 0.0, basket.size[1] / 2, basket.size[2] - BASKET_BELOW_RIM
+    grasp = {"left_hand": (x, y, z), "right_hand": (x, -y, z)}
+    problem = pickup_from_scenario(env, model, q0=q, obj=basket.name, grasp_points=grasp, lift=BASKET_LIFT)
+    held = tuple(  # the arms out of the basket too (the elbows went 1.4 cm into its walls without)
+        dataclasses.replace(o, parts=(*o.parts, "arms")) if o.attached_to == basket.name else o
+        for o in problem.obstacles
+    )
+    shelf = tuple(
+        dataclasses.replace(o, parts=("upper_body", "arms")) for o in _shelf_obstacles(env, margin=BASKET_SHELF_MARGIN)
+    )
+    return dataclasses.replace(problem, obstacles=held + shelf, name="basket")
+
+
+def _step_up(model: G1Symbolic, q: np.ndarray, box, shelves) -> WholeBodyProblem:
+    """Onto the placed ``box`` (``ObjectSpec`` at rest) from ``q`` (the place's end, facing the box along +x):
+    ``primitives.step_up_problem`` from that configuration, ending with both soles on the box's top."""
+    mid = sole_midpoint(model, q)
+    if abs(box.yaw) > 1e-3 or abs(mid.yaw) > 0.05:
+        raise ValueError(
+            f"the step-up needs the box axis-aligned and the robot facing +x (box yaw {box.yaw:.3f}, robot "
+            f"{mid.yaw:.3f} rad)"
+        )
+    near = box.centre[0] - box.size[0] / 2
+    grown = tuple(float(v) / 2 + STEP_UP_MARGIN for v in box.size)
+    keep_out = Obstacle(box.name, (box.centre[0], box.centre[1], box.size[2] / 2), grown, ("feet", "shins"))
+    top = box.centre[2] + box.size[2] / 2  # the box rests REST_DEPTH deep in the floor
+    return step_up_problem(
+        model,
+        height=float(top - REST_DEPTH),  # the soles as deep in its top, where the env's replay sees them touch it
+        box_x=float(near - mid.x),
+        depth=box.size[0],
+        onto=STEP_UP_ONTO,
+        q0=q,
+        down=False,
+        obstacles=(keep_out, *shelves),
+    )
+
+
+def _floor_place(env, model: G1Symbolic, q: np.ndarray, box, grips, target, shelves) -> WholeBodyProblem:
+    """The place of the carried ``box`` (``ObjectSpec`` where the carry left it) on the floor at ``target`` (the
+    scenario's ``Placement``), from ``q`` (the carry's end, at rest): ``lower`` (carried, its reference height the
+    floor's), ``set_down`` (resting at the target, the palms still on it), ``release`` (the palms let go, each
+    leaving its face and sliding at most ``RELEASE_SLIP`` along it) and ``stand``. The rows and the legs' keep-out of
+    the floor pick-up (``FLOOR_PICKUP``), S2's place weights; warm start: the IK of the pick-up's grasp at the target
+    (torso bowed from the hips), blended from and back to standing."""
+    from locoman.perception.retarget import Retargeter, RetargetTargets
+
+    left, right = sole_footsteps(model, q)
+    rest = (float(target.pos[0]), float(target.pos[1]), box.size[2] / 2 - REST_DEPTH)
+    on_floor = (ObjectSupport(box.name, "resting", pos=rest, yaw=float(target.yaw)),)
+    lower_n = max(1, round(PLACE_LOWER_S / PLACE_LOWER_NODE_S))
+    release_n, stand_n = round(RELEASE_S / 0.1), round(STAND_S / 0.25)
+    sched = Schedule(
+        (
+            double_support(
+                PLACE_LOWER_S, lower_n, left, right, "lower", grips, (ObjectSupport(box.name, "carried", rest[2]),)
+            ),
+            double_support(0.6, 3, left, right, "set_down", grips, on_floor),
+            double_support(RELEASE_S, release_n, left, right, "release", (), on_floor),
+            double_support(STAND_S, stand_n, left, right, "stand", (), on_floor),
+        )
+    )
+    # Warm start: the grasp at the target, and the palms 8 cm out of the faces (the pick-up's pre-grasp).
+    ik = Retargeter(FLOOR_PICKUP["retarget"])
+    R = np.array(
+        [
+            [math.cos(target.yaw), -math.sin(target.yaw), 0.0],
+            [math.sin(target.yaw), math.cos(target.yaw), 0.0],
+            [0, 0, 1.0],
+        ]
+    )
+    soles = {"left_foot": np.asarray(left.pos), "right_foot": np.asarray(right.pos)}
+
+    def keyframe(out: float, initial=None):
+        palms = {}
+        for g in grips:
+            local = np.asarray(g.pos, float)
+            n = np.array([0.0, math.copysign(1.0, local[1]), 0.0])
+            surface = local - c.HAND_SPHERE_RADIUS * n
+            palms[g.frame] = (np.asarray(rest) + R @ (surface + out * n), R @ n)
+        targets = RetargetTargets(
+            palms, soles, {k: v[:2] for k, v in soles.items()}, {k: 0.0 for k in soles}, float(target.yaw), {}
+        )
+        return ik.solve(targets, initial_qpos=initial).qpos
+
+    qpos_set = keyframe(0.0)
+    q_set = G1Symbolic.from_mujoco(qpos_set)
+    q_out = G1Symbolic.from_mujoco(keyframe(0.08, qpos_set))
+    mid = sole_midpoint(model, q)
+    q_stand = standing_q0(model, mid.x, mid.y, mid.yaw, float(left.pos[2]))
+
+    def blend(a, b, n):
+        return [(1 - s) * a + s * b for s in np.arange(1, n + 1) / n]
+
+    guess = [q, *blend(q, q_set, lower_n - 1), *[q_set] * 3, *blend(q_set, q_out, release_n)]
+    guess += blend(q_out, q_stand, stand_n)
+    half = tuple(float(v) / 2 for v in box.size)
+    legs = tuple(float(v) / 2 + FLOOR_PICKUP["leg_clearance"] for v in box.size)
+    obstacles = (
+        Obstacle(box.name, box.centre, half, ("upper_body", "arms", "palms"), box.name),
+        Obstacle(f"{box.name}_legs", box.centre, legs, ("feet", "shins", "thighs"), box.name),
+        *shelves,
+    )
+    rows = {k: FLOOR_PICKUP[k] for k in ("waist_torque_max", "leg_torque_ratio", "arm_torque_ratio", "upright")}
+    rows |= {k: FLOOR_PICKUP[k] for k in ("wrist_thigh_collision", "thigh_torso_collision", "grip_spin", "grip_patch")}
+    return WholeBodyProblem(
+        sched,
+        q,
+        objects=(box,),
+        obstacles=obstacles,
+        q_guess=np.array(guess),
+        keep_out_midpoints=3,
+        release_slip=RELEASE_SLIP,
+        cop_margin=0.6,
+        base_rate=5.0,
+        weights=PLACE_WEIGHTS,
+        arm_range=None,
+        mu=0.4,
+        grip_mu=CARRY["grip_mu"],
+        wrist_torque_max=CARRY["wrist_torque_max"],
+        name="place",
+        **rows,
+    )

@@ -1,0 +1,86 @@
+"""S1 (basket retrieval) planned from the env's reset state (``basket_scenario``)."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+
+pytest.importorskip("adam")
+pytest.importorskip("mink")
+
+from locoman.envs import constants as c  # noqa: E402
+from locoman.envs.rotations import rpy_to_quat  # noqa: E402
+from locoman.planner_agent.basket_scenario import SUBTASKS, plan_basket_scenario  # noqa: E402
+from locoman.planner_agent.consistency import dynamics_residual, inverse_dynamics, kinematic_replay  # noqa: E402
+from locoman.planner_agent.model import G1Symbolic  # noqa: E402
+from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
+from locoman.planner_agent.trolley_scenario import chain  # noqa: E402
+
+RESET = {"randomize_poses": False, "box_mass": 5.0, "robot_yaw": 0.6}
+
+
+def _env():
+    env = gymnasium.make("G1BasketRetrieval-v0").unwrapped
+    env.reset(seed=0, options=RESET)
+    return env
+
+
+def _flags_at_end(env, plan) -> dict:
+    """The env's predicates with the plan's last node set in the scene (a kinematic replay of its end)."""
+    env.reset(seed=0, options=RESET)
+    objects = {name: np.concatenate([x[-1, :3], rpy_to_quat(x[-1, 3:])]) for name, x in plan.objects.items()}
+    env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[-1])[0], objects)
+    return env.evaluate()["flags"]
+
+
+def test_bad_subtasks_name_the_valid_ones():
+    env = _env()
+    with pytest.raises(ValueError, match="unknown S1 subtasks"):
+        plan_basket_scenario(env, subtasks=("approach", "fly"))
+    with pytest.raises(ValueError, match="prefix"):
+        plan_basket_scenario(env, subtasks=("pickup",))
+
+
+def _check(env, plan, model, robot_object: float, self_: float, torque: float, environment: float = 0.005):
+    assert dynamics_residual(plan, model) <= 1e-6
+    env.reset(seed=0, options=RESET)
+    pen = kinematic_replay(env, plan)
+    assert pen.per_sample["robot_object"].max() <= robot_object
+    assert pen.per_sample["robot_environment"].max() <= environment
+    assert pen.per_sample["self"].max() <= self_
+    assert np.nanmax(inverse_dynamics(plan).limit_ratio[1:]) <= torque
+    assert plan.q[:, 2].min() >= c.MIN_PELVIS_HEIGHT_ABOVE_SUPPORT
+
+
+def test_s1_walks_to_the_box_and_picks_it_up_from_the_floor():
+    """From the reset (5 kg, yaw 0.6 rad): the approach and the floor pick-up, lifting the box 0.8 m as the robot
+    stands up (~2 min here), converge; the chained plan holds eq. (1) to 1e-6, keeps the robot out of the box and
+    the shelf (1 cm, 5 mm per 100 Hz sample) and off itself (2 cm: a shoulder's roll link against the torso in the
+    grasp, where the self-collision spheres do not reach), every joint within 1.05 of its motor by inverse dynamics
+    (the waist pitch in the grasp) and the pelvis over the fall height; at its end the env says ``box_picked``."""
+    env, model = _env(), G1Symbolic()
+    results = plan_basket_scenario(env, TrajectoryOptimizer(model), subtasks=("approach", "pickup"))
+    assert [(r.name, r.plan.solver.status) for r in results] == [
+        ("approach", "Solve_Succeeded"),
+        ("pickup", "Solve_Succeeded"),
+    ]
+    plan = chain(results)
+    _check(env, plan, model, robot_object=0.01, self_=0.02, torque=1.05)
+    assert _flags_at_end(env, plan)["box_picked"]
+
+
+@pytest.mark.slow
+def test_s1_end_to_end_succeeds():
+    """The whole scenario (~9 min here): the carry to the shelf, the place in front of it, the step onto the box and
+    the basket taken off the top board: every subtask converges; over the whole plan the figures of the test above
+    hold, with the shelf at most 1 cm into the arms (an elbow over the top board as the basket is gripped); at its
+    end the env says ``box_placed``, ``on_box``, ``basket_lifted`` and ``success``."""
+    env, model = _env(), G1Symbolic()
+    results = plan_basket_scenario(env, TrajectoryOptimizer(model), subtasks=SUBTASKS)
+    assert [(r.name, r.plan.solver.status) for r in results] == [(s, "Solve_Succeeded") for s in SUBTASKS]
+    plan = chain(results)
+    _check(env, plan, model, robot_object=0.01, self_=0.02, torque=1.05, environment=0.01)
+    flags = _flags_at_end(env, plan)
+    assert flags["box_placed"] and flags["on_box"] and flags["basket_lifted"], flags
+    assert env.evaluate()["success"]

@@ -71,6 +71,10 @@ STEP_UP_MARGIN = 0.03
 BASKET_BELOW_RIM = 0.02
 BASKET_LIFT = 0.08
 BASKET_SHELF_MARGIN = 0.015
+# The step-up keeps the arms, torso and palms out of the basket grown by this much [m]: swinging freely as the robot
+# stepped up, a palm ended inside the basket, which the basket's pick-up starts from (IPOPT: infeasible, in two of
+# the grid's cells).
+BASKET_CLEARANCE = 0.05
 # The box on the floor kept out of the walking robot's feet and shins, grown by this much [m].
 FLOOR_BOX_CLEARANCE = 0.03
 
@@ -178,7 +182,13 @@ def plan_basket_scenario(
     if "step_up" not in subtasks:
         return out
     box = _box_state(out[-1].plan, box)
-    if not solve("step_up", _step_up(model, q, box, shelves), max_iter) or "basket" not in subtasks:
+    basket = next(o for o in env.scenario.objects if isinstance(o, BasketObject))
+    b = env.data.xpos[env.model.body(basket.name).id]
+    grown = tuple(float(v) / 2 + BASKET_CLEARANCE for v in basket.size)
+    clear = Obstacle(
+        f"{basket.name}_clear", (b[0], b[1], b[2] + basket.size[2] / 2), grown, ("upper_body", "arms", "palms")
+    )
+    if not solve("step_up", _step_up(model, q, box, (*shelves, clear)), max_iter) or "basket" not in subtasks:
         return out
     solve("basket", _basket(env, model, q), max(max_iter, PICKUP_MAX_ITER))
     return out

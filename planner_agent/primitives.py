@@ -469,7 +469,8 @@ def pickup_from_scenario(
 
 # The pick-up of a box from the floor (the S1 box, 0.22 m high; ``pickup_from_scenario(env, **FLOOR_PICKUP)``): the
 # palms 9 cm above the side faces' centres (20 cm over the floor, 2 cm under the top edge), the soles 0.38 m behind the
-# grasp line (at the pick-up's 0.35 the toes start 2 cm from the box's near face, inside the legs' 2 cm keep-out),
+# grasp line (at 0.28 the toes start inside the legs' keep-out and IPOPT reports the problem infeasible; 0.33 and 0.38
+# converged in diagnostic runs),
 # the legs kept out of the box, and the warm start's IK bowing the torso 0.95 rad from the hips with the CoM over the
 # soles (with the pelvis held level the IK squats straight down to 0.24 m, with the torso term at 2 instead of 10 to
 # 0.21 m; from either guess IPOPT stopped at its 300-iteration limit, in diagnostic runs). The rows of

@@ -66,11 +66,13 @@ STAND_S = 2.0
 STEP_UP_ONTO = 0.13
 STEP_UP_MARGIN = 0.03
 # The basket: each palm on the outer face of a side wall this far below its rim [m], lifted this far [m] (the env's
-# basket_lifted asks for lift_height, 5 cm), the shelf kept out of the arms and torso grown by BASKET_SHELF_MARGIN
-# (the arm spheres do not reach the elbow mesh's edge: with none, an elbow went 1.4 cm into the top board).
+# basket_lifted asks for lift_height, 5 cm), the shelf kept out of the arms and torso grown by BASKET_SHELF_MARGIN,
+# checked at the quarters of each interval too (the arm spheres do not reach the wrist and elbow meshes' edges: with
+# 1.5 cm and the half-way points only, a wrist went 1 cm into the shelf's side panel at the nodes and swept 5 cm into
+# it between two; diagnostic runs).
 BASKET_BELOW_RIM = 0.02
 BASKET_LIFT = 0.08
-BASKET_SHELF_MARGIN = 0.015
+BASKET_SHELF_MARGIN = 0.03
 # The step-up keeps the arms, torso and palms out of the basket grown by this much [m]: swinging freely as the robot
 # stepped up, a palm ended inside the basket, which the basket's pick-up starts from (IPOPT: infeasible, in two of
 # the grid's cells).
@@ -209,7 +211,7 @@ def _basket(env, model: G1Symbolic, q: np.ndarray) -> WholeBodyProblem:
     shelf = tuple(
         dataclasses.replace(o, parts=("upper_body", "arms")) for o in _shelf_obstacles(env, margin=BASKET_SHELF_MARGIN)
     )
-    return dataclasses.replace(problem, obstacles=held + shelf, name="basket")
+    return dataclasses.replace(problem, obstacles=held + shelf, keep_out_midpoints=3, name="basket")
 
 
 def _step_up(model: G1Symbolic, q: np.ndarray, box, shelves) -> WholeBodyProblem:

@@ -134,7 +134,7 @@ def markdown_row(r: dict) -> str:
     return (
         f"| {r['box_mass']} kg, {r['robot_yaw']:+.1f} rad | {subtasks} (cell {r['wall_s']:.0f} s) | {r['nodes']}, "
         f"{r['duration_s']:.1f} s | {r['residual']:.1e} | {pen} | {r['torque_ratio']:.2f} ({r['torque_joint']}, "
-        f"{r['torque_phase']}) | {r['pelvis_min_m']:.2f} m | {flags or 'none'} |"
+        f"{r['torque_phase']}) | {r['pelvis_min_m']:.2f} m | {flags or 'none'}; success {r['success']} |"
     )
 
 

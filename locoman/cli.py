@@ -248,16 +248,7 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
             f"  {name}: {s.status} after {s.iterations} iterations, {s.wall_s:.1f} s ({plan.n_nodes} nodes)", flush=True
         )
 
-    guidance = {}
-    if args.keyframes is not None:
-        from locoman.perception.keyframes import KeyframeSet, default_keyframes, with_contacts
-        from locoman.planner_agent.keyframes import KeyframeTerms
-
-        keyframes = default_keyframes("trolley") if args.keyframes == "default" else KeyframeSet.load(args.keyframes)
-        keyframes = with_contacts(keyframes, args.contacts)
-        guidance = {"keyframes": keyframes, "terms": KeyframeTerms.parse(args.keyframe_terms)}
-        names = ", ".join(k.subtask for k in keyframes.keyframes)
-        print(f"  keyframes {args.keyframes} ({names}), {args.contacts} contacts, terms {guidance['terms']}")
+    guidance = _guidance(args, "trolley")
     opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled, solver=args.solver))
     results = plan_trolley_scenario(
         env,
@@ -291,6 +282,22 @@ def _plan_trolley(args: argparse.Namespace, model) -> int:
     return code if len(done) == len(subtasks) and not holistic_failed else 1
 
 
+def _guidance(args: argparse.Namespace, scenario: str) -> dict:
+    """``--keyframes`` / ``--contacts`` / ``--keyframe-terms`` as a scenario planner's ``keyframes`` and ``terms``
+    ({} without ``--keyframes``)."""
+    if args.keyframes is None:
+        return {}
+    from locoman.perception.keyframes import KeyframeSet, default_keyframes, with_contacts
+    from locoman.planner_agent.keyframes import KeyframeTerms
+
+    keyframes = default_keyframes(scenario) if args.keyframes == "default" else KeyframeSet.load(args.keyframes)
+    keyframes = with_contacts(keyframes, args.contacts)
+    guidance = {"keyframes": keyframes, "terms": KeyframeTerms.parse(args.keyframe_terms)}
+    names = ", ".join(k.subtask for k in keyframes.keyframes)
+    print(f"  keyframes {args.keyframes} ({names}), {args.contacts} contacts, terms {guidance['terms']}")
+    return guidance
+
+
 def _plan_basket(args: argparse.Namespace, model) -> int:
     """S1 from the env's reset state: the subtasks in order (``basket_scenario.SUBTASKS``), then one chained plan."""
     import gymnasium
@@ -305,14 +312,13 @@ def _plan_basket(args: argparse.Namespace, model) -> int:
         print(f"--until {until} is not an S1 subtask; choose one of {', '.join(S1_SUBTASKS)}")
         return 2
     trolley_only = {
-        "--keyframes": args.keyframes is not None,
         "--holistic": args.holistic,
         "--grip": args.grip != "shipped",
         "--push-contact": args.push_contact != "prehensile",
     }
     if any(trolley_only.values()):
         given = ", ".join(k for k, v in trolley_only.items() if v)
-        print(f"{given}: for --task trolley only (S1 plans with the IK keyframes and the floor grip)")
+        print(f"{given}: for --task trolley only (S1 plans subtask by subtask, with the floor grip)")
         return 2
     env_id, reset = "G1BasketRetrieval-v0", {"box_mass": args.box_mass, "robot_yaw": args.yaw}
     env = gymnasium.make(env_id, width=args.width, height=args.height).unwrapped
@@ -324,8 +330,9 @@ def _plan_basket(args: argparse.Namespace, model) -> int:
         s = plan.solver
         print(f"  {name}: {s.status} after {s.iterations} iterations, {s.wall_s:.1f} s ({plan.n_nodes} nodes)")
 
+    guidance = _guidance(args, "basket_retrieval")
     opt = TrajectoryOptimizer(model, Engine(compiled=args.compiled, solver=args.solver))
-    results = plan_basket_scenario(env, opt, subtasks=subtasks, progress=progress, max_iter=args.max_iter)
+    results = plan_basket_scenario(env, opt, subtasks=subtasks, progress=progress, max_iter=args.max_iter, **guidance)
     done = [r for r in results if r.plan.solver.success]
     if not done:
         print("no subtask converged: nothing to save")

@@ -12,11 +12,15 @@ For each subtask (in order):
 4. **Contacts**: the subtask's end effectors (hand centres, feet) from the human pose, lifted with the
    generated depth, transformed and projected onto the object's surface.
 5. **Retargeting** to a G1 configuration (``retarget``), with the human's foot positions, hip heading and knee /
-   elbow angles; foot heights come from the task (on the box for stepping subtasks, else the floor).
+   elbow angles; foot heights come from the task (on the box for stepping subtasks, else the floor). A human bowing
+   more than :data:`BOW_LEAN` (the hips-to-shoulders line from the vertical, forward) gives the torso's pitch too,
+   the pelvis free to tilt (``retarget.FLOOR_REACH_RETARGET``'s weights): held level, the G1 reaching a box on the
+   floor squats to 18 cm.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -31,10 +35,18 @@ from locoman.perception import geometry as G
 from locoman.perception.backends.base import HumanPose
 from locoman.perception.keyframes import Contact, Keyframe, KeyframeSet
 from locoman.perception.registration import RegistrationConfig, SemanticPool, register
-from locoman.perception.retarget import KEYFRAME_RETARGET, RetargetConfig, Retargeter, RetargetTargets
+from locoman.perception.retarget import (
+    FLOOR_REACH_RETARGET,
+    KEYFRAME_RETARGET,
+    RetargetConfig,
+    Retargeter,
+    RetargetTargets,
+)
 from locoman.perception.surfaces import ObjectSurface
 from locoman.tasks.spec import BoxObject, Subtask
 
+# The human's torso lean [rad] above which the keyframe's IK follows it (step 5).
+BOW_LEAN = 0.3
 ENV_IDS = {"basket_retrieval": "G1BasketRetrieval-v0", "trolley": "G1Trolley-v0"}
 TASK_ALIASES = {
     "basket": "basket_retrieval",
@@ -204,6 +216,11 @@ def perceive_subtask(
     foot_xy = {f"{s}_foot": foot_point(s)[:2] for s in ("left", "right")}
     hip_line = world("left_hip") - world("right_hip")
     yaw = math.atan2(hip_line[1], hip_line[0]) - math.pi / 2
+    trunk = sum(world(f"{s}_shoulder") - world(f"{s}_hip") for s in ("left", "right"))
+    lean = math.atan2(float(trunk[:2] @ [math.cos(yaw), math.sin(yaw)]), float(trunk[2]))
+    if lean > BOW_LEAN:  # a bowing human: the torso's pitch retargeted, the pelvis free to tilt with it
+        bow = {"torso_pitch": lean, "torso_cost": FLOOR_REACH_RETARGET.torso_cost, "pelvis_orientation_cost": 0.0}
+        retargeter = retargeter.with_config(dataclasses.replace(retargeter.cfg, **bow))
     targets = RetargetTargets(
         hands,
         feet,

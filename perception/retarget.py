@@ -19,6 +19,7 @@ mink solves it as a sequence of QPs (daqp) on the full floating-base G1.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -75,6 +76,14 @@ RETARGET_STARTS = ("stand", "posture")
 # feet. The defaults stay what the planner's warm-start IK uses (its plans depend on them bit for bit).
 KEYFRAME_RETARGET = RetargetConfig(com_cost=1.0, posture_cost=0.01, start="posture")
 
+# A reach to an object on the floor: the torso bowed 0.95 rad from the hips, the pelvis free to tilt with it, the CoM
+# over the soles. With the pelvis held level the IK squats straight down (the pelvis 18 cm up for a box's side faces
+# 11 cm above the floor, a pose the G1's legs cannot take without self-collision). The floor pick-up's warm start
+# (``planner_agent.primitives.FLOOR_PICKUP``) and the synthetic demonstrator's floor grasps use it.
+FLOOR_REACH_RETARGET = RetargetConfig(
+    pelvis_orientation_cost=0.0, com_cost=1.0, posture_cost=0.01, torso_pitch=0.95, torso_cost=10.0
+)
+
 
 class RetargetTargets(NamedTuple):
     """World-frame targets. hands / feet: end effector -> contact point [m] (hands: on the object surface, with
@@ -128,6 +137,12 @@ class Retargeter:
             j: self._flexion_table(j)
             for j in ("left_elbow_joint", "right_elbow_joint", "left_knee_joint", "right_knee_joint")
         }
+
+    def with_config(self, config: RetargetConfig) -> Retargeter:
+        """This retargeter (its model and tables) with other IK settings."""
+        out = copy.copy(self)
+        out.cfg = config
+        return out
 
     # Human joint angles -> G1 joints, through the G1's own kinematics (no hand-tuned offsets). ---------------
     # (upstream, joint, downstream) link origins whose angle depends on the joint alone.

@@ -30,7 +30,7 @@ from locoman.perception.pipeline import (
     support_height,
     support_of,
 )
-from locoman.perception.retarget import HUMAN_KEYPOINTS, Retargeter, RetargetTargets
+from locoman.perception.retarget import FLOOR_REACH_RETARGET, HUMAN_KEYPOINTS, Retargeter, RetargetTargets
 from locoman.perception.surfaces import ObjectSurface
 from locoman.perception.synthetic import SyntheticConfig, make_trial
 
@@ -66,6 +66,13 @@ STANDOFF = 0.32  # base behind the grasp points' midpoint, when the floor there 
 FOOT_CLEARANCE = 0.03  # soles to any other object's footprint, at least [m]
 _TOE_EXTRA = 0.03  # the foot's toe beyond the sole's contact patch (c.SOLE_PATCH_X) [m]
 _KNEE_HEIGHT = 0.5  # objects reaching below this are obstacles for the feet and shins [m]
+# An object resting on the floor whose top is below FLOOR_REACH_TOP [m] is picked up the way a person does it: the
+# palms FLOOR_GRASP_RAISE [m] above its grasp points (near the top edges of the side faces), the torso bowed from the
+# hips (retarget.FLOOR_REACH_RETARGET), the base FLOOR_STANDOFF [m] behind the grasp (the planner's floor pick-up,
+# ``primitives.FLOOR_PICKUP``, grasps and stands the same).
+FLOOR_REACH_TOP = 0.4
+FLOOR_GRASP_RAISE = 0.09
+FLOOR_STANDOFF = 0.38
 
 
 def _footprints(env, exclude: str) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -86,15 +93,17 @@ def _footprints(env, exclude: str) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def _clear_stance(env, name: str, reach_from: np.ndarray, facing: np.ndarray) -> np.ndarray:
-    """The base position :data:`STANDOFF` behind ``reach_from`` along ``facing``, or further back, by 1 cm steps
+def _clear_stance(
+    env, name: str, reach_from: np.ndarray, facing: np.ndarray, standoff0: float = STANDOFF
+) -> np.ndarray:
+    """The base position ``standoff0`` behind ``reach_from`` along ``facing``, or further back, by 1 cm steps
     up to 0.3 m, until both soles (the contact patch plus the toe) are :data:`FOOT_CLEARANCE` clear of the other
     objects' footprints (a person does not stand inside a trolley); ``ValueError`` if no such stance exists."""
     boxes = _footprints(env, name)
     lateral = np.array([-facing[1], facing[0]])
     u, v = np.meshgrid(np.linspace(c.SOLE_PATCH_X[0], c.SOLE_PATCH_X[1] + _TOE_EXTRA, 9), np.linspace(-0.04, 0.04, 3))
     sole = np.outer(u.ravel(), facing) + np.outer(v.ravel(), lateral)  # sample points of one sole, base frame
-    for standoff in STANDOFF + 0.01 * np.arange(31):
+    for standoff in standoff0 + 0.01 * np.arange(31):
         base = reach_from - standoff * facing
         points = np.concatenate([base + s * STANCE_HALF_WIDTH * lateral + sole for s in (1, -1)])
         if not any(
@@ -104,14 +113,26 @@ def _clear_stance(env, name: str, reach_from: np.ndarray, facing: np.ndarray) ->
     raise ValueError(f"no stance for the person handling {name!r} clears the other objects within 0.3 m")
 
 
-def _pose_for(env, subtask, retargeter: Retargeter):
-    """IK targets and solution for the G1 doing ``subtask`` in the current scene state."""
+def on_the_floor(env, name: str) -> bool:
+    """Whether object ``name`` rests on the floor with its top below :data:`FLOOR_REACH_TOP` (a floor reach)."""
+    aabb = env.model.geom_aabb
+    geoms = np.flatnonzero(env.model.geom_bodyid == env.model.body(name).id)
+    top = max(env.data.geom_xpos[g][2] + (np.abs(env.data.geom_xmat[g].reshape(3, 3)) @ aabb[g, 3:])[2] for g in geoms)
+    return bool(top < FLOOR_REACH_TOP)
+
+
+def _pose_for(env, subtask, retargeter: Retargeter, floor_retargeter: Retargeter | None = None):
+    """IK targets and solution for the G1 doing ``subtask`` in the current scene state; an object
+    :func:`on_the_floor` is grasped :data:`FLOOR_GRASP_RAISE` higher, bowed (``floor_retargeter``)."""
     name = subtask.obj
     surface = ObjectSurface(env.model, env.data, name)
     centre = np.mean([g.pos for g in surface.geoms], axis=0)
     hands, feet = {}, {}
+    floor = "left_hand" in subtask.contacts and on_the_floor(env, name)
+    if floor:
+        retargeter = floor_retargeter or Retargeter(FLOOR_REACH_RETARGET)
     if "left_hand" in subtask.contacts:
-        palms = env.grasp_points_world(name)
+        palms = env.grasp_points_world(name) + [0.0, 0.0, FLOOR_GRASP_RAISE if floor else 0.0]
         pts = surface.closest(palms)[0]
         for h, p in zip(("left_hand", "right_hand"), pts, strict=True):
             hands[h] = (p, outward_normals(surface, p[None], centre)[0])
@@ -128,7 +149,6 @@ def _pose_for(env, subtask, retargeter: Retargeter):
         base_xy = pts[:, :2].mean(axis=0)
     else:  # stand on the floor facing the object, the feet clear of every other object
         if hands:  # square to the grasp: the left palm's point on the left (facing the normal of the palms' line)
-            palms = env.grasp_points_world(name)
             left = palms[0, :2] - palms[1, :2]
             facing, reach_from = np.array([left[1], -left[0]]) / np.linalg.norm(left), palms.mean(axis=0)[:2]
         else:  # towards the object from the side the robot starts from
@@ -136,7 +156,7 @@ def _pose_for(env, subtask, retargeter: Retargeter):
             facing = reach_from - np.asarray(env.scenario.robot_start, float)
             facing /= np.linalg.norm(facing)
         yaw = math.atan2(facing[1], facing[0])
-        base_xy = _clear_stance(env, name, reach_from, facing)
+        base_xy = _clear_stance(env, name, reach_from, facing, FLOOR_STANDOFF if floor else STANDOFF)
     lateral = np.array([-math.sin(yaw), math.cos(yaw)])
     foot_xy = {"left_foot": base_xy + STANCE_HALF_WIDTH * lateral, "right_foot": base_xy - STANCE_HALF_WIDTH * lateral}
     targets = RetargetTargets(hands, feet, foot_xy, {"left_foot": support_h, "right_foot": support_h}, yaw, {})

@@ -4,9 +4,10 @@ The scenario's subtasks, in order (:data:`SUBTASKS`): walk to the box on the flo
 floor and stand up with it (``pickup``, ``primitives.FLOOR_PICKUP``), carry it to the stance in front of the shelf
 (``carry``), set it down there (``place``), step onto it (``step_up``) and take the basket off the shelf's top
 (``basket``). Each subtask is a problem of the one builder solved from where the previous one ended (at rest), as
-``trolley_scenario`` does for S2; :func:`trolley_scenario.chain` joins them. Not yet: keyframes from perception
-(S1's synthetic demonstrator cannot reach the box on the floor, so S1's keyframe set is not shipped), the paper's
-collision forms (the hard rows of eq. (11) throughout), a holistic solve (eq. 14) and execution in physics.
+``trolley_scenario`` does for S2; :func:`trolley_scenario.chain` joins them. Perception's keyframes
+(``perception/defaults/basket_retrieval.json``, or a ``locoman perceive`` file) guide it as :data:`S1_KEYFRAMES`
+maps them. Not yet: the paper's collision forms (the hard rows of eq. (11) throughout), a holistic solve (eq. 14)
+and execution in physics.
 """
 
 from __future__ import annotations
@@ -19,6 +20,16 @@ import numpy as np
 
 from locoman.envs import constants as c
 from locoman.planner_agent.collision import Obstacle
+from locoman.planner_agent.keyframes import (
+    CONTACT_TOLERANCE,
+    KeyframeGuide,
+    KeyframeTerms,
+    ScenePose,
+    apply_guides,
+    check_keyframe,
+    keyframe_in_scene,
+    perceived_pose,
+)
 from locoman.planner_agent.model import G1Symbolic
 from locoman.planner_agent.phases import ObjectSupport, Pose2D, Schedule, double_support
 from locoman.planner_agent.plan import Plan
@@ -80,6 +91,21 @@ BASKET_CLEARANCE = 0.05
 # The box on the floor kept out of the walking robot's feet and shins, grown by this much [m].
 FLOOR_BOX_CLEARANCE = 0.03
 
+# Perception's S1 keyframes on the chain: subtask -> (the planner subtask and its phase and node for eq. (9) and the
+# warm start, the walk whose final stance takes eq. (10); "" for none: the basket is taken where the step-up ended).
+# The box's two keyframes hold it on the floor (the pick-up's grasp, the place's set-down at the scenario's target);
+# ``on_box`` is the step-up's end, both soles on the placed box.
+S1_KEYFRAMES = {
+    "box_picked": ("pickup", "grasp", "first", "approach"),
+    "box_placed": ("place", "set_down", "first", "carry"),
+    "on_box": ("step_up", "on_box", "last", "step_up"),
+    "basket_lifted": ("basket", "grasp", "first", ""),
+}
+# A keyframe's palm contact is moved onto its side face at least this far [m] inside the face's edges: the palm
+# sphere presses a face (the G1's hands cannot hook over a rim), and the basket's contacts are its rims' centres, on
+# the top edge (the pick-up's palms sit 2 cm under it without keyframes too, BASKET_BELOW_RIM).
+GRIP_EDGE_MARGIN = 0.02
+
 
 def _shelf_obstacles(env, margin: float = 0.03) -> tuple[Obstacle, ...]:
     """Each shelf of the scenario as an eq. (11) obstacle for every robot part, grown by ``margin`` [m]."""
@@ -98,11 +124,21 @@ def plan_basket_scenario(
     progress: Callable[[str, Plan], None] | None = None,
     max_iter: int = 300,
     walking: dict | None = None,
+    keyframes=None,
+    terms: KeyframeTerms | None = None,
 ) -> list[SubtaskResult]:
     """Plan S1 from ``env``'s current (reset) state (a ``G1BasketRetrieval-v0`` env): the subtasks ``subtasks``, a
     prefix of :data:`SUBTASKS`, each solved from where the previous one ended; ``progress(name, plan)`` is called
     after each subtask. A subtask that does not converge ends the chain (its plan, with the solver's status, is the
     last one returned). ``walking``: ``primitives.walk_to`` settings for the approach (e.g. ``step_duration``).
+
+    ``keyframes`` (``perception.keyframes.KeyframeSet`` of S1; None: the IK keyframes only) guide the subtasks as
+    :data:`S1_KEYFRAMES` maps them (:func:`_s1_guides`): their contacts always (the paper's naive baseline keeps
+    them): the palms' are the pick-up's grasp points on the box and the basket's on the basket, the soles' on the
+    box set where the step-up lands; with the ``terms`` switched on (None: all), eq. (9) at the keyframe's node,
+    eq. (10) on the final stance of the walk before it (whose footsteps become free) and the keyframe as the warm
+    start of its phase, as ``trolley_scenario`` does for S2. A keyframe that is infeasible, or whose contacts are
+    off its object (or, for the soles, off the box's top), raises ``ValueError`` naming its subtask.
 
     ``approach``: to the pick-up stance, ``FLOOR_PICKUP["standoff"]`` behind the box's grasp line along its heading,
     the box kept out of the feet and shins (:data:`FLOOR_BOX_CLEARANCE`); ``pickup``: ``FLOOR_PICKUP`` with the lift
@@ -124,9 +160,12 @@ def plan_basket_scenario(
     shelves = _shelf_obstacles(env)
     out: list[SubtaskResult] = []
     q = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
+    guides = _s1_guides(env, keyframes) if keyframes is not None else {}
+    terms = terms or KeyframeTerms()
 
     def solve(name: str, problem: WholeBodyProblem, limit: int) -> bool:
         nonlocal q
+        problem = apply_guides(problem, name, guides, terms)
         plan = opt.solve(problem, max_iter=limit)
         plan.scenario = env.scenario.name
         out.append(SubtaskResult(name, problem, plan))
@@ -146,6 +185,8 @@ def plan_basket_scenario(
     if "pickup" not in subtasks:
         return out
     settings = {**FLOOR_PICKUP, "lift": FLOOR_LIFT, "nodes": FLOOR_PICKUP_NODES}
+    if "box_picked" in guides:  # the keyframe's contacts
+        settings |= {"grasp_points": guides["box_picked"].contacts, "grasp_height": 0.0}
     pickup = pickup_from_scenario(env, model, q0=q, **settings)
     # The held box keeps the arms out by ARM_SPHERES too, as in S2 (the wrists went 2.9 cm into it in the lift).
     arms = tuple(
@@ -190,19 +231,71 @@ def plan_basket_scenario(
     clear = Obstacle(
         f"{basket.name}_clear", (b[0], b[1], b[2] + basket.size[2] / 2), grown, ("upper_body", "arms", "palms")
     )
-    if not solve("step_up", _step_up(model, q, box, (*shelves, clear)), max_iter) or "basket" not in subtasks:
+    onto = STEP_UP_ONTO  # the soles' centres past the box's near face [m]: the keyframe's, or the default
+    if "on_box" in guides:
+        onto = float(np.mean([p[0] for p in guides["on_box"].contacts.values()])) + box.size[0] / 2
+    step_up = _step_up(model, q, box, (*shelves, clear), onto)
+    if not solve("step_up", step_up, max_iter) or "basket" not in subtasks:
         return out
-    solve("basket", _basket(env, model, q), max(max_iter, PICKUP_MAX_ITER))
+    grasp = guides["basket_lifted"].contacts if "basket_lifted" in guides else None
+    solve("basket", _basket(env, model, q, grasp), max(max_iter, PICKUP_MAX_ITER))
     return out
 
 
-def _basket(env, model: G1Symbolic, q: np.ndarray) -> WholeBodyProblem:
+def _s1_guides(env, keyframes) -> dict[str, KeyframeGuide]:
+    """:data:`S1_KEYFRAMES` of ``keyframes`` in ``env``'s scene: each keyframe moved with its object to where its
+    subtask finds it (the box where it rests now for ``box_picked``, at the scenario's target for ``box_placed`` and
+    ``on_box``; the basket on its shelf) and checked (``keyframes.check_keyframe``: feasible, its contacts on the
+    object); the palms' contacts (object frame) moved onto their side faces :data:`GRIP_EDGE_MARGIN` inside the
+    edges, the soles' checked to be on the box's top."""
+    from locoman.perception.surfaces import ObjectSurface
+
+    if keyframes.scenario != env.scenario.name:
+        raise ValueError(f"keyframes are for {keyframes.scenario!r}, the env is {env.scenario.name!r}")
+    target = next(s.target for s in env.scenario.subtasks if s.name == "box_placed")
+    out = {}
+    for kf in keyframes.keyframes:
+        if kf.subtask not in S1_KEYFRAMES:
+            raise ValueError(f"keyframe {kf.subtask!r}: S1's planner has none; mapped: {list(S1_KEYFRAMES)}")
+        name = next(s for s in env.scenario.subtasks if s.name == kf.subtask).obj
+        size = np.asarray(env.scenario.object(name).size, float)
+        here = ScenePose(*map(float, env.data.xpos[env.model.body(name).id]), _yaw(env, name))
+        check_keyframe(kf, ObjectSurface(env.model, env.data, name), here)
+        if kf.subtask in ("box_placed", "on_box"):
+            here = ScenePose(float(target.pos[0]), float(target.pos[1]), float(target.pos[2]), float(target.yaw))
+        local = {x.end_effector: perceived_pose(kf).to_local(x.position) for x in kf.contacts}
+        contacts = {}
+        for ee, p in local.items():
+            if ee.endswith("_hand"):
+                p = _on_side_face(p, size)
+            elif abs(p[2] - size[2]) > CONTACT_TOLERANCE or np.any(np.abs(p[:2]) > size[:2] / 2):
+                raise ValueError(
+                    f"keyframe {kf.subtask!r}: the {ee} contact is not on the top of {name!r} ({p.round(3).tolist()} "
+                    f"in its frame; the top is {size[2]:.2f} m up, {size[0]:.2f} x {size[1]:.2f} m)"
+                )
+            contacts[ee] = tuple(map(float, p))
+        out[kf.subtask] = KeyframeGuide(*S1_KEYFRAMES[kf.subtask], *keyframe_in_scene(kf, here), contacts)
+    return out
+
+
+def _on_side_face(point: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """A palm's contact ``point`` (a box's body frame: origin at its bottom's centre) on the nearest side (+-y) face,
+    :data:`GRIP_EDGE_MARGIN` inside its edges."""
+    m = GRIP_EDGE_MARGIN
+    x = float(np.clip(point[0], -size[0] / 2 + m, size[0] / 2 - m))
+    z = float(np.clip(point[2], m, size[2] - m))
+    return np.array([x, math.copysign(size[1] / 2, point[1]), z])
+
+
+def _basket(env, model: G1Symbolic, q: np.ndarray, grasp: dict | None = None) -> WholeBodyProblem:
     """The basket taken off the shelf's top from ``q`` (standing on the box, facing the shelf):
-    ``primitives.pickup_from_scenario`` on the basket, the palms on its side walls :data:`BASKET_BELOW_RIM` under
-    the rim, lifted :data:`BASKET_LIFT`; the shelf (its bounding box) kept out of the upper body and arms."""
+    ``primitives.pickup_from_scenario`` on the basket, the palms at ``grasp`` (hand -> point in its body frame; None:
+    on its side walls :data:`BASKET_BELOW_RIM` under the rim), lifted :data:`BASKET_LIFT`; the shelf (its bounding
+    box) kept out of the upper body and arms."""
     basket = next(o for o in env.scenario.objects if isinstance(o, BasketObject))
-    x, y, z = 0.0, basket.size[1] / 2, basket.size[2] - BASKET_BELOW_RIM
-    grasp = {"left_hand": (x, y, z), "right_hand": (x, -y, z)}
+    if grasp is None:
+        x, y, z = 0.0, basket.size[1] / 2, basket.size[2] - BASKET_BELOW_RIM
+        grasp = {"left_hand": (x, y, z), "right_hand": (x, -y, z)}
     problem = pickup_from_scenario(env, model, q0=q, obj=basket.name, grasp_points=grasp, lift=BASKET_LIFT)
     held = tuple(  # the arms out of the basket too (the elbows went 1.4 cm into its walls without)
         dataclasses.replace(o, parts=(*o.parts, "arms")) if o.attached_to == basket.name else o
@@ -214,9 +307,10 @@ def _basket(env, model: G1Symbolic, q: np.ndarray) -> WholeBodyProblem:
     return dataclasses.replace(problem, obstacles=held + shelf, keep_out_midpoints=3, name="basket")
 
 
-def _step_up(model: G1Symbolic, q: np.ndarray, box, shelves) -> WholeBodyProblem:
+def _step_up(model: G1Symbolic, q: np.ndarray, box, shelves, onto: float = STEP_UP_ONTO) -> WholeBodyProblem:
     """Onto the placed ``box`` (``ObjectSpec`` at rest) from ``q`` (the place's end, facing the box along +x):
-    ``primitives.step_up_problem`` from that configuration, ending with both soles on the box's top."""
+    ``primitives.step_up_problem`` from that configuration, ending with both soles on the box's top, their centres
+    ``onto`` [m] past its near face."""
     mid = sole_midpoint(model, q)
     if abs(box.yaw) > 1e-3 or abs(mid.yaw) > 0.05:
         raise ValueError(
@@ -232,7 +326,7 @@ def _step_up(model: G1Symbolic, q: np.ndarray, box, shelves) -> WholeBodyProblem
         height=float(top - REST_DEPTH),  # the soles as deep in its top, where the env's replay sees them touch it
         box_x=float(near - mid.x),
         depth=box.size[0],
-        onto=STEP_UP_ONTO,
+        onto=onto,
         q0=q,
         down=False,
         obstacles=(keep_out, *shelves),

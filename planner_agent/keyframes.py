@@ -15,6 +15,7 @@ The subtask-like warm start (Sec. IV-C-2) is the problem's ``q_guess``, which th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -161,3 +162,42 @@ def keyframe_in_scene(kf, now: ScenePose) -> tuple[np.ndarray, tuple[float, floa
         return q, None
     mid = now.to_world(0.5 * (np.asarray(feet["left_foot"]) + np.asarray(feet["right_foot"])))
     return q, (float(mid[0]), float(mid[1]))
+
+
+class KeyframeGuide(NamedTuple):
+    """A perceived keyframe on a scenario's chain: the planner subtask, its phase and node (``at``) for eq. (9) and
+    the warm start, the walk whose final stance takes eq. (10) ("" for none), and the keyframe in the scene being
+    planned."""
+
+    subtask: str
+    phase: str
+    at: str
+    walk: str
+    q: np.ndarray  # the keyframe's configuration in this scene
+    feet_xy: tuple[float, float] | None
+    contacts: dict[str, tuple[float, float, float]]  # end effector -> contact point in its object's body frame
+
+
+def apply_guides(problem, name: str, guides: dict[str, KeyframeGuide], terms: KeyframeTerms):
+    """``problem`` (a ``problem.WholeBodyProblem``, subtask ``name``) with the keyframe terms its guides ask for."""
+    targets, free, q_guess = list(problem.keyframes), problem.free_footsteps, problem.q_guess
+    for g in guides.values():
+        if g.walk == name and terms.foot and g.feet_xy is not None:  # eq. (10) on the walk's final stance
+            targets.append(KeyframeTarget(problem.schedule.phases[-1].name, feet_xy=g.feet_xy))
+            free = True
+        if g.subtask != name:
+            continue
+        if terms.base:
+            targets.append(KeyframeTarget.from_configuration(g.phase, g.q, at=g.at))
+        if terms.warm_start:  # the keyframe over the phase's stance (the soles' midpoint of its first node)
+            nodes = problem.phase_nodes(g.phase)
+            soles = problem.schedule.sole_targets()
+            mid = 0.5 * sum(np.asarray(soles[f][nodes[0]][0].pos[:2]) for f in ("left_sole", "right_sole"))
+            q = np.array(g.q, float)
+            if g.feet_xy is not None:
+                q[:2] += mid - np.asarray(g.feet_xy)
+            q_guess = np.array(
+                problem.q_guess if problem.q_guess is not None else np.tile(problem.q0, (problem.n_nodes, 1))
+            )
+            q_guess[nodes[nodes > 0]] = q
+    return dataclasses.replace(problem, keyframes=tuple(targets), free_footsteps=free, q_guess=q_guess)

@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 
 from locoman.envs import constants as c
-from locoman.perception.retarget import RetargetConfig
+from locoman.perception.retarget import FLOOR_REACH_RETARGET, RetargetConfig
 from locoman.planner_agent.collision import Obstacle
 from locoman.planner_agent.model import NQ, SOLE_CENTRE, SOLE_HALF_SIZE, G1Symbolic
 from locoman.planner_agent.phases import (
@@ -480,9 +480,7 @@ FLOOR_PICKUP = {
     "grasp_height": 0.09,
     "standoff": 0.38,
     "leg_clearance": 0.02,
-    "retarget": RetargetConfig(
-        pelvis_orientation_cost=0.0, com_cost=1.0, posture_cost=0.01, torso_pitch=0.95, torso_cost=10.0
-    ),
+    "retarget": FLOOR_REACH_RETARGET,
     "waist_torque_max": 45.0,
     "leg_torque_ratio": 0.95,
     "arm_torque_ratio": 0.95,

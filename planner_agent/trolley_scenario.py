@@ -34,9 +34,10 @@ from locoman.envs import constants as c
 from locoman.planner_agent.collision import SHAPES, Obstacle
 from locoman.planner_agent.keyframes import (
     CONTACT_TOLERANCE,
-    KeyframeTarget,
+    KeyframeGuide,
     KeyframeTerms,
     ScenePose,
+    apply_guides,
     check_keyframe,
     keyframe_in_scene,
     perceived_pose,
@@ -344,7 +345,7 @@ def plan_trolley_scenario(
 
     def solve(name: str, problem: WholeBodyProblem) -> bool:
         nonlocal q
-        problem = _guided(problem, name, guides, terms)
+        problem = apply_guides(problem, name, guides, terms)
         if collisions == "paper":
             problem = _paper_collisions(problem, box_body.name, platform.name)
         plan = opt.solve(problem, max_iter=max_iter, progress=on_iteration)
@@ -587,16 +588,6 @@ def _paper_collisions(problem: WholeBodyProblem, box: str, platform: str) -> Who
     return dataclasses.replace(problem, obstacles=tuple(form(ob) for ob in problem.obstacles))
 
 
-class _Guide(NamedTuple):
-    subtask: str
-    phase: str
-    at: str
-    walk: str
-    q: np.ndarray  # the keyframe's configuration in this scene
-    feet_xy: tuple[float, float] | None
-    contacts: dict[str, tuple[float, float, float]]  # end effector -> contact point in its object's body frame
-
-
 def _handle_obstacle(trolley: TrolleyObject, xy, yaw: float) -> Obstacle:
     """The trolley's handle frame (the bar and its two posts, from the platform's rear edge to the bar, grown by
     2 cm) as a box the arms and palms stay out of: rounding the rear corner to the handle, a swinging wrist went
@@ -613,7 +604,7 @@ def _handle_obstacle(trolley: TrolleyObject, xy, yaw: float) -> Obstacle:
     return Obstacle(f"{trolley.name}_handle", (*centre, (z0 + z1) / 2), tuple(half), ("upper_body", "arms", "palms"))
 
 
-def _keyframe_guides(env, keyframes, distance: float) -> dict[str, _Guide]:
+def _keyframe_guides(env, keyframes, distance: float) -> dict[str, KeyframeGuide]:
     """:data:`S2_KEYFRAMES` of ``keyframes`` in ``env``'s scene, checked against the objects where they stand now."""
     from locoman.perception.surfaces import ObjectSurface
 
@@ -642,7 +633,7 @@ def _keyframe_guides(env, keyframes, distance: float) -> dict[str, _Guide]:
         local = {x.end_effector: tuple(map(float, perceived_pose(kf).to_local(x.position))) for x in kf.contacts}
         if name == trolley.name:
             _check_handle_contacts(kf.subtask, local, trolley)
-        out[kf.subtask] = _Guide(*S2_KEYFRAMES[kf.subtask], *keyframe_in_scene(kf, here), local)
+        out[kf.subtask] = KeyframeGuide(*S2_KEYFRAMES[kf.subtask], *keyframe_in_scene(kf, here), local)
     return out
 
 
@@ -658,31 +649,6 @@ def _check_handle_contacts(subtask: str, points: dict, trolley: TrolleyObject) -
             )
     if set(HANDS) <= set(points) and points["left_hand"][1] <= points["right_hand"][1]:
         raise ValueError(f"keyframe {subtask!r}: the left hand's contact is not left of the right hand's on the handle")
-
-
-def _guided(problem: WholeBodyProblem, name: str, guides: dict[str, _Guide], terms: KeyframeTerms):
-    """``problem`` (subtask ``name``) with the keyframe terms its guides ask for."""
-    targets, free, q_guess = list(problem.keyframes), problem.free_footsteps, problem.q_guess
-    for g in guides.values():
-        if g.walk == name and terms.foot and g.feet_xy is not None:  # eq. (10) on the walk's final stance
-            targets.append(KeyframeTarget(problem.schedule.phases[-1].name, feet_xy=g.feet_xy))
-            free = True
-        if g.subtask != name:
-            continue
-        if terms.base:
-            targets.append(KeyframeTarget.from_configuration(g.phase, g.q, at=g.at))
-        if terms.warm_start:  # the keyframe over the phase's stance (the soles' midpoint of its first node)
-            nodes = problem.phase_nodes(g.phase)
-            soles = problem.schedule.sole_targets()
-            mid = 0.5 * sum(np.asarray(soles[f][nodes[0]][0].pos[:2]) for f in ("left_sole", "right_sole"))
-            q = np.array(g.q, float)
-            if g.feet_xy is not None:
-                q[:2] += mid - np.asarray(g.feet_xy)
-            q_guess = np.array(
-                problem.q_guess if problem.q_guess is not None else np.tile(problem.q0, (problem.n_nodes, 1))
-            )
-            q_guess[nodes[nodes > 0]] = q
-    return dataclasses.replace(problem, keyframes=tuple(targets), free_footsteps=free, q_guess=q_guess)
 
 
 def solve_holistic(

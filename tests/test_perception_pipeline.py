@@ -61,7 +61,50 @@ def test_demonstrator_stands_clear_of_the_scene(trolley_run):
         assert offset.max() > 0.03, (site, offset)  # the sole centre more than 3 cm outside the platform
 
 
-def test_unreachable_demonstrator_is_an_error(tmp_path):
+@pytest.fixture(scope="module")
+def basket_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("basket_inputs")
+    truth = write_synthetic_inputs("basket", folder)
+    keyframes = perceive("basket", load_observations(folder, "basket"), progress=False)
+    return folder, truth, keyframes
+
+
+def test_s1_keyframes_bow_to_the_box_on_the_floor(basket_run):
+    """S1's demonstrator grasps the box on the floor near its top edges, bowed from the hips, and the pipeline's IK
+    follows the human's lean: each floor keyframe reaches its contacts within 1 cm with the pelvis above 0.3 m (level,
+    it squatted to 0.18 m) and tilted forward; the on-box keyframes stand on the box's top."""
+    _, truth, ks = basket_run
+    assert [k.subtask for k in ks.keyframes] == list(truth["subtasks"])
+    errors = []
+    for kf in ks.keyframes:
+        true = truth["subtasks"][kf.subtask]["contacts"]
+        errors += [np.linalg.norm(np.asarray(x.position) - true[x.end_effector]) for x in kf.contacts]
+        assert max(kf.provenance["retarget_errors_m"].values()) < 0.01, kf.provenance["retarget_errors_m"]
+    assert np.median(errors) < 0.05, errors
+    for name in ("box_picked", "box_placed"):
+        q = ks.by_subtask(name).robot_q
+        assert q[2] > 0.3 and q[4] > 0.3, (name, q[2], q[4])  # pelvis height [m], pitch [rad]
+    for name in ("on_box", "basket_lifted"):
+        assert ks.by_subtask(name).robot_q[2] > 0.9  # on the 0.22 m box
+
+
+def test_shipped_s1_keyframes_are_the_pipelines_output(basket_run):
+    from locoman.perception.keyframes import default_keyframes
+
+    _, _, ks = basket_run
+    shipped = default_keyframes("basket_retrieval")
+    assert [k.subtask for k in shipped.keyframes] == [k.subtask for k in ks.keyframes]
+    for a, b in zip(shipped.keyframes, ks.keyframes, strict=True):
+        np.testing.assert_allclose(a.robot_q, b.robot_q, atol=1e-6)
+        np.testing.assert_allclose([c.position for c in a.contacts], [c.position for c in b.contacts], atol=1e-6)
+
+
+def test_unreachable_demonstrator_is_an_error(tmp_path, monkeypatch):
+    """Without the floor reach (the palms on the side faces' centres, the pelvis level) the G1 cannot place S1's box:
+    an error naming the subtask, not a keyframe."""
+    from locoman.perception import synthetic_inputs
+
+    monkeypatch.setattr(synthetic_inputs, "FLOOR_REACH_TOP", 0.0)
     with pytest.raises(ValueError, match="demonstrator of basket_retrieval's 'box_placed' misses its targets"):
         write_synthetic_inputs("basket", tmp_path)
 

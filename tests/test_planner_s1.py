@@ -84,3 +84,61 @@ def test_s1_end_to_end_succeeds():
     flags = _flags_at_end(env, plan)
     assert flags["box_placed"] and flags["on_box"] and flags["basket_lifted"], flags
     assert env.evaluate()["success"]
+
+
+def test_s1_keyframes_map_onto_the_chain():
+    """The shipped S1 keyframes (perception's output on its synthetic inputs) on the planner's subtasks: the palms'
+    contacts on the box's and the basket's side faces 2 cm inside their top edges, the soles' on the placed box's
+    top, the place's and step-up's configurations moved with the box to the scenario's target, eq. (10)'s feet on
+    the walks that end at them."""
+    from locoman.perception.keyframes import default_keyframes
+    from locoman.planner_agent.basket_scenario import GRIP_EDGE_MARGIN, S1_KEYFRAMES, _s1_guides
+
+    env = _env()
+    guides = _s1_guides(env, default_keyframes("basket_retrieval"))
+    assert set(guides) == set(S1_KEYFRAMES)
+    box = env.scenario.object("box")
+    for name in ("box_picked", "box_placed"):
+        for hand, p in guides[name].contacts.items():
+            assert abs(abs(p[1]) - box.size[1] / 2) < 1e-9 and np.sign(p[1]) == (1 if hand == "left_hand" else -1)
+            assert p[2] <= box.size[2] - GRIP_EDGE_MARGIN + 1e-9 and p[2] > box.size[2] / 2  # near the top
+    basket = env.scenario.object("basket")
+    assert all(p[2] <= basket.size[2] - GRIP_EDGE_MARGIN + 1e-9 for p in guides["basket_lifted"].contacts.values())
+    assert all(abs(p[2] - box.size[2]) < 0.01 for p in guides["on_box"].contacts.values())
+    target = next(s.target for s in env.scenario.subtasks if s.name == "box_placed")
+    feet = np.asarray(guides["on_box"].feet_xy)
+    assert np.all(np.abs(feet - target.pos[:2]) < np.asarray(box.size[:2]) / 2)  # over the placed box
+    assert guides["box_picked"].walk == "approach" and guides["basket_lifted"].walk == ""
+
+
+def test_bad_s1_keyframes_name_the_subtask():
+    import dataclasses
+
+    from locoman.perception.keyframes import Contact, KeyframeSet, default_keyframes
+    from locoman.planner_agent.basket_scenario import _s1_guides
+
+    env, ks = _env(), default_keyframes("basket_retrieval")
+
+    def changed(subtask, **kw):
+        frames = tuple(dataclasses.replace(k, **kw) if k.subtask == subtask else k for k in ks.keyframes)
+        return KeyframeSet(ks.scenario, frames)
+
+    with pytest.raises(ValueError, match="keyframes are for 'trolley'"):
+        _s1_guides(env, default_keyframes("trolley"))
+    kf = ks.by_subtask("box_picked")
+    away = tuple(
+        Contact(x.end_effector, (x.position[0], x.position[1] + 0.1, x.position[2]), x.object) for x in kf.contacts
+    )
+    with pytest.raises(ValueError, match="keyframe 'box_picked': the left_hand contact is .* off the surface"):
+        _s1_guides(env, changed("box_picked", contacts=away))
+    kf = ks.by_subtask("on_box")
+    side = tuple(
+        Contact(x.end_effector, (x.position[0] - 0.23, x.position[1], 0.1), x.object)
+        for x in kf.contacts  # near face
+    )
+    with pytest.raises(ValueError, match="keyframe 'on_box': the left_foot contact is not on the top of 'box'"):
+        _s1_guides(env, changed("on_box", contacts=side))
+    kf = ks.by_subtask("basket_lifted")
+    missed = {**kf.provenance, "retarget_errors_m": {"left_hand": 0.2}}
+    with pytest.raises(ValueError, match="keyframe 'basket_lifted' is infeasible: .* left_hand target by 20.0 cm"):
+        _s1_guides(env, changed("basket_lifted", provenance=missed))

@@ -14,8 +14,9 @@ For each subtask (in order):
 5. **Retargeting** to a G1 configuration (``retarget``), with the human's foot positions, hip heading and knee /
    elbow angles; foot heights come from the task (on the box for stepping subtasks, else the floor). A human bowing
    more than :data:`BOW_LEAN` (the hips-to-shoulders line from the vertical, forward) gives the torso's pitch too,
-   the pelvis free to tilt (``retarget.FLOOR_REACH_RETARGET``'s weights): held level, the G1 reaching a box on the
-   floor squats to 18 cm.
+   the pelvis free to pitch (``retarget.FLOOR_REACH_RETARGET``'s torso weight): held level, the G1 reaching a box on
+   the floor squats to 18 cm; its roll stays held (free, the perceived feet 6 cm off the grasp's centre line rolled
+   it 0.32 rad).
 """
 
 from __future__ import annotations
@@ -218,8 +219,10 @@ def perceive_subtask(
     yaw = math.atan2(hip_line[1], hip_line[0]) - math.pi / 2
     trunk = sum(world(f"{s}_shoulder") - world(f"{s}_hip") for s in ("left", "right"))
     lean = math.atan2(float(trunk[:2] @ [math.cos(yaw), math.sin(yaw)]), float(trunk[2]))
-    if lean > BOW_LEAN:  # a bowing human: the torso's pitch retargeted, the pelvis free to tilt with it
-        bow = {"torso_pitch": lean, "torso_cost": FLOOR_REACH_RETARGET.torso_cost, "pelvis_orientation_cost": 0.0}
+    if lean > BOW_LEAN:  # a bowing human: the torso's pitch retargeted, the pelvis free to pitch with it
+        level = float(retargeter.cfg.pelvis_orientation_cost)  # its roll and yaw held as before
+        bow = {"torso_pitch": lean, "torso_cost": FLOOR_REACH_RETARGET.torso_cost}
+        bow["pelvis_orientation_cost"] = (level, 0.0, level)
         retargeter = retargeter.with_config(dataclasses.replace(retargeter.cfg, **bow))
     targets = RetargetTargets(
         hands,

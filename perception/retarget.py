@@ -47,7 +47,7 @@ class RetargetConfig:
     hand_cost: float = 10.0
     foot_position_cost: float = 10.0
     foot_orientation_cost: float = 3.0
-    pelvis_orientation_cost: float = 1.0
+    pelvis_orientation_cost: float | tuple[float, float, float] = 1.0  # per pelvis axis (roll, pitch, yaw) if 3
     pelvis_height_cost: float = 0.0
     com_cost: float = 0.0  # the whole-body CoM over the feet's midpoint, horizontally (KEYFRAME_RETARGET)
     posture_cost: float = 0.05

@@ -42,7 +42,7 @@ from locoman.planner_agent.primitives import (
     step_up_problem,
     walk_to,
 )
-from locoman.planner_agent.problem import TrajectoryOptimizer, WholeBodyProblem
+from locoman.planner_agent.problem import ARMS, TrajectoryOptimizer, WholeBodyProblem
 from locoman.planner_agent.trolley_scenario import (
     CARRY,
     CARRY_WEIGHTS,
@@ -76,6 +76,9 @@ STAND_S = 2.0
 # shins keep out of it grown by STEP_UP_MARGIN (primitives.step_up_from_scenario's settings).
 STEP_UP_ONTO = 0.13
 STEP_UP_MARGIN = 0.03
+STEP_UP_MAX_YAW = (
+    0.2  # [rad] the placed box turned from the robot's heading at most (half S1's target tolerance is 0.15)
+)
 # The basket: each palm on the outer face of a side wall this far below its rim [m], lifted this far [m] (the env's
 # basket_lifted asks for lift_height, 5 cm), the shelf kept out of the arms and torso grown by BASKET_SHELF_MARGIN,
 # checked at the quarters of each interval too (the arm spheres do not reach the wrist and elbow meshes' edges: with
@@ -310,18 +313,27 @@ def _basket(env, model: G1Symbolic, q: np.ndarray, grasp: dict | None = None) ->
 def _step_up(model: G1Symbolic, q: np.ndarray, box, shelves, onto: float = STEP_UP_ONTO) -> WholeBodyProblem:
     """Onto the placed ``box`` (``ObjectSpec`` at rest) from ``q`` (the place's end, facing the box along +x):
     ``primitives.step_up_problem`` from that configuration, ending with both soles on the box's top, their centres
-    ``onto`` [m] past its near face."""
+    ``onto`` [m] past its near face. The arms' posture reference is the standing one and their range free: the place
+    can end with the arms still raised forward as they held the box, and kept within ``arm_range`` of that posture
+    (the walks' default) the step-up of the 2.5 kg, +0.6 rad cell was infeasible (the raised arms against the basket's
+    clearance; 641 iterations), with the standing reference it converged in 55 (diagnostic runs). The box may stand
+    turned by up to :data:`STEP_UP_MAX_YAW` (``set_down_pose``): each sole then lands at least ``onto`` past the near
+    face where it crosses it."""
     mid = sole_midpoint(model, q)
-    if abs(box.yaw) > 1e-3 or abs(mid.yaw) > 0.05:
+    if abs(box.yaw) > STEP_UP_MAX_YAW or abs(mid.yaw) > 0.05:
         raise ValueError(
-            f"the step-up needs the box axis-aligned and the robot facing +x (box yaw {box.yaw:.3f}, robot "
-            f"{mid.yaw:.3f} rad)"
+            f"the step-up needs the box within {STEP_UP_MAX_YAW} rad of axis-aligned and the robot facing +x (box yaw "
+            f"{box.yaw:.3f}, robot {mid.yaw:.3f} rad)"
         )
-    near = box.centre[0] - box.size[0] / 2
+    cy, sy = math.cos(box.yaw), math.sin(box.yaw)
+    near = max(  # where each sole's line along +x meets the near face, the farther one [m]
+        box.centre[0] + (-box.size[0] / 2 - (s.pos[1] - box.centre[1]) * sy) / cy for s in sole_footsteps(model, q)
+    )
     grown = tuple(float(v) / 2 + STEP_UP_MARGIN for v in box.size)
-    keep_out = Obstacle(box.name, (box.centre[0], box.centre[1], box.size[2] / 2), grown, ("feet", "shins"))
+    centre = (box.centre[0], box.centre[1], box.size[2] / 2)
+    keep_out = Obstacle(box.name, centre, grown, ("feet", "shins"), yaw=float(box.yaw))
     top = box.centre[2] + box.size[2] / 2  # the box rests REST_DEPTH deep in the floor
-    return step_up_problem(
+    problem = step_up_problem(
         model,
         height=float(top - REST_DEPTH),  # the soles as deep in its top, where the env's replay sees them touch it
         box_x=float(near - mid.x),
@@ -330,7 +342,27 @@ def _step_up(model: G1Symbolic, q: np.ndarray, box, shelves, onto: float = STEP_
         q0=q,
         down=False,
         obstacles=(keep_out, *shelves),
+        arm_range=None,
     )
+    arms = tuple(map(float, standing_q0(model, 0.0, 0.0)[ARMS]))
+    phases = tuple(dataclasses.replace(ph, arm_posture=arms) for ph in problem.schedule.phases)
+    return dataclasses.replace(problem, schedule=Schedule(phases))
+
+
+def set_down_pose(box, target) -> tuple[float, tuple[float, float, float]]:
+    """Where the place sets the carried ``box`` (``ObjectSpec``) down for ``target`` (``Placement``): (yaw [rad], its
+    centre [m]): at the target's position and yaw, but with the box's offset across the target's heading and its yaw
+    relative to the target's kept, each within half the target's tolerance. The carry lets the box turn and slide in
+    the grip (-0.095 rad and 3 cm in the 5 kg, 0 rad cell); turned back to the target's yaw in the hands while it is
+    lowered, that place stopped at its 600-iteration limit, set down as held it converged (diagnostic runs)."""
+    lateral = np.array([-math.sin(target.yaw), math.cos(target.yaw)])
+    half = target.pos_tolerance / 2
+    side = float(np.clip((np.asarray(box.centre[:2]) - target.pos[:2]) @ lateral, -half, half))
+    turn = float(
+        np.clip(math.remainder(box.yaw - target.yaw, math.pi), -target.yaw_tolerance / 2, target.yaw_tolerance / 2)
+    )
+    xy = np.asarray(target.pos[:2], float) + side * lateral
+    return float(target.yaw) + turn, (float(xy[0]), float(xy[1]), box.size[2] / 2 - REST_DEPTH)
 
 
 def _floor_place(env, model: G1Symbolic, q: np.ndarray, box, grips, target, shelves) -> WholeBodyProblem:
@@ -339,12 +371,12 @@ def _floor_place(env, model: G1Symbolic, q: np.ndarray, box, grips, target, shel
     floor's), ``set_down`` (resting at the target, the palms still on it), ``release`` (the palms let go, each
     leaving its face and sliding at most ``RELEASE_SLIP`` along it) and ``stand``. The rows and the legs' keep-out of
     the floor pick-up (``FLOOR_PICKUP``), S2's place weights; warm start: the IK of the pick-up's grasp at the target
-    (torso bowed from the hips), blended from and back to standing."""
+    (torso bowed from the hips), blended from and back to standing. The box is set down at :func:`set_down_pose`."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
 
     left, right = sole_footsteps(model, q)
-    rest = (float(target.pos[0]), float(target.pos[1]), box.size[2] / 2 - REST_DEPTH)
-    on_floor = (ObjectSupport(box.name, "resting", pos=rest, yaw=float(target.yaw)),)
+    yaw, rest = set_down_pose(box, target)
+    on_floor = (ObjectSupport(box.name, "resting", pos=rest, yaw=yaw),)
     lower_n = max(1, round(PLACE_LOWER_S / PLACE_LOWER_NODE_S))
     release_n, stand_n = round(RELEASE_S / 0.1), round(STAND_S / 0.25)
     sched = Schedule(
@@ -361,8 +393,8 @@ def _floor_place(env, model: G1Symbolic, q: np.ndarray, box, grips, target, shel
     ik = Retargeter(FLOOR_PICKUP["retarget"])
     R = np.array(
         [
-            [math.cos(target.yaw), -math.sin(target.yaw), 0.0],
-            [math.sin(target.yaw), math.cos(target.yaw), 0.0],
+            [math.cos(yaw), -math.sin(yaw), 0.0],
+            [math.sin(yaw), math.cos(yaw), 0.0],
             [0, 0, 1.0],
         ]
     )

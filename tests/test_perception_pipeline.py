@@ -72,7 +72,7 @@ def basket_run(tmp_path_factory):
 def test_s1_keyframes_bow_to_the_box_on_the_floor(basket_run):
     """S1's demonstrator grasps the box on the floor near its top edges, bowed from the hips, and the pipeline's IK
     follows the human's lean: each floor keyframe reaches its contacts within 1 cm with the pelvis above 0.3 m (level,
-    it squatted to 0.18 m) and tilted forward; the on-box keyframes stand on the box's top."""
+    it squatted to 0.18 m), pitched forward and not rolled; the on-box keyframes stand on the box's top."""
     _, truth, ks = basket_run
     assert [k.subtask for k in ks.keyframes] == list(truth["subtasks"])
     errors = []
@@ -83,7 +83,7 @@ def test_s1_keyframes_bow_to_the_box_on_the_floor(basket_run):
     assert np.median(errors) < 0.05, errors
     for name in ("box_picked", "box_placed"):
         q = ks.by_subtask(name).robot_q
-        assert q[2] > 0.3 and q[4] > 0.3, (name, q[2], q[4])  # pelvis height [m], pitch [rad]
+        assert q[2] > 0.3 and q[4] > 0.3 and abs(q[3]) < 0.05, (name, q[2:5])  # pelvis height [m]; pitch, roll [rad]
     for name in ("on_box", "basket_lifted"):
         assert ks.by_subtask(name).robot_q[2] > 0.9  # on the 0.22 m box
 

@@ -76,9 +76,12 @@ STAND_S = 2.0
 # shins keep out of it grown by STEP_UP_MARGIN (primitives.step_up_from_scenario's settings).
 STEP_UP_ONTO = 0.13
 STEP_UP_MARGIN = 0.03
-STEP_UP_MAX_YAW = (
-    0.2  # [rad] the placed box turned from the robot's heading at most (half S1's target tolerance is 0.15)
-)
+# The placed box turned from the robot's heading by at most this much [rad] (half S1's target tolerance is 0.15).
+STEP_UP_MAX_YAW = 0.2
+# A keyframe's footholds on the box land at most this far past its near face [m] (the top's middle): perception's
+# on_box soles, 0.22 m past it, left the step-up infeasible (the toes 2 cm from the shelf's keep-out, the arms
+# against the shelf's front); from 0.16 and 0.18 it and the basket converged (diagnostic runs, 5 kg +0.6 rad).
+STEP_UP_MAX_ONTO = 0.18
 # The basket: each palm on the outer face of a side wall this far below its rim [m], lifted this far [m] (the env's
 # basket_lifted asks for lift_height, 5 cm), the shelf kept out of the arms and torso grown by BASKET_SHELF_MARGIN,
 # checked at the quarters of each interval too (the arm spheres do not reach the wrist and elbow meshes' edges: with
@@ -95,15 +98,23 @@ BASKET_CLEARANCE = 0.05
 FLOOR_BOX_CLEARANCE = 0.03
 
 # Perception's S1 keyframes on the chain: subtask -> (the planner subtask and its phase and node for eq. (9) and the
-# warm start, the walk whose final stance takes eq. (10); "" for none: the basket is taken where the step-up ended).
-# The box's two keyframes hold it on the floor (the pick-up's grasp, the place's set-down at the scenario's target);
-# ``on_box`` is the step-up's end, both soles on the placed box.
+# warm start, the walk whose final stance takes eq. (10): "" for none, see below). The box's two keyframes hold it on
+# the floor (the pick-up's grasp, the place's set-down at the scenario's target); ``on_box`` is the step-up's end,
+# both soles on the placed box. The keyframes' stances are the walks' goals instead of eq. (10)'s cost on free
+# footsteps: with the footsteps free, the approach from the 5 kg, +0.6 rad reset ended its final stance 20 cm from
+# eq. (10)'s target even with the footstep plan (their initial guess) ending on it, with or without the box's
+# keep-out (diagnostic runs), and the floor pick-up from there stopped at its iteration limit.
 S1_KEYFRAMES = {
-    "box_picked": ("pickup", "grasp", "first", "approach"),
-    "box_placed": ("place", "set_down", "first", "carry"),
-    "on_box": ("step_up", "on_box", "last", "step_up"),
+    "box_picked": ("pickup", "grasp", "first", ""),
+    "box_placed": ("place", "set_down", "first", ""),
+    "on_box": ("step_up", "on_box", "last", ""),
     "basket_lifted": ("basket", "grasp", "first", ""),
 }
+# A keyframe's stance (eq. (10)'s feet) for a box on the floor is moved back to at least this far behind the box's
+# grasp line [m] along its heading: nearer, the toes stand in the box's keep-out (perception put box_picked's soles
+# 8 cm nearer than the demonstrator's, 0.30 m: the approach's free footsteps then ended 17 cm to the side of it; the
+# floor pick-up converged from 0.33 m and 0.38 m and was infeasible from 0.28 m, in diagnostic runs).
+MIN_FLOOR_STANDOFF = 0.33
 # A keyframe's palm contact is moved onto its side face at least this far [m] inside the face's edges: the palm
 # sphere presses a face (the G1's hands cannot hook over a rim), and the basket's contacts are its rims' centres, on
 # the top edge (the pick-up's palms sit 2 cm under it without keyframes too, BASKET_BELOW_RIM).
@@ -138,9 +149,10 @@ def plan_basket_scenario(
     ``keyframes`` (``perception.keyframes.KeyframeSet`` of S1; None: the IK keyframes only) guide the subtasks as
     :data:`S1_KEYFRAMES` maps them (:func:`_s1_guides`): their contacts always (the paper's naive baseline keeps
     them): the palms' are the pick-up's grasp points on the box and the basket's on the basket, the soles' on the
-    box set where the step-up lands; with the ``terms`` switched on (None: all), eq. (9) at the keyframe's node,
-    eq. (10) on the final stance of the walk before it (whose footsteps become free) and the keyframe as the warm
-    start of its phase, as ``trolley_scenario`` does for S2. A keyframe that is infeasible, or whose contacts are
+    box set where the step-up lands (at most :data:`STEP_UP_MAX_ONTO` past its near face); with the ``terms``
+    switched on (None: all), eq. (9) at the keyframe's node and the keyframe as the warm start of its phase, as
+    ``trolley_scenario`` does for S2, and (``foot``) the keyframes' stances on the floor as the approach's and the
+    carry's goals (:data:`S1_KEYFRAMES` says why not eq. (10)). A keyframe that is infeasible, or whose contacts are
     off its object (or, for the soles, off the box's top), raises ``ValueError`` naming its subtask.
 
     ``approach``: to the pick-up stance, ``FLOOR_PICKUP["standoff"]`` behind the box's grasp line along its heading,
@@ -180,6 +192,8 @@ def plan_basket_scenario(
     heading = np.array([math.cos(box_yaw), math.sin(box_yaw)])
     if "approach" in subtasks:
         xy = box_pos[:2] - standoff * heading
+        if "box_picked" in guides and terms.foot and guides["box_picked"].feet_xy is not None:
+            xy = np.asarray(guides["box_picked"].feet_xy)  # the footstep plan to the keyframe's stance (eq. 10)
         grown = tuple(float(s) / 2 + FLOOR_BOX_CLEARANCE for s in box_spec.size)
         on_floor = Obstacle(f"{box_spec.name}_on_floor", (*box_pos[:2], box_spec.size[2] / 2), grown, ("feet", "shins"))
         problem = walk_to(model, q, Pose2D(*xy, box_yaw), obstacles=(on_floor, *shelves), name="approach", **walking)
@@ -206,6 +220,8 @@ def plan_basket_scenario(
     target = next(s.target for s in env.scenario.subtasks if s.name == "box_placed")
     facing = float(target.yaw)
     stance = np.asarray(target.pos[:2], float) - standoff * np.array([math.cos(facing), math.sin(facing)])
+    if "box_placed" in guides and terms.foot and guides["box_placed"].feet_xy is not None:
+        stance = np.asarray(guides["box_placed"].feet_xy)
     problem = walk_to(
         model,
         q,
@@ -223,7 +239,9 @@ def plan_basket_scenario(
     if not solve("carry", problem, max_iter) or "place" not in subtasks:
         return out
     box = _box_state(out[-1].plan, box)
-    if not solve("place", _floor_place(env, model, q, box, grips, target, shelves), max(max_iter, PICKUP_MAX_ITER)):
+    guide = guides.get("box_placed") if terms.warm_start else None
+    place = _floor_place(env, model, q, box, grips, target, shelves, None if guide is None else guide.q)
+    if not solve("place", place, max(max_iter, PICKUP_MAX_ITER)):
         return out
     if "step_up" not in subtasks:
         return out
@@ -237,6 +255,7 @@ def plan_basket_scenario(
     onto = STEP_UP_ONTO  # the soles' centres past the box's near face [m]: the keyframe's, or the default
     if "on_box" in guides:
         onto = float(np.mean([p[0] for p in guides["on_box"].contacts.values()])) + box.size[0] / 2
+        onto = min(onto, STEP_UP_MAX_ONTO)
     step_up = _step_up(model, q, box, (*shelves, clear), onto)
     if not solve("step_up", step_up, max_iter) or "basket" not in subtasks:
         return out
@@ -250,7 +269,8 @@ def _s1_guides(env, keyframes) -> dict[str, KeyframeGuide]:
     subtask finds it (the box where it rests now for ``box_picked``, at the scenario's target for ``box_placed`` and
     ``on_box``; the basket on its shelf) and checked (``keyframes.check_keyframe``: feasible, its contacts on the
     object); the palms' contacts (object frame) moved onto their side faces :data:`GRIP_EDGE_MARGIN` inside the
-    edges, the soles' checked to be on the box's top."""
+    edges, the soles' checked to be on the box's top; a stance on the floor at least :data:`MIN_FLOOR_STANDOFF`
+    behind the box."""
     from locoman.perception.surfaces import ObjectSurface
 
     if keyframes.scenario != env.scenario.name:
@@ -277,8 +297,20 @@ def _s1_guides(env, keyframes) -> dict[str, KeyframeGuide]:
                     f"in its frame; the top is {size[2]:.2f} m up, {size[0]:.2f} x {size[1]:.2f} m)"
                 )
             contacts[ee] = tuple(map(float, p))
-        out[kf.subtask] = KeyframeGuide(*S1_KEYFRAMES[kf.subtask], *keyframe_in_scene(kf, here), contacts)
+        q, feet = keyframe_in_scene(kf, here)
+        if feet is not None and kf.subtask in ("box_picked", "box_placed"):
+            feet = _behind(feet, here, MIN_FLOOR_STANDOFF)
+        out[kf.subtask] = KeyframeGuide(*S1_KEYFRAMES[kf.subtask], q, feet, contacts)
     return out
+
+
+def _behind(xy, box: ScenePose, standoff: float) -> tuple[float, float]:
+    """The point ``xy`` moved back along ``box``'s heading (x axis) until it is at least ``standoff`` [m] behind the
+    box's centre."""
+    heading = np.array([math.cos(box.yaw), math.sin(box.yaw)])
+    ahead = float((np.asarray(xy) - [box.x, box.y]) @ heading)
+    out = np.asarray(xy, float) - max(0.0, ahead + standoff) * heading
+    return float(out[0]), float(out[1])
 
 
 def _on_side_face(point: np.ndarray, size: np.ndarray) -> np.ndarray:
@@ -365,13 +397,21 @@ def set_down_pose(box, target) -> tuple[float, tuple[float, float, float]]:
     return float(target.yaw) + turn, (float(xy[0]), float(xy[1]), box.size[2] / 2 - REST_DEPTH)
 
 
-def _floor_place(env, model: G1Symbolic, q: np.ndarray, box, grips, target, shelves) -> WholeBodyProblem:
+def _sole_mid_xy(model: G1Symbolic, q: np.ndarray) -> np.ndarray:
+    mid = sole_midpoint(model, q)
+    return np.array([mid.x, mid.y])
+
+
+def _floor_place(
+    env, model: G1Symbolic, q: np.ndarray, box, grips, target, shelves, q_keyframe: np.ndarray | None = None
+) -> WholeBodyProblem:
     """The place of the carried ``box`` (``ObjectSpec`` where the carry left it) on the floor at ``target`` (the
     scenario's ``Placement``), from ``q`` (the carry's end, at rest): ``lower`` (carried, its reference height the
     floor's), ``set_down`` (resting at the target, the palms still on it), ``release`` (the palms let go, each
     leaving its face and sliding at most ``RELEASE_SLIP`` along it) and ``stand``. The rows and the legs' keep-out of
     the floor pick-up (``FLOOR_PICKUP``), S2's place weights; warm start: the IK of the pick-up's grasp at the target
-    (torso bowed from the hips), blended from and back to standing. The box is set down at :func:`set_down_pose`."""
+    (torso bowed from the hips), or the configuration ``q_keyframe`` (perception's ``box_placed``, moved onto this
+    stance), blended from and back to standing. The box is set down at :func:`set_down_pose`."""
     from locoman.perception.retarget import Retargeter, RetargetTargets
 
     left, right = sole_footsteps(model, q)
@@ -412,10 +452,15 @@ def _floor_place(env, model: G1Symbolic, q: np.ndarray, box, grips, target, shel
         )
         return ik.solve(targets, initial_qpos=initial).qpos
 
-    qpos_set = keyframe(0.0)
-    q_set = G1Symbolic.from_mujoco(qpos_set)
-    q_out = G1Symbolic.from_mujoco(keyframe(0.08, qpos_set))
     mid = sole_midpoint(model, q)
+    if q_keyframe is None:
+        qpos_set = keyframe(0.0)
+        q_set = G1Symbolic.from_mujoco(qpos_set)
+    else:  # the keyframe over this stance (its soles' midpoint moved onto the stance's)
+        q_set = np.array(q_keyframe, float)
+        q_set[:2] += np.array([mid.x, mid.y]) - _sole_mid_xy(model, q_set)
+        qpos_set = G1Symbolic.to_mujoco(q_set)[0]
+    q_out = G1Symbolic.from_mujoco(keyframe(0.08, qpos_set))
     q_stand = standing_q0(model, mid.x, mid.y, mid.yaw, float(left.pos[2]))
 
     def blend(a, b, n):

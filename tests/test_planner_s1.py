@@ -70,6 +70,34 @@ def test_s1_walks_to_the_box_and_picks_it_up_from_the_floor():
     assert _flags_at_end(env, plan)["box_picked"]
 
 
+def test_s1_keyframe_guided_approach_and_pickup():
+    """AllKeyframe (perception's shipped S1 keyframes, every term on) from the same reset: the approach walks to the
+    ``box_picked`` keyframe's stance (moved back to MIN_FLOOR_STANDOFF), the pick-up grasps at its contacts with
+    eq. (9) at the grasp's first node and its configuration as that phase's warm start; both converge, the figures of
+    the test above hold and the env says ``box_picked``."""
+    from locoman.perception.keyframes import default_keyframes
+    from locoman.planner_agent.basket_scenario import _s1_guides
+    from locoman.planner_agent.primitives import sole_midpoint
+
+    env, model = _env(), G1Symbolic()
+    ks = default_keyframes("basket_retrieval")
+    results = plan_basket_scenario(env, TrajectoryOptimizer(model), subtasks=("approach", "pickup"), keyframes=ks)
+    assert [(r.name, r.plan.solver.status) for r in results] == [
+        ("approach", "Solve_Succeeded"),
+        ("pickup", "Solve_Succeeded"),
+    ]
+    guide = _s1_guides(_env(), ks)["box_picked"]
+    end = sole_midpoint(model, results[0].plan.q[-1])
+    assert np.hypot(end.x - guide.feet_xy[0], end.y - guide.feet_xy[1]) < 1e-6  # the keyframe's stance
+    pickup = results[1].problem
+    assert [k.phase for k in pickup.keyframes] == ["grasp"]  # eq. (9)
+    grips = {g.frame: g.pos for g in pickup.schedule.phases[1].contacts if g.obj == "box"}
+    assert abs(grips["left_hand"][0] - guide.contacts["left_hand"][0]) < 1e-9  # the keyframe's contact, along x
+    plan = chain(results)
+    _check(env, plan, model, robot_object=0.01, self_=0.02, torque=1.05)
+    assert _flags_at_end(env, plan)["box_picked"]
+
+
 @pytest.mark.slow
 def test_s1_end_to_end_succeeds():
     """The whole scenario (~9 min here): the carry to the shelf, the place in front of it, the step onto the box and
@@ -92,7 +120,7 @@ def test_s1_keyframes_map_onto_the_chain():
     top, the place's and step-up's configurations moved with the box to the scenario's target, eq. (10)'s feet on
     the walks that end at them."""
     from locoman.perception.keyframes import default_keyframes
-    from locoman.planner_agent.basket_scenario import GRIP_EDGE_MARGIN, S1_KEYFRAMES, _s1_guides
+    from locoman.planner_agent.basket_scenario import GRIP_EDGE_MARGIN, MIN_FLOOR_STANDOFF, S1_KEYFRAMES, _s1_guides
 
     env = _env()
     guides = _s1_guides(env, default_keyframes("basket_retrieval"))
@@ -108,7 +136,9 @@ def test_s1_keyframes_map_onto_the_chain():
     target = next(s.target for s in env.scenario.subtasks if s.name == "box_placed")
     feet = np.asarray(guides["on_box"].feet_xy)
     assert np.all(np.abs(feet - target.pos[:2]) < np.asarray(box.size[:2]) / 2)  # over the placed box
-    assert guides["box_picked"].walk == "approach" and guides["basket_lifted"].walk == ""
+    assert all(g.walk == "" for g in guides.values())  # the stances are the walks' goals, not eq. (10)
+    behind = env.data.xpos[env.model.body("box").id][0] - guides["box_picked"].feet_xy[0]  # the box faces +x
+    assert behind >= MIN_FLOOR_STANDOFF - 1e-9  # perception's stance, 0.30 m behind, moved back out of the box
 
 
 def test_bad_s1_keyframes_name_the_subtask():

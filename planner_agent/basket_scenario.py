@@ -83,10 +83,11 @@ STEP_UP_MAX_YAW = 0.2
 # against the shelf's front); from 0.16 and 0.18 it and the basket converged (diagnostic runs, 5 kg +0.6 rad).
 STEP_UP_MAX_ONTO = 0.18
 # The basket: each palm on the outer face of a side wall this far below its rim [m], lifted this far [m] (the env's
-# basket_lifted asks for lift_height, 5 cm), the shelf kept out of the arms and torso grown by BASKET_SHELF_MARGIN,
-# checked at the quarters of each interval too (the arm spheres do not reach the wrist and elbow meshes' edges: with
-# 1.5 cm and the half-way points only, a wrist went 1 cm into the shelf's side panel at the nodes and swept 5 cm into
-# it between two; diagnostic runs).
+# basket_lifted asks for lift_height, 5 cm), the shelf kept out of the arms, palms and torso grown by
+# BASKET_SHELF_MARGIN, checked at the quarters of each interval too (the arm spheres do not reach the wrist and elbow
+# meshes' edges: with 1.5 cm and the half-way points only, a wrist went 1 cm into the shelf's side panel at the nodes
+# and swept 5 cm into it between two; with the palms left out, a hand rising from the standing posture went 5 cm into
+# the side panel; diagnostic runs). The basket stands on the shelf's top, above that box, where the palms grip it.
 BASKET_BELOW_RIM = 0.02
 BASKET_LIFT = 0.08
 BASKET_SHELF_MARGIN = 0.03
@@ -326,7 +327,7 @@ def _basket(env, model: G1Symbolic, q: np.ndarray, grasp: dict | None = None) ->
     """The basket taken off the shelf's top from ``q`` (standing on the box, facing the shelf):
     ``primitives.pickup_from_scenario`` on the basket, the palms at ``grasp`` (hand -> point in its body frame; None:
     on its side walls :data:`BASKET_BELOW_RIM` under the rim), lifted :data:`BASKET_LIFT`; the shelf (its bounding
-    box) kept out of the upper body and arms."""
+    box) kept out of the upper body, arms and palms."""
     basket = next(o for o in env.scenario.objects if isinstance(o, BasketObject))
     if grasp is None:
         x, y, z = 0.0, basket.size[1] / 2, basket.size[2] - BASKET_BELOW_RIM
@@ -337,7 +338,8 @@ def _basket(env, model: G1Symbolic, q: np.ndarray, grasp: dict | None = None) ->
         for o in problem.obstacles
     )
     shelf = tuple(
-        dataclasses.replace(o, parts=("upper_body", "arms")) for o in _shelf_obstacles(env, margin=BASKET_SHELF_MARGIN)
+        dataclasses.replace(o, parts=("upper_body", "arms", "palms"))
+        for o in _shelf_obstacles(env, margin=BASKET_SHELF_MARGIN)
     )
     return dataclasses.replace(problem, obstacles=held + shelf, keep_out_midpoints=3, name="basket")
 

@@ -256,5 +256,8 @@ def test_plan_basket_retrieval_checks_its_options(capsys):
     assert "not an S1 subtask; choose one of approach, pickup, carry, place, step_up, basket" in capsys.readouterr().out
     assert main([*base, "--holistic", "--grip", "point"]) == 2
     assert "--holistic, --grip: for --task trolley only" in capsys.readouterr().out
+    # S1's keyframes are taken, their terms checked before any solve
+    assert main([*base, "--keyframes", "default", "--keyframe-terms", "base,feet"]) == 2
+    assert "unknown keyframe terms ['feet']" in capsys.readouterr().err
     assert main(["plan", "--task", "trolley", "--until", "basket", "--out", "unused.npz"]) == 2
     assert "not an S2 subtask; choose one of approach, pickup, carry, place, to_handle, push" in capsys.readouterr().out

@@ -1,12 +1,13 @@
 """S1 (basket retrieval) planned from the env's reset over the paper's grid: ``basket_scenario.plan_basket_scenario``.
 
 Per cell (box mass x robot yaw, reset seed, poses unrandomized by default; the planner guided by perception's
-keyframes with ``--keyframes default`` (the shipped set) or a ``locoman perceive`` file, the terms and contact
-source as ``locoman plan`` takes them; ``none``, the default: the planner's own IK keyframes): each subtask's
-status, iterations and wall time; for the chain of the converged subtasks, eq. (1)'s residual, the penetration per
-100 Hz sample (max, and the paper's sum per shooting node), the largest joint torque as a share of its motor's limit
-by inverse dynamics (and which joint, in which phase), the pelvis's lowest height, and the env's predicates at the
-plan's end (kinematic replay). Resumable (cells already in ``--out`` are skipped; runs side by side share the file).
+keyframes with ``--keyframes default`` (the shipped set) or a ``locoman perceive`` file, the terms and contact source
+as ``locoman plan`` takes them; ``none``, the default: the planner's own IK keyframes): each subtask's status,
+iterations and wall time; for the chain of the converged subtasks, eq. (1)'s residual, the penetration per 100 Hz
+sample (max, where it is, and the paper's sum per shooting node), the largest joint torque as a share of its motor's
+limit by inverse dynamics (and which joint, in which phase), the pelvis's lowest height, and the env's predicates at
+the plan's end (kinematic replay). Resumable (cells already in ``--out`` are skipped; runs side by side share the
+file).
 
     python benchmarks/s1.py [--masses 2.5 5.0] [--yaws 0.0 0.6 1.2] [--until place] [--out FILE.json] [--fresh]
         [--keyframes none|default|FILE] [--keyframe-terms base,foot,warm_start] [--contacts refined|semantic_top1]
@@ -95,6 +96,9 @@ def run_cell(
             "duration_s": float(plan.t[-1]),
             "residual": dynamics_residual(plan, opt.model),
             "penetration_max_m": {k: float(v.max()) for k, v in pen.per_sample.items()},
+            "penetration_max_at": {
+                k: _where(plan, float(pen.t_sample[int(np.argmax(v))])) for k, v in pen.per_sample.items()
+            },
             "penetration_mean_per_node_m": dict(pen.mean),
             "torque_ratio": float(ratio[node, joint]),
             "torque_joint": c.JOINT_NAMES[joint],
@@ -105,6 +109,12 @@ def run_cell(
         }
     )
     return row
+
+
+def _where(plan, t: float) -> str:
+    """``"subtask/phase t s"``: the phase of ``plan`` that holds time ``t`` [s]."""
+    phase = next((name for name, a, b in plan.phases if plan.t[a] <= t <= plan.t[min(b, plan.n_nodes - 1)]), "")
+    return f"{phase} {t:.2f} s"
 
 
 def main(argv: list[str] | None = None) -> dict:

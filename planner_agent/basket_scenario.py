@@ -111,6 +111,10 @@ S1_KEYFRAMES = {
     "on_box": ("step_up", "on_box", "last", ""),
     "basket_lifted": ("basket", "grasp", "first", ""),
 }
+# Subtasks whose keyframe is not their warm start: with the on_box keyframe (straight knees, the pelvis 1.0 m up,
+# yawed -0.09 rad) over the step-up's last phase and eq. (9) together, the step-up stopped at its 300-iteration
+# limit in the 2.5 kg, +0.6 and +1.2 rad cells; with either alone it converged (diagnostic runs, +0.6 rad).
+NO_KEYFRAME_WARM_START = ("step_up",)
 # A keyframe's stance (eq. (10)'s feet) for a box on the floor is moved back to at least this far behind the box's
 # grasp line [m] along its heading: nearer, the toes stand in the box's keep-out (perception put box_picked's soles
 # 8 cm nearer than the demonstrator's, 0.30 m: the approach's free footsteps then ended 17 cm to the side of it; the
@@ -151,10 +155,11 @@ def plan_basket_scenario(
     :data:`S1_KEYFRAMES` maps them (:func:`_s1_guides`): their contacts always (the paper's naive baseline keeps
     them): the palms' are the pick-up's grasp points on the box and the basket's on the basket, the soles' on the
     box set where the step-up lands (at most :data:`STEP_UP_MAX_ONTO` past its near face); with the ``terms``
-    switched on (None: all), eq. (9) at the keyframe's node and the keyframe as the warm start of its phase, as
-    ``trolley_scenario`` does for S2, and (``foot``) the keyframes' stances on the floor as the approach's and the
-    carry's goals (:data:`S1_KEYFRAMES` says why not eq. (10)). A keyframe that is infeasible, or whose contacts are
-    off its object (or, for the soles, off the box's top), raises ``ValueError`` naming its subtask.
+    switched on (None: all), eq. (9) at the keyframe's node and the keyframe as the warm start of its phase (not the
+    step-up's: :data:`NO_KEYFRAME_WARM_START`), as ``trolley_scenario`` does for S2, and (``foot``) the keyframes'
+    stances on the floor as the approach's and the carry's goals (:data:`S1_KEYFRAMES` says why not eq. (10)). A
+    keyframe that is infeasible, or whose contacts are off its object (or, for the soles, off the box's top), raises
+    ``ValueError`` naming its subtask.
 
     ``approach``: to the pick-up stance, ``FLOOR_PICKUP["standoff"]`` behind the box's grasp line along its heading,
     the box kept out of the feet and shins (:data:`FLOOR_BOX_CLEARANCE`); ``pickup``: ``FLOOR_PICKUP`` with the lift
@@ -181,7 +186,8 @@ def plan_basket_scenario(
 
     def solve(name: str, problem: WholeBodyProblem, limit: int) -> bool:
         nonlocal q
-        problem = apply_guides(problem, name, guides, terms)
+        guided = dataclasses.replace(terms, warm_start=False) if name in NO_KEYFRAME_WARM_START else terms
+        problem = apply_guides(problem, name, guides, guided)
         plan = opt.solve(problem, max_iter=limit)
         plan.scenario = env.scenario.name
         out.append(SubtaskResult(name, problem, plan))

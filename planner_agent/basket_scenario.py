@@ -200,7 +200,7 @@ def plan_basket_scenario(
     if "approach" in subtasks:
         xy = box_pos[:2] - standoff * heading
         if "box_picked" in guides and terms.foot and guides["box_picked"].feet_xy is not None:
-            xy = np.asarray(guides["box_picked"].feet_xy)  # the footstep plan to the keyframe's stance (eq. 10)
+            xy = np.asarray(guides["box_picked"].feet_xy)  # the keyframe's stance, the walk's goal
         grown = tuple(float(s) / 2 + FLOOR_BOX_CLEARANCE for s in box_spec.size)
         on_floor = Obstacle(f"{box_spec.name}_on_floor", (*box_pos[:2], box_spec.size[2] / 2), grown, ("feet", "shins"))
         problem = walk_to(model, q, Pose2D(*xy, box_yaw), obstacles=(on_floor, *shelves), name="approach", **walking)

@@ -15,12 +15,16 @@ pytest.importorskip("mink")
 pytest.importorskip("open3d")
 
 
+def _pipeline_run(tmp_path_factory, task: str):
+    """(inputs folder, truth, keyframes): the pipeline on its synthetic inputs of ``task`` (seed 0)."""
+    folder = tmp_path_factory.mktemp(f"{task}_inputs")
+    truth = write_synthetic_inputs(task, folder)
+    return folder, truth, perceive(task, load_observations(folder, task), progress=False)
+
+
 @pytest.fixture(scope="module")
 def trolley_run(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("trolley_inputs")
-    truth = write_synthetic_inputs("trolley", folder)
-    keyframes = perceive("trolley", load_observations(folder, "trolley"), progress=False)
-    return folder, truth, keyframes
+    return _pipeline_run(tmp_path_factory, "trolley")
 
 
 def test_pipeline_recovers_contacts_and_configurations(trolley_run):
@@ -63,10 +67,7 @@ def test_demonstrator_stands_clear_of_the_scene(trolley_run):
 
 @pytest.fixture(scope="module")
 def basket_run(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("basket_inputs")
-    truth = write_synthetic_inputs("basket", folder)
-    keyframes = perceive("basket", load_observations(folder, "basket"), progress=False)
-    return folder, truth, keyframes
+    return _pipeline_run(tmp_path_factory, "basket")
 
 
 def test_s1_keyframes_bow_to_the_box_on_the_floor(basket_run):

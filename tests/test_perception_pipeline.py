@@ -90,14 +90,7 @@ def test_s1_keyframes_bow_to_the_box_on_the_floor(basket_run):
 
 
 def test_shipped_s1_keyframes_are_the_pipelines_output(basket_run):
-    from locoman.perception.keyframes import default_keyframes
-
-    _, _, ks = basket_run
-    shipped = default_keyframes("basket_retrieval")
-    assert [k.subtask for k in shipped.keyframes] == [k.subtask for k in ks.keyframes]
-    for a, b in zip(shipped.keyframes, ks.keyframes, strict=True):
-        np.testing.assert_allclose(a.robot_q, b.robot_q, atol=1e-6)
-        np.testing.assert_allclose([c.position for c in a.contacts], [c.position for c in b.contacts], atol=1e-6)
+    _assert_shipped("basket_retrieval", basket_run[2])
 
 
 def test_unreachable_demonstrator_is_an_error(tmp_path, monkeypatch):
@@ -157,10 +150,14 @@ def test_missing_sidecars_are_named(trolley_run, tmp_path):
 
 def test_shipped_default_keyframes_are_the_pipelines_output(trolley_run):
     """``perception/defaults/trolley.json`` is what the pipeline makes of its synthetic inputs (seed 0) today."""
+    _assert_shipped("trolley", trolley_run[2])
+
+
+def _assert_shipped(scenario: str, ks) -> None:
+    """The shipped keyframes of ``scenario`` equal ``ks``, the pipeline's output now."""
     from locoman.perception.keyframes import default_keyframes
 
-    _, _, ks = trolley_run
-    shipped = default_keyframes("trolley")
+    shipped = default_keyframes(scenario)
     assert [k.subtask for k in shipped.keyframes] == [k.subtask for k in ks.keyframes]
     for a, b in zip(shipped.keyframes, ks.keyframes, strict=True):
         np.testing.assert_allclose(a.robot_q, b.robot_q, atol=1e-6)

@@ -67,6 +67,10 @@ the agent's cache):
   handle grasp and with the palm spheres' point contacts on top of the bar (``primitives.POINT_PUSH``), tracked from the
   plan's first configuration with ``WALKING_GAINS`` and with the palm wrenches applied only while the palms touch:
   the fall, the trolley's travel, its path and heading errors and the palms' contact with the handle.
+* ``trolley_grip``: the push primitive planned with ``primitives.EXECUTABLE_PUSH`` and tracked with the default
+  gains in ``G1Trolley-v0(handle_grip="prehensile")`` (the palms grip the handle, ``envs.handle_grip``; the trolley
+  in the tracker's QP) from ``--grip-seeds`` resets, and its ablation (``GRIP_ABLATION``): the same figures and the
+  grips that slipped.
 
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
@@ -75,7 +79,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
         s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold s2_handhold_light
-        s2_squat_handhold s2_handhold_yaw trolley_push s2_handhold_point] [--seeds 3]
+        s2_squat_handhold s2_handhold_yaw trolley_push trolley_grip s2_handhold_point] [--seeds 3] [--grip-seeds 4]
         [--out FILE.json]
 """
 
@@ -105,13 +109,14 @@ from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
 from locoman.planner_agent.agent import AgentConfig, PlannerAgent, default_cache_dir, make_env  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.primitives import POINT_PUSH, push_from_scenario  # noqa: E402
+from locoman.planner_agent.primitives import EXECUTABLE_PUSH, POINT_PUSH, push_from_scenario  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.tracking import (  # noqa: E402
     FIXED_FOOTSTEP_GAINS,
     WALKING_GAINS,
     PlanTracker,
     TrackingGains,
+    gripped_push,
     tracking_env,
 )
 from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
@@ -152,6 +157,8 @@ CASES = (
     "s2_squat_handhold",
     "s2_handhold_yaw",
     "trolley_push",
+    "trolley_grip",
+    "s2_grip",
     "s2_handhold_point",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
@@ -228,6 +235,10 @@ HANDHOLD_GAINS = dataclasses.replace(
 # s2_handhold_point: s2_handhold with the push planned on the palm spheres' point contacts (``push_contact``), the
 # push's palm wrenches applied only while the palms touch.
 HANDHOLD_POINT_CARRY = HANDHOLD_CARRY | {"push_contact": "point"}
+# s2_grip: s2_handhold with the push made for execution (AgentConfig.push_contact="executable"), in the env whose
+# palms grip the handle (handle_grip="prehensile"), the push tracked with tracking.gripped_push's gains.
+GRIP_CARRY = HANDHOLD_CARRY | {"push_contact": "executable"}
+GRIP_GAINS_S2 = gripped_push(HANDHOLD_GAINS)
 HANDHOLD_POINT_GAINS = dataclasses.replace(
     HANDHOLD_GAINS,
     phases=(*HANDHOLD_GAINS.phases, ("push", dataclasses.replace(SPIN_CARRY_GAINS, felt_hand_wrenches=True))),
@@ -334,13 +345,15 @@ def _scenario_episode(
     deck: float | None = None,
     box_mass: float = 5.0,
     yaw: float = 0.6,
+    handle_grip: str = "none",
     **settings,
 ) -> dict:
     """One S2 episode (the cell of ``box_mass`` [kg] and robot ``yaw`` [rad]); ``deck``: the trolley's deck height [m]
-    (None: the scenario's); ``settings``: further :class:`AgentConfig` fields (``grasp_height``, ``carry_momentum``)."""
+    (None: the scenario's); ``handle_grip``: the env's; ``settings``: further :class:`AgentConfig` fields
+    (``grasp_height``, ``carry_momentum``)."""
     # The registered 60 s episode is shorter than the S2 plans (91 s): room for the whole plan.
     steps = round(S2_EPISODE_S / (EnvConfig().sim_dt if mode == "tracked" else EnvConfig().ctrl_dt))
-    env = make_env("G1Trolley-v0", mode, platform_height=deck, max_episode_steps=steps)
+    env = make_env("G1Trolley-v0", mode, platform_height=deck, max_episode_steps=steps, handle_grip=handle_grip)
     config = AgentConfig(until=until, grip=tuple((grip or {}).items()), **settings)
     agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache, gains=gains)
     obs, _ = env.reset(seed=0, options={"box_mass": box_mass, "robot_yaw": yaw})
@@ -357,6 +370,7 @@ def _scenario_episode(
         **({"w_grip_spin": gains.w_grip_spin, "grip_cone_coupled": gains.grip_cone_coupled} if gains else {}),
         **({"w_box": gains.w_box, "w_torso": gains.w_torso} if gains else {}),
         **({"deck_m": deck} if deck is not None else {}),
+        **({"handle_grip": handle_grip} if handle_grip != "none" else {}),
         "box_mass": box_mass,
         "robot_yaw": yaw,
         "plan_status": agent.plan_status,
@@ -379,57 +393,87 @@ TROLLEY_PUSHES = ("prehensile", "point")
 PUSH_SETTLE_S = 2.0  # [s] held after the push plan's end
 
 
+def _push_setup(seed: int, handle_grip: str = "none"):
+    """A tracking env of ``G1Trolley-v0`` reset at ``seed`` (seed 0: without the pose noise) with the 5 kg box on
+    the trolley's deck at its centre: (env, reset options, trolley spec, box spec, the box's deck position, the load
+    of :func:`primitives.push_from_scenario`)."""
+    env = tracking_env("G1Trolley-v0", handle_grip=handle_grip).unwrapped
+    reset = {"randomize_poses": seed > 0}
+    env.reset(seed=seed, options=reset)
+    trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
+    box = next(o for o in env.scenario.objects if o.name == env.scenario.manipulated_box)
+    deck = env.data.xpos[env.model.body(trolley.name).id].copy()
+    deck[2] = trolley.platform_height + trolley.platform_size[2] / 2 + 1e-3  # the deck's top, the box's origin
+    load = (box.mass, tuple(deck[:2]), box.mass * (box.size[0] ** 2 + box.size[1] ** 2) / 12)
+    return env, reset, trolley, box, deck, load
+
+
+def _push_episode(env, seed: int, reset: dict, plan, gains, trolley, box, deck) -> dict:
+    """Track the push ``plan`` in ``env`` from its first configuration (the box on the deck) to its end and
+    ``PUSH_SETTLE_S`` after: the fall, the trolley's travel along its initial heading, its largest path and heading
+    errors against the plan, the share of control steps with both palms on the handle (touching it, or gripping it
+    with ``handle_grip="prehensile"``), the grips that slipped, the time per control step."""
+    env.reset(seed=seed, options=reset)
+    X = plan.objects[trolley.name]
+    objects = {n: np.concatenate([x[0, :3], rpy_to_quat(x[0, 3:6])]) for n, x in plan.objects.items()}
+    objects[box.name] = np.concatenate([deck, rpy_to_quat((0.0, 0.0, 0.0))])
+    env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[0])[0], objects)
+    tracker = PlanTracker(env, plan, gains)
+    b = env.model.body(trolley.name).id
+    palms = [env.model.geom(g).id for g in c.HAND_GEOMS]
+    bar = env.model.geom(f"{trolley.name}_handle").id
+    on_bar, path_err, yaw_err, act_s, fall = [], [], [], [], None
+    heading = np.array([np.cos(X[0, 5]), np.sin(X[0, 5])])
+    times = np.arange(0.0, plan.t[-1] + PUSH_SETTLE_S, env.config.ctrl_dt)
+    t_loop = time.perf_counter()
+    for t in times:
+        t_act = time.perf_counter()
+        tau = tracker.torques(min(t, plan.t[-1]))
+        act_s.append(time.perf_counter() - t_act)
+        _, _, _, _, info = env.step((tau / env.torque_limit).astype(np.float32))
+        pairs = {frozenset((con.geom1, con.geom2)) for con in env.data.contact[: env.data.ncon]}
+        held = info["handle_grip"]
+        on_bar.append(all(frozenset((p, bar)) in pairs or g for p, g in zip(palms, held, strict=True)))
+        te = min(t + env.config.ctrl_dt, plan.t[-1])
+        ref = np.array([np.interp(te, plan.t, X[:, i]) for i in (0, 1, 5)])
+        R = env.data.xmat[b].reshape(3, 3)
+        path_err.append(float(np.linalg.norm(env.data.xpos[b][:2] - ref[:2])))
+        yaw_err.append(abs(float(wrap_angle(np.arctan2(R[1, 0], R[0, 0]) - ref[2]))))
+        if info["fallen"]:
+            fall = float(t)
+            break
+    wall = time.perf_counter() - t_loop
+    flags = env.evaluate()["flags"]
+    return {
+        "fell": fall is not None,
+        "fall_s": fall,
+        "trolley_pushed_m": float((env.data.xpos[b][:2] - X[0, :2]) @ heading),
+        "box_on_trolley": bool(flags["box_on_trolley"]),
+        "max_path_error_m": max(path_err),
+        "max_heading_error_rad": max(yaw_err),
+        "palms_on_handle": float(np.mean(on_bar)),
+        "grip_releases": int(info["grip_releases"]),
+        "act_ms": 1000 * float(np.median(act_s)),
+        "real_time_factor": len(on_bar) * env.config.ctrl_dt / wall,
+    }
+
+
 def run_trolley_push() -> list[dict]:
     """The push primitive alone (1 m, the box on the deck: the trolley's dynamics carry it) planned from the
     unrandomized S2 reset's trolley and tracked in physics from the plan's first configuration, per handle contact
     (:data:`TROLLEY_PUSHES`: the prehensile grasp, ``primitives.POINT_PUSH``) and per tracking gains (the walking
-    gains, with the palm wrenches applied only while the palms touch): the fall, how far the trolley went, its
-    largest path and heading error against the plan before the end or the fall, and the share of control steps with
-    both palms on the handle."""
+    gains, with the palm wrenches applied only while the palms touch), on the palm spheres (``handle_grip="none"``)."""
     model = G1Symbolic()
     felt = dataclasses.replace(WALKING_GAINS, felt_hand_wrenches=True)
     rows = []
     for contact in TROLLEY_PUSHES:
         settings = POINT_PUSH if contact == "point" else {}
-        env = tracking_env("G1Trolley-v0").unwrapped
-        env.reset(seed=0, options={"randomize_poses": False})
-        trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
-        box = next(o for o in env.scenario.objects if o.name == env.scenario.manipulated_box)
-        b = env.model.body(trolley.name).id
-        deck = env.data.xpos[b].copy()
-        deck[2] = trolley.platform_height + trolley.platform_size[2] / 2 + 1e-3  # the deck's top, the box's origin
-        load = (box.mass, tuple(deck[:2]), box.mass * (box.size[0] ** 2 + box.size[1] ** 2) / 12)
+        env, reset, trolley, box, deck, load = _push_setup(0)
         problem = push_from_scenario(env, model, distance=1.0, load=load, **settings)
         t0 = time.perf_counter()
         plan = TrajectoryOptimizer(model).solve(problem)
         solve_s = time.perf_counter() - t0
-        X = plan.objects[trolley.name]
         for label, gains in (("WALKING_GAINS", WALKING_GAINS), ("WALKING_GAINS, felt_hand_wrenches", felt)):
-            env.reset(seed=0, options={"randomize_poses": False})
-            objects = {n: np.concatenate([x[0, :3], rpy_to_quat(x[0, 3:6])]) for n, x in plan.objects.items()}
-            objects[box.name] = np.concatenate([deck, rpy_to_quat((0.0, 0.0, 0.0))])
-            env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[0])[0], objects)
-            tracker = PlanTracker(env, plan, gains)
-            palms = [env.model.geom(g).id for g in c.HAND_GEOMS]
-            bar = env.model.geom(f"{trolley.name}_handle").id
-            on_bar, path_err, yaw_err, act_s, fall = [], [], [], [], None
-            heading = np.array([np.cos(X[0, 5]), np.sin(X[0, 5])])
-            for t in np.arange(0.0, plan.t[-1] + PUSH_SETTLE_S, env.config.ctrl_dt):
-                t_act = time.perf_counter()
-                tau = tracker.torques(min(t, plan.t[-1]))
-                act_s.append(time.perf_counter() - t_act)
-                _, _, _, _, info = env.step((tau / env.torque_limit).astype(np.float32))
-                pairs = {frozenset((con.geom1, con.geom2)) for con in env.data.contact[: env.data.ncon]}
-                on_bar.append(all(frozenset((p, bar)) in pairs for p in palms))
-                te = min(t + env.config.ctrl_dt, plan.t[-1])
-                ref = np.array([np.interp(te, plan.t, X[:, i]) for i in (0, 1, 5)])
-                R = env.data.xmat[b].reshape(3, 3)
-                path_err.append(float(np.linalg.norm(env.data.xpos[b][:2] - ref[:2])))
-                yaw_err.append(abs(float(wrap_angle(np.arctan2(R[1, 0], R[0, 0]) - ref[2]))))
-                if info["fallen"]:
-                    fall = float(t)
-                    break
-            flags = env.evaluate()["flags"]
             rows.append(
                 {
                     "handle_contact": contact,
@@ -438,16 +482,62 @@ def run_trolley_push() -> list[dict]:
                     "plan_status": plan.solver.status,
                     "plan_solve_s": solve_s,
                     "plan_s": float(plan.t[-1]),
-                    "fell": fall is not None,
-                    "fall_s": fall,
-                    "trolley_pushed_m": float((env.data.xpos[b][:2] - X[0, :2]) @ heading),
-                    "box_on_trolley": bool(flags["box_on_trolley"]),
-                    "max_path_error_m": max(path_err),
-                    "max_heading_error_rad": max(yaw_err),
-                    "palms_on_handle": float(np.mean(on_bar)),
-                    "act_ms": 1000 * float(np.median(act_s)),
+                    **_push_episode(env, 0, reset, plan, gains, trolley, box, deck),
                 }
             )
+    return rows
+
+
+# trolley_grip: the executable push with the env's prehensile grip, per reset, and its ablation (seed 0): each of
+# EXECUTABLE_PUSH's settings back at push_from_scenario's default, the palm spheres without the grip, the walking
+# gains instead of the default ones, the trolley out of the tracker's QP.
+GRIP_ABLATION = (
+    ("EXECUTABLE_PUSH", {}, "prehensile", "TrackingGains()"),
+    ("handle_force 0 (the paper's weights)", {"weights": None}, "prehensile", "TrackingGains()"),
+    ("CoP on the full sole", {"cop_margin": None}, "prehensile", "TrackingGains()"),
+    ("0.6 s steps", {"step_duration": None}, "prehensile", "TrackingGains()"),
+    ("time steps within 50 %", {"dt_scale": None}, "prehensile", "TrackingGains()"),
+    ("no grip (palm spheres)", {}, "none", "TrackingGains()"),
+    ("WALKING_GAINS", {}, "prehensile", "WALKING_GAINS"),
+    ("trolley not in the QP", {}, "prehensile", "trolley_in_qp=False"),
+)
+GRIP_GAINS = {
+    "TrackingGains()": TrackingGains(),
+    "WALKING_GAINS": WALKING_GAINS,
+    "trolley_in_qp=False": TrackingGains(trolley_in_qp=False),
+}
+
+
+def run_trolley_grip(seeds: int) -> list[dict]:
+    """The push primitive (1 m, the 5 kg box on the deck) planned with :data:`primitives.EXECUTABLE_PUSH` and
+    tracked with the default gains in ``G1Trolley-v0(handle_grip="prehensile")`` from ``seeds`` resets (seed 0
+    without the pose noise, the others with it), then the ablation :data:`GRIP_ABLATION` at seed 0."""
+    model = G1Symbolic()
+    runs = [(0, *GRIP_ABLATION[0])] + [(seed, *GRIP_ABLATION[0]) for seed in range(1, seeds)]
+    runs += [(0, *variant) for variant in GRIP_ABLATION[1:]]
+    plans: dict = {}
+    rows = []
+    for seed, label, undo, grip, gains in runs:
+        settings = {k: v for k, v in EXECUTABLE_PUSH.items() if k not in undo}
+        env, reset, trolley, box, deck, load = _push_setup(seed, grip)
+        key = (seed, tuple(sorted(undo)))
+        if key not in plans:
+            problem = push_from_scenario(env, model, distance=1.0, load=load, **settings)
+            t0 = time.perf_counter()
+            plans[key] = (TrajectoryOptimizer(model).solve(problem), time.perf_counter() - t0)
+        plan, solve_s = plans[key]
+        row = {
+            "variant": label,
+            "seed": seed,
+            "handle_grip": grip,
+            "gains": gains,
+            "plan_status": plan.solver.status,
+            "plan_solve_s": solve_s,
+            "plan_s": float(plan.t[-1]),
+            **_push_episode(env, seed, reset, plan, GRIP_GAINS[gains], trolley, box, deck),
+        }
+        print(json.dumps(row), flush=True)
+        rows.append(row)
     return rows
 
 
@@ -602,6 +692,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--seeds", type=int, default=4, help="walk: resets per mode (headings WALK_YAWS in turn)")
+    ap.add_argument("--grip-seeds", type=int, default=4, help="trolley_grip: resets of the executable push")
     ap.add_argument("--forces", type=float, nargs="+", default=[20.0, 40.0, 60.0, 80.0, 120.0], help="push: [N]")
     ap.add_argument("--cache", type=Path, default=default_cache_dir(), help="plan cache (default: %(default)s)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "execution.json")
@@ -625,6 +716,7 @@ def main(argv: list[str] | None = None) -> dict:
         atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2)))
 
     runs = {
+        "trolley_grip": lambda: run_trolley_grip(args.grip_seeds),
         "walk": lambda: run_walk(args.seeds, args.cache),
         "ablation": lambda: run_ablation(args.cache),
         "push": lambda: run_push(args.forces, args.cache),
@@ -689,6 +781,11 @@ def main(argv: list[str] | None = None) -> dict:
         ],
         "s2_handhold": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_GAINS, **HANDHOLD_CARRY)
+        ],
+        "s2_grip": lambda: [
+            _scenario_episode(
+                "tracked", "push", args.cache, UPRIGHT_GRIP, GRIP_GAINS_S2, handle_grip="prehensile", **GRIP_CARRY
+            )
         ],
         "s2_handhold_point": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_POINT_GAINS, **HANDHOLD_POINT_CARRY)

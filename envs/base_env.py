@@ -111,6 +111,7 @@ class EnvState:
     box_mass: float
     robot_yaw: float
     push_mark: tuple[float, float] = (0.0, 0.0)  # the trolley-stuck check's last advance (time [s], distance [m])
+    task: dict[str, Any] = field(default_factory=dict)  # a task env's own state (``_task_state``)
 
 
 class G1LocoManipEnv(gymnasium.Env):
@@ -150,6 +151,7 @@ class G1LocoManipEnv(gymnasium.Env):
 
         spec = build_scene_spec(self.scenario, mjcf)
         spec.option.timestep = self.config.sim_dt
+        self._extend_spec(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.ctrl_dt)}
@@ -364,6 +366,26 @@ class G1LocoManipEnv(gymnasium.Env):
             start += size
         return out
 
+    # Hooks of a task env with physics of its own (the trolley's handle grip); no-ops here ------------------------
+    def _extend_spec(self, spec: mujoco.MjSpec) -> None:
+        """Edit the scene before it is compiled."""
+
+    def _reset_task(self) -> None:
+        """On reset, after MuJoCo's data are reset."""
+
+    def _after_physics(self) -> None:
+        """After each control step's physics steps, before the predicates are evaluated."""
+
+    def _on_teleport(self) -> None:
+        """When ``set_robot_configuration`` moves the robot or objects."""
+
+    def _task_state(self) -> dict[str, Any]:
+        """The task env's own state for ``get_state``."""
+        return {}
+
+    def _set_task_state(self, state: dict[str, Any]) -> None:
+        """Restore ``_task_state``'s output."""
+
     # ----------------------------------------------------------------------------------------------------------
     # Gymnasium API.
     # ----------------------------------------------------------------------------------------------------------
@@ -383,6 +405,7 @@ class G1LocoManipEnv(gymnasium.Env):
         m.body_inertia[self._box_body] = self._box_inertia * (self._box_mass / self._box_mass0)
         mujoco.mj_resetData(m, d)
         mujoco.mj_setConst(m, d)
+        self._reset_task()
         cfg, rng = self.config, self.np_random
         noise = (lambda s: rng.uniform(-s, s)) if randomize else (lambda s: 0.0)
         yaw = self._robot_yaw + noise(cfg.robot_yaw_noise)
@@ -441,6 +464,7 @@ class G1LocoManipEnv(gymnasium.Env):
         action = np.minimum(np.maximum(action, self._act_low), self._act_high)  # np.clip, without its overhead
         self.data.ctrl[:] = self._action_to_ctrl(action)
         mujoco.mj_step(self.model, self.data, self._n_substeps)
+        self._after_physics()
 
         finite = math.isfinite(self.data.qpos.sum() + self.data.qvel.sum())
         flags = self._evaluate_flags() if finite else {k: 0.0 for k in self._predicates}
@@ -616,6 +640,7 @@ class G1LocoManipEnv(gymnasium.Env):
             box_mass=self._box_mass,
             robot_yaw=self._robot_yaw,
             push_mark=self._push_mark,
+            task=self._task_state(),
         )
 
     def set_state(self, state: EnvState) -> None:
@@ -635,6 +660,7 @@ class G1LocoManipEnv(gymnasium.Env):
         self._initial_pos = {k: v.copy() for k, v in state.initial_object_pos.items()}
         self._initial_rot = {k: v.copy() for k, v in state.initial_object_rot.items()}
         self._push_mark = state.push_mark
+        self._set_task_state(state.task)
 
     def set_robot_configuration(self, qpos_robot: np.ndarray, object_pos: dict[str, np.ndarray] | None = None) -> None:
         """Teleport the robot (qpos (36,): base pos, quat wxyz, 29 joints) and optionally objects (pos (3,) or
@@ -651,6 +677,7 @@ class G1LocoManipEnv(gymnasium.Env):
             adr = self._obj_qadr[name]
             d.qpos[adr : adr + len(pose)] = pose
         d.qvel[:] = 0.0
+        self._on_teleport()
         mujoco.mj_forward(self.model, d)
 
     def evaluate(self) -> dict[str, Any]:

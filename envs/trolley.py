@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import mujoco
+
+from locoman.envs import handle_grip as hg
 from locoman.envs._docs import COMMON_SECTIONS
 from locoman.envs.base_env import G1LocoManipEnv, _norm2, _unit
 from locoman.tasks.predicates import SceneSnapshot, pushed_distance
@@ -13,11 +17,60 @@ from locoman.tasks.scenarios import TROLLEY_PUSHING, trolley_pushing
 class G1TrolleyEnv(G1LocoManipEnv):
     scenario = TROLLEY_PUSHING
 
-    def __init__(self, *args, platform_height: float | None = None, **kwargs):
+    def __init__(self, *args, platform_height: float | None = None, handle_grip: str = "none", **kwargs):
         """``platform_height`` [m]: the trolley's deck this high (None: the paper scenario's 0.26 m;
-        ``tasks.scenarios.trolley_pushing``); the other arguments are :class:`G1LocoManipEnv`'s."""
+        ``tasks.scenarios.trolley_pushing``); ``handle_grip``: ``"none"`` (the palm spheres on the bar, their
+        friction only) or ``"prehensile"`` (a palm that touches the bar grips it, :mod:`envs.handle_grip`); the
+        other arguments are :class:`G1LocoManipEnv`'s."""
+        if handle_grip not in hg.HANDLE_GRIPS:
+            raise ValueError(f"unknown handle_grip {handle_grip!r}; valid: {list(hg.HANDLE_GRIPS)}")
         self.scenario = trolley_pushing(platform_height)
+        self.handle_grip = handle_grip
+        self._grip: hg.HandleGrip | None = None
         super().__init__(*args, **kwargs)
+        if handle_grip == "prehensile":
+            self._grip = hg.HandleGrip(self.model, "trolley", "trolley_handle")
+
+    # The handle grip (envs.handle_grip) -------------------------------------------------------------------------
+    def _extend_spec(self, spec: mujoco.MjSpec) -> None:
+        if self.handle_grip == "prehensile":
+            hg.add_grip_welds(spec, "trolley")
+
+    def _reset_task(self) -> None:
+        if self._grip is not None:
+            self._grip.reset(self.data)
+
+    def _after_physics(self) -> None:
+        if self._grip is not None:
+            self._grip.update(self.data)
+
+    def _on_teleport(self) -> None:
+        if self._grip is not None:
+            self._grip.release(self.data)
+
+    def _task_state(self) -> dict[str, Any]:
+        if self._grip is None:
+            return {}
+        return {"grip_poses": self._grip.poses(), "grip_releases": self._grip.releases}
+
+    def _set_task_state(self, state: dict[str, Any]) -> None:
+        if self._grip is not None and state:
+            self._grip.set_poses(state["grip_poses"])
+            self._grip.releases = int(state["grip_releases"])
+
+    @property
+    def handle_held(self) -> tuple[bool, bool]:
+        """Whether the (left, right) palm grips the handle now (always false with ``handle_grip="none"``)."""
+        if self._grip is None:
+            return (False, False)
+        left, right = self._grip.held(self.data).tolist()
+        return (left, right)
+
+    def _info(self, flags, terms, failure, success) -> dict[str, Any]:
+        info = super()._info(flags, terms, failure, success)
+        info["handle_grip"] = list(self.handle_held)  # [left, right] palm grips the handle
+        info["grip_releases"] = self._grip.releases if self._grip is not None else 0
+        return info
 
     def _stage_reward_terms(self, stage: int, snap: SceneSnapshot) -> dict[str, float]:
         w = self.config.reward

@@ -23,10 +23,12 @@ from locoman.io import atomic_write  # noqa: E402
 # trolley_scenario.SUBTASKS (tested equal), here without importing the planner's optional dependencies.
 S2_SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
 S1_SUBTASKS = ("approach", "pickup", "carry", "place", "step_up", "basket")  # basket_scenario.SUBTASKS, tested
-PUSH_CONTACTS = ("prehensile", "point")  # --push-contact: trolley_scenario.PUSH_CONTACTS
+PUSH_CONTACTS = ("prehensile", "point", "executable")  # --push-contact: trolley_scenario.PUSH_CONTACTS
 PUSH_CONTACT_HELP = (
-    "the S2 push's palms on the handle: prehensile (the paper's grasp, any wrench) or point (the palm spheres on top "
-    "of the bar, what the fingerless hands can apply: primitives.POINT_PUSH)"
+    "the S2 push's palms on the handle: prehensile (the paper's grasp, any wrench), point (the palm spheres on top "
+    "of the bar, what the fingerless hands can apply: primitives.POINT_PUSH) or executable (the prehensile grasp "
+    "planned for execution, primitives.EXECUTABLE_PUSH; the agent then runs the env with the palms gripping the "
+    "handle, handle_grip='prehensile')"
 )
 GRIPS = ("shipped", "patch", "point")  # --grip: the shipped settings, trolley_scenario.PATCH_GRIP or POINT_GRIP
 GRIP_HELP = (
@@ -200,8 +202,8 @@ def _plan(args: argparse.Namespace) -> int:
         walking = AgentConfig().walking
         problem = primitives.walk_problem(model, distance=args.distance or 1.5, turn=args.turn, **walking)
     elif args.primitive == "push":
-        point = primitives.POINT_PUSH if args.push_contact == "point" else {}
-        problem = primitives.push_from_scenario(env, model, distance=args.distance or 1.0, **point)
+        handle = {"point": primitives.POINT_PUSH, "executable": primitives.EXECUTABLE_PUSH}.get(args.push_contact, {})
+        problem = primitives.push_from_scenario(env, model, distance=args.distance or 1.0, **handle)
     else:
         problem = primitives.step_up_from_scenario(env, model)
     engine = Engine(compiled=args.compiled, solver=args.solver)
@@ -445,7 +447,8 @@ def _agent(args: argparse.Namespace) -> int:
     from locoman.evaluation.episode import run_episode
     from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env
 
-    env = make_env(args.env, args.mode, width=args.width, height=args.height)
+    grip = {"handle_grip": "prehensile"} if args.push_contact == "executable" and args.task == "trolley" else {}
+    env = make_env(args.env, args.mode, width=args.width, height=args.height, **grip)
     config = AgentConfig(until=args.until, grip=tuple(_grip(args.grip).items()), push_contact=args.push_contact)
     agent = PlannerAgent(args.task, args.mode, config=config, cache_dir=args.cache)
     obs, _ = env.reset(seed=args.seed, options={"box_mass": args.box_mass, "robot_yaw": args.yaw})

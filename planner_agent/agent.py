@@ -166,7 +166,9 @@ class AgentConfig:
     place_tilt_margin [rad], place_thighs, place_standoff [m], deck_inset [m], legs_under_deck, place_lower_s [s],
     place_ramp, place_own_com, place_release_s [s], push_contact: the trolley task's ``plan_trolley_scenario``
     settings of those names (0 and False: the shipped plans; ``"point"``: the push with the palm spheres' point
-    contacts on the handle, ``trolley_scenario.PUSH_CONTACTS``);
+    contacts on the handle; ``"executable"``: the push made for execution with the env's grip, tracked with
+    ``tracking.gripped_push``'s gains, in an env made with ``handle_grip="prehensile"``;
+    ``trolley_scenario.PUSH_CONTACTS``);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
     """
@@ -260,6 +262,10 @@ class PlannerAgent:
         self._env = None
         self._step = 0
 
+    @property
+    def _executable_push(self) -> bool:
+        return self.task == "trolley" and self.config.push_contact == "executable" and self.config.until == "push"
+
     # -- planning ------------------------------------------------------------------------------------------------
     def reset(self, env) -> Plan:
         """Plan from ``env``'s current (reset) state, or load the cached plan of that state; set up execution."""
@@ -273,6 +279,11 @@ class PlannerAgent:
             raise ValueError("tracked mode steps at the physics rate (ctrl_dt = sim_dt): use make_env(..., 'tracked')")
         if self.task == "trolley" and u.scenario.name != "trolley":
             raise ValueError(f"task 'trolley' plans G1Trolley-v0, the env is scenario {u.scenario.name!r}")
+        if self._executable_push and self.mode == "tracked" and getattr(u, "handle_grip", "none") != "prehensile":
+            raise ValueError(
+                "push_contact='executable' is tracked with the palms gripping the handle: build the env with "
+                "make_env('G1Trolley-v0', 'tracked', handle_grip='prehensile')"
+            )
         self._env, self._step = u, 0
         self.plan = self._given if self._given is not None else self._cached_plan(u)
         self._check_start(u)
@@ -289,9 +300,11 @@ class PlannerAgent:
 
             self._actions = plan_to_actions(self.plan, u.config.ctrl_dt)[1].astype(np.float32)
         else:
-            from locoman.planner_agent.tracking import FIXED_FOOTSTEP_GAINS, WALKING_GAINS, PlanTracker
+            from locoman.planner_agent.tracking import FIXED_FOOTSTEP_GAINS, WALKING_GAINS, PlanTracker, gripped_push
 
             default = WALKING_GAINS if self.task == "walk" else FIXED_FOOTSTEP_GAINS
+            if self._executable_push:
+                default = gripped_push(default)
             self._tracker = PlanTracker(u, self.plan, self.gains or default)
         return self.plan
 

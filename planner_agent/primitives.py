@@ -510,6 +510,21 @@ POINT_PUSH = {
     "standoff": 0.36,
 }
 
+#: The push a tracker executes in physics with the env's prehensile grip (``G1Trolley-v0(handle_grip="prehensile")``;
+#: ``benchmarks/execution.py --cases trolley_grip``): the paper's prehensile handle grasp, the palms' forces on the
+#: handle penalized (``WholeBodyWeights.handle_force``: without it the plan's handle forces swing by +-50 N from node
+#: to node, lean and pull, which the tracked wrists cannot follow), the agent's walking settings (the CoP within 30 %
+#: of the sole, 0.5 s steps) and time steps within 20 % of nominal (with the default 50 % its single supports stretch
+#: to 0.9 s). Tracked, the push planned without the handle-force term, with the CoP on the full sole or with the
+#: time steps within 50 % falls; with 0.6 s steps it is executed too.
+EXECUTABLE_PUSH = {
+    "handle_contact": "prehensile",
+    "weights": WholeBodyWeights(handle_force=1e-2),
+    "cop_margin": 0.3,
+    "step_duration": 0.5,
+    "dt_scale": (0.8, 1.2),
+}
+
 
 def push_from_scenario(
     env,

@@ -145,6 +145,8 @@ class WholeBodyWeights(TableIWeights):
       carried by 4 kg m^2/s of angular momentum that a tracking controller cannot reproduce;
     * ``com_acceleration``: the net horizontal contact force, against the step-up plans' lunges onto the box;
     * ``hand_moment``: prefer grasp forces over wrist moments (the G1 wrists hold 5 N m);
+    * ``handle_force``: the palms' forces on a trolley's handle (0: off, the paper's; the executable push leans on
+      the handle no more than it needs, :data:`primitives.EXECUTABLE_PUSH`);
     * ``object_height``: an object's centre at its ``target_z`` in the phases that set one;
     * ``object_velocity``: a smooth lift (without it the box jumps 9 cm in the first step);
     * ``contact_stiffness``: ``k_z`` of eq. (2a) [1/s];
@@ -156,6 +158,7 @@ class WholeBodyWeights(TableIWeights):
     angular_momentum: float = 1e2
     com_acceleration: float = 1e-2  # [N]^-2
     hand_moment: float = 1e-2
+    handle_force: float = 0.0  # [N]^-2
     object_height: float = 1e3
     object_velocity: float = 1e3
     contact_stiffness: float = 1000.0
@@ -1049,6 +1052,14 @@ class TrajectoryOptimizer:
             (Wt.angular_momentum, lambda: cs.sumsqr(h[3:])),
             (Wt.com_acceleration, lambda: cs.sumsqr(force[:2])),
             (Wt.hand_moment, lambda: sum(cs.sumsqr(w[WI[f"w_{f}"]][3:]) for f in st.frames if f in HANDS)),
+            (
+                Wt.handle_force,
+                lambda: sum(
+                    par(f"on_{hnd}_{o}") * cs.sumsqr(w[WI[f"w_{hnd}"]][:3])
+                    for hnd, o, _ in st.grasps
+                    if o in {t.name for t in st.trolleys}
+                ),
+            ),
             (
                 Wt.object_height,
                 lambda: sum(par(f"hold_{o}") * (w[WI[f"p_{o}"]][2] - par(f"target_{o}")) ** 2 for o in st.objects),

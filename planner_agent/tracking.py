@@ -75,6 +75,17 @@ robot at the push's start; the push planned with the palms' point contacts (``pr
 handle_contact="point")``) is tracked with both palms on the bar and the trolley on its path for its first 2.5 s,
 and falls 3-4 s in (``tests/test_planner_push.py``, ``benchmarks/execution.py --cases trolley_push``).
 
+The gripped trolley (``TrackingGains.trolley_in_qp``): once both palms grip the handle in an env whose fingerless
+hands grip it (``gymnasium.make("G1Trolley-v0", handle_grip="prehensile")``, :mod:`envs.handle_grip`: each palm
+welded to the chassis), robot and trolley are one closed chain, and palm tasks or fixed palm wrenches fight the weld
+(in diagnostic runs its moments tore the grips within 0.5 s). The QP then holds the trolley as it holds a box: the
+trolley's planar accelerations, the rear axle's lateral force and each palm's wrench are variables, with the
+planner's planar trolley dynamics (:class:`trolley.TrolleyModel`, the box on the deck counted in), eq. (7a), the
+weld's kinematics (each palm moves with its point on the chassis and turns with its yaw) and the wheels kept on the
+floor as rows, and a task on the trolley's planned path in its own frame (it cannot move sideways: the lateral error
+turns its heading). Measured (``benchmarks/execution.py --cases trolley_grip``): the push planned to lean on the
+handle no more than it needs (:data:`primitives.EXECUTABLE_PUSH`) is tracked with the default gains to its end.
+
 Footsteps (``TrackingGains.step_adjust``, on in :data:`WALKING_GAINS`): the G1's soles are 6 cm wide, so the CoP
 can correct a lateral DCM error of a centimetre or two at most, which a single support of 0.75 s multiplies by
 e^(omega t) ~ 17. A swing sole therefore lands away from its planned footstep by a gain times the DCM error
@@ -111,6 +122,7 @@ from locoman.envs.g1_model import load_g1_spec
 from locoman.envs.rotations import rpy_to_quat
 from locoman.planner_agent.model import CONTACT_FRAMES, SOLE_HALF_SIZE, G1Symbolic, rpy_matrix
 from locoman.planner_agent.plan import Plan
+from locoman.tasks.predicates import wrap_angle
 from locoman.tasks.spec import TrolleyObject
 
 NV_ROBOT = 6 + c.NUM_JOINTS
@@ -209,6 +221,25 @@ class TrackingGains:
     # False: each apart, |t . f| <= grip_mu N and |m| <= grip_torsion N (together they leave the cone: a palm whose
     # torsion is at its limit slides along the face).
     grip_cone_coupled: bool = False
+    # The gripped trolley in the QP ("The gripped trolley" in the module docstring): while both palms grip the handle
+    # (``G1Trolley-v0(handle_grip="prehensile")``), the trolley's planar accelerations and the rear axle's lateral
+    # ground force join the QP's variables, with the planner's planar trolley dynamics and eq. (7a) as equalities;
+    # each palm's wrench (6, world) is a variable within ``handle_force_max`` [N] and ``handle_moment_max`` [N m] per
+    # axis (inside the grip's strength, ``envs.handle_grip``), near the plan's (``w_handle``); the wheels stay down
+    # with ``trolley_tip_margin`` of the weight's hold; the trolley's task (weight ``w_trolley``: above the CoM's,
+    # since a few newtons across the handle, 0.12 m behind the rear axle, turn the trolley by radians per second
+    # squared) follows its planned position along its heading and its heading turned towards the path by
+    # ``trolley_steer`` [rad/m] of the lateral error, with ``trolley_kp`` / ``trolley_kd``. False: the plan's palm
+    # wrenches as fixed forces and the palms' tasks, as on the palm spheres.
+    trolley_in_qp: bool = True
+    trolley_kp: float = 100.0
+    trolley_kd: float = 20.0
+    w_trolley: float = 1e4
+    handle_force_max: float = 80.0  # [N]
+    handle_moment_max: float = 3.0  # [N m]
+    w_handle: float = 0.05
+    trolley_tip_margin: float = 0.5
+    trolley_steer: float = 1.0  # [rad/m]
     # Walking (WALKING_GAINS): horizontal CoM feedback by the DCM law p_des = p_ref + (1 + k/omega)(xi - xi_ref),
     # a = omega^2 (c - p_des), i.e. kp = omega (omega + k), kd = omega + k with omega = sqrt(g / CoM height above the
     # stance soles): about 26 s^-2 and 6.8 s^-1 at k = 3 (com_kp, com_kd, 200 and 28, saturate the CoP of a
@@ -227,13 +258,13 @@ class TrackingGains:
     step_adjust_tau: float = 0.05  # low-pass time constant of the footstep's offset [s]
     # Gains for some of the plan's phases: (name, gains) pairs, a name either a phase's (``"place/lower"``) or a
     # subtask's (``"place"``: all its phases), whose gains replace these over the intervals into that phase's nodes.
-    # Their settings that the tracker fixes when it starts (the splines, the footstep adaptation, the held box in the
+    # Their settings that the tracker fixes when it starts (the CoM spline, the footstep adaptation, the held box in the
     # QP, the sole cone, the contact threshold: :data:`FIXED_AT_START`) must be these.
     phases: tuple[tuple[str, TrackingGains], ...] = ()
 
 
 # The TrackingGains a PlanTracker reads once, when it starts: equal in every phase's gains (TrackingGains.phases).
-FIXED_AT_START = ("swing_spline", "com_spline", "step_adjust", "box_in_qp", "mu", "cop_margin", "contact_force")
+FIXED_AT_START = ("com_spline", "step_adjust", "box_in_qp", "mu", "cop_margin", "contact_force")
 
 
 # Dynamic walks: the DCM gains and the spline swings. The quasi-static plans (the step-up, the pick-up) keep the
@@ -256,6 +287,17 @@ WALKING_GAINS = TrackingGains(
 # step as without (``benchmarks/execution.py --cases carry carry_stepping``). The figures of the evaluation grid were
 # measured with these.
 FIXED_FOOTSTEP_GAINS = dataclasses.replace(WALKING_GAINS, com_spline=False, step_adjust=None, cop_margin=0.6)
+
+
+def gripped_push(gains: TrackingGains, phase: str = "push") -> TrackingGains:
+    """``gains`` with the push (the plan's ``phase``, a subtask or phase name) tracked as the gripped push is
+    (``benchmarks/execution.py --cases trolley_grip``): the stiff CoM law (no DCM gains) and the swing soles on
+    their node interpolation. With the DCM gains and the swing splines of the walks, the gripped push fell 2.7-3.8 s
+    in (diagnostic runs). The trolley in the QP (``trolley_in_qp``) is ``gains``'."""
+    if gains.step_adjust is not None:
+        raise ValueError("gripped_push: the footstep adaptation needs the swing splines in every phase")
+    push = dataclasses.replace(gains, com_dcm_k=None, swing_spline=False, phases=())
+    return dataclasses.replace(gains, phases=(*gains.phases, (phase, push)))
 
 
 class TrackingRollout(NamedTuple):
@@ -395,9 +437,10 @@ class PlanTracker:
         self.env, self.plan, self.g = env, plan, gains or TrackingGains()
         self._interval_gains = self._phase_gains(plan, self.g)
         self.ref = _Reference(plan)
-        self._swings = {f: self._swing_splines(f) for f in SOLES} if self.g.swing_spline else {f: [] for f in SOLES}
-        if self.g.step_adjust is not None and not self.g.swing_spline:
-            raise ValueError("step_adjust moves the swing splines' footsteps: it needs swing_spline=True")
+        splines = any(g.swing_spline for g in self._interval_gains)
+        self._swings = {f: self._swing_splines(f) for f in SOLES} if splines else {f: [] for f in SOLES}
+        if self.g.step_adjust is not None and not all(g.swing_spline for g in self._interval_gains):
+            raise ValueError("step_adjust moves the swing splines' footsteps: it needs swing_spline in every phase")
         self._swing_index = dict.fromkeys(SOLES, -1)  # footstep adaptation: the swing under way, per sole
         self._liftoff_offset = {f: np.zeros(3) for f in SOLES}  # where it lifted off, against the plan [m]
         self._step_offset = {f: np.zeros(3) for f in SOLES}  # its footstep's offset [m]
@@ -418,6 +461,7 @@ class PlanTracker:
         self._tau = np.zeros(c.NUM_JOINTS)
         self.failures = 0
         self.box_support: np.ndarray | None = None
+        self.handle_wrenches: dict[str, np.ndarray] = {}  # the QP's trolley wrench on each gripping palm (world)
         self.limit_rows_dropped = 0  # steps solved without the torque and joint-range rows (they were infeasible)
         self._touched = {f: bool(plan.forces[f][min(1, plan.n_nodes - 1)][2] > self.g.contact_force) for f in SOLES}
         self._touchdown_t = dict.fromkeys(SOLES, -np.inf)
@@ -434,6 +478,7 @@ class PlanTracker:
         self._robot_root = m.body_rootid[1]
         trolleys = [o for o in env.scenario.objects if isinstance(o, TrolleyObject) and o.name in plan.objects]
         self._trolley = (m.body(trolleys[0].name).id, plan.objects[trolleys[0].name]) if trolleys else None
+        self._trolley_model = None  # the planar model of the gripped trolley, its load counted in (at the grip)
 
     @staticmethod
     def _phase_gains(plan: Plan, gains: TrackingGains) -> list[TrackingGains]:
@@ -623,6 +668,10 @@ class PlanTracker:
         # (its height too: the tyres sink a few millimetres into the floor, the planar model's chassis does not)
         return Rz @ (target - p_ref) + d.xpos[bid], Rz @ v_ref
 
+    def _gripped(self, hand: str) -> bool:
+        """Whether ``hand``'s palm grips the trolley's handle (``G1Trolley-v0(handle_grip="prehensile")``)."""
+        return bool(getattr(self.env, "handle_held", (False, False))[HANDS.index(hand)])
+
     def _palm_touching(self, hand: str) -> bool:
         """Whether ``hand``'s palm geom touches anything outside the robot."""
         m, d, geom = self.env.model, self.env.data, self._palm_geom[hand]
@@ -746,6 +795,150 @@ class PlanTracker:
         eq_A.append(dyn)
         eq_b.append(-b_box)
 
+    def _gripped_trolley_rows(self, t, kn, tc, cols, nx, H, r, eq_A, eq_b, ineq_G, ineq_h, gen) -> None:
+        """The gripped trolley's rows of the QP (appended in place; ``TrackingGains.trolley_in_qp``).
+
+        Variables: ``tc`` = (a_x, a_y, alpha, f_lat): the trolley body origin's planar acceleration (world [m/s^2])
+        and yaw acceleration [rad/s^2], the rear axle's lateral ground force along ``e_y`` [N]; ``cols[h]`` = the
+        trolley's wrench on palm ``h`` (force, moment; world [N], [N m], about the palm centre, where the grip welds
+        it, ``envs.handle_grip``). With ``p`` the origin,
+        ``w`` the yaw rate, ``c``, ``r_a``, ``r_h`` the CoM, the rear axle and palm ``h`` as world offsets from the
+        origin, ``perp(x) = (-x_y, x_x)`` and ``a(x) = a + alpha perp(x) - w^2 x`` the planar acceleration of the
+        point at ``x``, the rows are the planar model of :mod:`trolley` (wheel spin mass ``m_s`` along ``e_x``, spin
+        drag ``D u``):
+
+            m a(c) + m_s e_x e_x . a(r_a) = - sum_h f_h,xy + f_lat e_y - D u e_x               (Newton)
+            I_c alpha = sum_h ((r_h - c) x (-f_h,xy) - m_h,z) + (r_a - c) x f_lat e_y         (Euler, about the CoM)
+            e_y . a(r_a) - w e_x . v(r_a) = -K_c e_y . v(r_a)                                 (eq. (7a), differentiated)
+            J_h qdd + Jdot_h qd = (a(r_h), 0),  J_r,h qdd + Jdot_r,h qd = (0, 0, alpha)      (the weld, damped by K_c)
+
+        the wheels kept on the floor, and the trolley's task (below)."""
+        from locoman.planner_agent.trolley import TrolleyModel, state_from_data
+
+        g, m, d = self.g, self.env.model, self.env.data
+        bid, planned = self._trolley
+        if self._trolley_model is None:
+            self._trolley_model = self._loaded_trolley(TrolleyModel.from_env(self.env, m.body(bid).name))
+        tm = self._trolley_model
+        x = state_from_data(tm, m, d)
+        yaw, v, w = x[2], x[3:5], x[5]
+        Rz = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        ex, ey = Rz[:, 0], Rz[:, 1]
+        perp = lambda a: np.array([-a[1], a[0]])  # noqa: E731
+        cross = lambda a, b: a[0] * b[1] - a[1] * b[0]  # noqa: E731
+        com, axle = Rz @ np.asarray(tm.com), Rz @ np.asarray(tm.rear_axle)
+        m_s, drag = sum(tm.wheel_spin_mass), sum(tm.wheel_damping)
+        u = ex @ v
+        ax, ay, al, fl = range(tc.start, tc.stop)
+        qd = d.qvel[:NV_ROBOT]
+        # Newton (2 rows) and Euler (1 row).
+        dyn = np.zeros((3, nx))
+        dyn[:2, [ax, ay]] = tm.mass * np.eye(2) + m_s * np.outer(ex, ex)
+        dyn[:2, al] = tm.mass * perp(com) + m_s * ex * (ex @ perp(axle))
+        dyn[:2, fl] = -ey
+        rhs = np.zeros(3)
+        rhs[:2] = tm.mass * w**2 * com + m_s * ex * (ex @ (w**2 * axle)) - drag * u * ex
+        dyn[2, al] = tm.yaw_inertia
+        dyn[2, fl] = -cross(axle - com, ey)
+        for h, sl in cols.items():
+            p = self._frame_position(h)
+            rh = p[:2] - d.xpos[bid][:2]
+            dyn[:2, sl.start : sl.start + 2] = np.eye(2)
+            dyn[2, sl.start : sl.start + 2] = [-(rh - com)[1], (rh - com)[0]]  # (r_h - c) x f_xy
+            dyn[2, sl.start + 5] = 1.0
+            # The weld: the palm moves with the trolley's point under it and turns with its yaw.
+            Jp, Jr = self._jac(h)
+            Jdp, Jdr = self._jac(h, dot=True)
+            J6, Jd6 = np.vstack([Jp, Jr]), np.vstack([Jdp, Jdr])
+            row = np.zeros((6, nx))
+            row[:, :NV_ROBOT] = J6
+            row[:2, [ax, ay]] = -np.eye(2)
+            row[:2, al] = -perp(rh)
+            row[5, al] = -1.0
+            v_pt = np.r_[v + w * perp(rh), 0.0, 0.0, 0.0, w]
+            eq_A.append(row)
+            eq_b.append(np.r_[-(w**2) * rh, 0.0, 0.0, 0.0, 0.0] - Jd6 @ qd - g.contact_kd * (J6 @ qd - v_pt))
+            gen[sl.start] = (sl, J6.T)
+            lim = np.r_[np.full(3, g.handle_force_max), np.full(3, g.handle_moment_max)]
+            Gi = np.zeros((12, nx))
+            Gi[:6, sl], Gi[6:, sl] = np.eye(6), -np.eye(6)
+            ineq_G.append(Gi)
+            ineq_h.append(np.r_[lim, lim])
+            H[sl, sl] += g.w_handle * np.eye(6)
+            r[sl] -= g.w_handle * np.concatenate([self.plan.forces[h][kn], self.plan.moments[h][kn]])
+        eq_A.append(dyn)
+        eq_b.append(rhs)
+        # The wheels stay on the floor: about each edge of their support rectangle on the floor (the rear and the
+        # front wheels' lines along e_y, the left and the right ones along e_x), the palms' moment on the trolley
+        # keeps at least ``trolley_tip_margin`` of what its weight holds it down with: with ``u`` along the edge,
+        # signed so that the weight's moment M_W . u > 0, M . u >= -(1 - margin) M_W . u, where per palm
+        # M . u = -f . (u x arm) - u . m (the palm's load -f, -m at the palm, arm from a point of the edge; the
+        # trolley's own inertia neglected).
+        wheels = np.asarray(tm.wheel_pos)
+        com3 = np.r_[d.xpos[bid][:2] + com, 0.0]
+        edges = (
+            (wheels[:, 0].min(), ex),  # (the edge's offset along its normal, the normal), chassis x then y
+            (wheels[:, 0].max(), ex),
+            (wheels[:, 1].min(), ey),
+            (wheels[:, 1].max(), ey),
+        )
+        weight = np.array([0.0, 0.0, -tm.mass * 9.81])
+        for offset, normal in edges:
+            A3 = np.r_[d.xpos[bid][:2] + offset * normal, 0.0]
+            u = np.r_[perp(normal), 0.0]  # along the edge
+            hold = u @ np.cross(com3 - A3, weight)
+            if hold < 0:
+                u, hold = -u, -hold
+            row = np.zeros((1, nx))
+            for h, sl in cols.items():
+                row[0, sl.start : sl.start + 3] = -np.cross(u, self._frame_position(h) - A3)
+                row[0, sl.start + 3 : sl.start + 6] = -u
+            ineq_G.append(-row)
+            ineq_h.append([(1.0 - g.trolley_tip_margin) * hold])
+        # eq. (7a): the rear axle does not slide sideways.
+        row = np.zeros((1, nx))
+        row[0, [ax, ay]] = ey
+        row[0, al] = ey @ perp(axle)
+        v_axle = v + w * perp(axle)
+        eq_A.append(row)
+        eq_b.append([ey @ (w**2 * axle) + w * (ex @ v_axle) - g.contact_kd * (ey @ v_axle)])
+        # The trolley's task, in its own frame (it cannot move sideways): along its heading, the planned position;
+        # its yaw, the planned heading turned towards the planned path by ``trolley_steer`` [rad/m] of the rear
+        # axle's lateral offset from it (a pursuit law: the axle's lateral error closes as the trolley rolls on).
+        ref = self.ref
+        p_ref = np.array([ref.lerp(planned[:, i], t) for i in (0, 1, 5)])
+        v_ref = np.array([ref.rate(planned[:, i], t) for i in (0, 1, 5)])
+        e = p_ref[:2] - x[:2]
+        heading_error = wrap_angle(p_ref[2] - yaw + np.arctan(g.trolley_steer * (ey @ e)))
+        a_long = g.trolley_kp * (ex @ e) + g.trolley_kd * (ex @ (v_ref[:2] - v))
+        a_yaw = g.trolley_kp * heading_error + g.trolley_kd * (v_ref[2] - w)
+        H[ax : ay + 1, ax : ay + 1] += g.w_trolley * np.outer(ex, ex)
+        r[ax : ay + 1] -= g.w_trolley * a_long * ex
+        H[al, al] += g.w_trolley
+        r[al] -= g.w_trolley * a_yaw
+        H[fl, fl] += g.w_reg
+
+    def _loaded_trolley(self, model):
+        """The trolley's planar model with the manipulated box counted in when it rides on the deck (within the
+        deck's footprint, its bottom at the deck's height within 3 cm)."""
+        if self._box is None:
+            return model
+        m, d = self.env.model, self.env.data
+        bid, tid = self._box[0], self._trolley[0]
+        spec = next(o for o in self.env.scenario.objects if isinstance(o, TrolleyObject))
+        R = d.xmat[tid].reshape(3, 3)
+        local = R.T @ (d.xpos[bid] - d.xpos[tid])
+        half = m.geom_size[m.body_geomadr[bid]]
+        deck = spec.platform_height + spec.platform_size[2] / 2
+        on_deck = (
+            np.all(np.abs(local[:2]) <= np.asarray(spec.platform_size[:2]) / 2)
+            and abs(local[2] - half[2] - deck) <= 0.03
+        )
+        if not on_deck:
+            return model
+        centre = (float(local[0]), float(local[1]))
+        return model.with_load(float(m.body_mass[bid]), centre, float(m.body_inertia[bid][2]))
+
     @staticmethod
     def _arm_turn(hand: str, Jp: np.ndarray, Jr: np.ndarray, turn: np.ndarray) -> np.ndarray:
         """Joint offsets (29,) of ``hand``'s arm that turn its palm by the rotation vector ``turn`` [rad] and
@@ -785,6 +978,8 @@ class PlanTracker:
         # a fixed handhold. (Where the plan moves it, lifting it off the table, the plan's palm wrenches as before.)
         resting = contact == "supported" and g.box_support_in_qp and self._box_planned_still(t)
         in_qp = held or resting
+        # Both palms grip the trolley's handle (TrackingGains.trolley_in_qp): the trolley and palm wrenches in the QP.
+        on_handle = g.trolley_in_qp and not in_qp and self._trolley is not None and all(self._gripped(h) for h in HANDS)
         # CoM: planned acceleration from the plan's net force, plus feedback. Holding the box, the CoM of robot and
         # box (c_all, as the plan's Table I terms): the palm forces are internal to it, only the soles move it.
         Jc = np.zeros((3, self.nv))
@@ -842,7 +1037,7 @@ class PlanTracker:
             Jp, Jr = self._jac(f)
             bid, p = self.body[f], self._frame_position(f)
             p_ref, v_ref, a_ff = ref.lerp(ref.frames[f], t), ref.rate(ref.frames[f], t), np.zeros(3)
-            for i, (t0, t1, spline, _) in enumerate(self._swings[f]):
+            for i, (t0, t1, spline, _) in enumerate(self._swings[f] if g.swing_spline else ()):
                 if t0 <= t <= t1:
                     p_ref, v_ref, a_ff = spline(t), spline(t, 1), spline(t, 2)
                     if g.step_adjust is not None:
@@ -875,9 +1070,10 @@ class PlanTracker:
             elif grasping:  # into what the palm pushes on, against the planned reaction
                 if self._trolley is not None:
                     target, v_ref = self._on_handle(t, target, v_ref)
-                f = self.plan.forces[h][kn]
-                target = target - g.grasp_depth * f / max(np.linalg.norm(f), 1e-9)
-            if not in_qp:  # a held box moves the palms (its task and the contact rows below)
+                if not self._gripped(h):  # (a palm that grips the handle holds it where it is)
+                    f = self.plan.forces[h][kn]
+                    target = target - g.grasp_depth * f / max(np.linalg.norm(f), 1e-9)
+            if not (in_qp or on_handle):  # a held box or the gripped trolley moves the palms (their rows below)
                 a = g.hand_kp * (target - palms[h]) + g.hand_kd * (v_ref - Jp @ qd)
                 task(Jp, a, g.w_hand)
             # The palm's orientation too: a palm sphere pressed on a face rolls up it if the wrist is left free.
@@ -888,8 +1084,9 @@ class PlanTracker:
                 arm_offsets[h] = self._arm_turn(h, Jp, Jr, n * (e_n - n @ e_rot))  # the turn from the plan's target
                 e_rot += n * (e_n - n @ e_rot)
                 omega_ref = omega_ref + n * (w_n - n @ omega_ref)
-            task(Jr, g.hand_kp * e_rot + g.hand_kd * (omega_ref - Jr @ qd), g.w_hand_rotation)
-            if in_qp:  # the QP's own palm forces (_held_box_rows) instead of the plan's
+            if not on_handle:  # (a welded palm turns with the trolley)
+                task(Jr, g.hand_kp * e_rot + g.hand_kd * (omega_ref - Jr @ qd), g.w_hand_rotation)
+            if in_qp or on_handle:  # the QP's own palm forces (_held_box_rows, _gripped_trolley_rows), not the plan's
                 continue
             wrench = np.concatenate([self.plan.forces[h][kn] - g.squeeze * inward * grip_box, self.plan.moments[h][kn]])
             if g.felt_hand_wrenches and not self._palm_touching(h):  # no object there yet: nothing to push against
@@ -918,6 +1115,10 @@ class PlanTracker:
         nx = nq + 6 * ns + 4 * nh
         support = slice(nx, nx + 6) if resting else None
         nx += 6 if resting else 0
+        # The gripped trolley: its planar accelerations and axle force (4), then each palm's wrench (6).
+        trolley_cols = slice(nx, nx + 4) if on_handle else None
+        handle_cols = {h: slice(nx + 4 + 6 * i, nx + 10 + 6 * i) for i, h in enumerate(HANDS)} if on_handle else {}
+        nx += 16 if on_handle else 0
         A = np.vstack(rows_A)
         a = np.concatenate(rows_a)
         W = np.concatenate(weights)
@@ -958,6 +1159,8 @@ class PlanTracker:
         ext = np.zeros(NV_ROBOT)
         if in_qp:
             self._held_box_rows(t, palms, grip_normals, hand_cols, nx, H, r, eq_A, eq_b, ineq_G, ineq_h, gen, support)
+        elif on_handle:
+            self._gripped_trolley_rows(t, kn, trolley_cols, handle_cols, nx, H, r, eq_A, eq_b, ineq_G, ineq_h, gen)
         else:
             for J, wrench in hand_force.values():  # (6 x nv Jacobian at the contact point, world wrench)
                 ext += J.T @ wrench
@@ -977,7 +1180,7 @@ class PlanTracker:
             if in_qp:
                 lim[15:] = np.minimum(lim[15:], g.arm_torque_margin * self.torque_limit[15:])
             limits = [np.vstack([Tau, -Tau]), np.concatenate([lim - tau0, lim + tau0])]
-        elif in_qp:  # the arms' motors within their limits (the box's load is shared so that they can hold it)
+        elif in_qp or on_handle:  # the arms' motors within their limits (the load is shared so that they can hold it)
             arms = slice(15, c.NUM_JOINTS)
             lim = g.arm_torque_margin * self.torque_limit[arms]
             limits = [np.vstack([Tau[arms], -Tau[arms]]), np.concatenate([lim - tau0[arms], lim + tau0[arms]])]
@@ -1010,6 +1213,7 @@ class PlanTracker:
         qdd = x[:NV_ROBOT]
         # The support's wrench on a gripped resting box (world, at its bottom face's centre), as the QP models it.
         self.box_support = x[support].copy() if support is not None else None
+        self.handle_wrenches = {h: x[sl].copy() for h, sl in handle_cols.items()}  # the trolley's on each palm
         tau = Tau @ x + tau0
         # Arms: Coulomb friction compensation (the joints' dry friction, MJCF frictionloss 0.3 N m, is a constraint
         # force the dynamics rows above do not see; a wrist asked for less stays put) and, while the hands hold an

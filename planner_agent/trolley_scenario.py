@@ -46,6 +46,7 @@ from locoman.planner_agent.model import G1Symbolic
 from locoman.planner_agent.phases import ObjectSupport, Pose2D, Schedule, double_support
 from locoman.planner_agent.plan import Plan, SolverStats
 from locoman.planner_agent.primitives import (
+    EXECUTABLE_PUSH,
     PICKUP_WEIGHTS,
     POINT_PUSH,
     pickup_from_scenario,
@@ -60,7 +61,9 @@ from locoman.planner_agent.transcription import Iteration
 from locoman.tasks.spec import TrolleyObject
 
 SUBTASKS = ("approach", "pickup", "carry", "place", "to_handle", "push")
-PUSH_CONTACTS = ("prehensile", "point")  # the push's palms on the handle (plan_trolley_scenario's push_contact)
+# The push's palms on the handle (plan_trolley_scenario's push_contact): the paper's prehensile grasp, the palm
+# spheres' points (primitives.POINT_PUSH), the prehensile push made for execution (primitives.EXECUTABLE_PUSH).
+PUSH_CONTACTS = ("prehensile", "point", "executable")
 # Walking with the box: slower steps and turns than empty-handed (measured: with the walk's 0.6 s steps, 0.3 rad
 # turns and the pick-up's grip (0.5) and wrist limit (2.5 N m) IPOPT stalled at 300 iterations, violation 0.4,
 # on the grip and wrist rows of the turn), the grip at 0.7 (the palms have 1.2) and the wrists at 4 of their 5 N m.
@@ -280,7 +283,8 @@ def plan_trolley_scenario(
     ``place_release_s`` [s]: the release's duration, from letting go to standing (None: :data:`PLACE_RELEASE_S`).
     ``push_contact``: the push's palms on the handle, ``"prehensile"`` (the paper's grasp) or ``"point"`` (the palm
     spheres on top of the bar, ``primitives.POINT_PUSH``'s contact settings; the walk to the handle stands the soles
-    0.355 m behind them, as that standoff does)."""
+    0.355 m behind them, as that standoff does) or ``"executable"`` (the prehensile grasp with
+    ``primitives.EXECUTABLE_PUSH``'s settings: what the tracker executes with the env's prehensile handle grip)."""
     if collisions not in COLLISION_SETS:
         raise ValueError(f"collisions must be one of {list(COLLISION_SETS)}, got {collisions!r}")
     if held_keep_out not in SHAPES:
@@ -518,7 +522,11 @@ def plan_trolley_scenario(
         )
         if not solve("to_handle", problem):
             return out
-    handle = {k: v for k, v in POINT_PUSH.items() if k != "standoff"} if push_contact == "point" else {}
+    handle = {
+        "prehensile": {},
+        "point": {k: v for k, v in POINT_PUSH.items() if k != "standoff"},
+        "executable": dict(EXECUTABLE_PUSH),
+    }[push_contact]
     if "trolley_grasped" in guides:  # the keyframe's contacts, along the bar
         points = guides["trolley_grasped"].contacts  # on the handle (checked by _keyframe_guides)
         ys = [float(np.clip(points[h][1], -trolley.handle_width / 2, trolley.handle_width / 2)) for h in HANDS]

@@ -13,6 +13,7 @@ pytest.importorskip("adam")
 pytest.importorskip("mink")
 
 from locoman.envs import constants as c  # noqa: E402
+from locoman.envs import handle_grip  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
 from locoman.planner_agent.consistency import (  # noqa: E402
     contact_report,
@@ -21,10 +22,11 @@ from locoman.planner_agent.consistency import (  # noqa: E402
     kinematic_replay,
 )
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.primitives import POINT_PUSH, push_from_scenario  # noqa: E402
+from locoman.planner_agent.primitives import EXECUTABLE_PUSH, POINT_PUSH, push_from_scenario  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
-from locoman.planner_agent.tracking import WALKING_GAINS, PlanTracker, tracking_env  # noqa: E402
+from locoman.planner_agent.tracking import WALKING_GAINS, PlanTracker, TrackingGains, tracking_env  # noqa: E402
 from locoman.planner_agent.trolley import rear_axle_lateral_speed  # noqa: E402
+from locoman.tasks.predicates import wrap_angle  # noqa: E402
 
 from helpers import assert_penetration_within  # noqa: E402
 
@@ -193,3 +195,83 @@ def test_push_settings_are_checked():
         push_from_scenario(env, model, handle_contact="point", handle_normal_force=(5.0, 2.0))
     with pytest.raises(ValueError, match="handle_side_force"):
         push_from_scenario(env, model, handle_contact="point", handle_side_force=-1.0)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# The executable push: the env's prehensile grip (envs.handle_grip) and the gripped trolley in the tracker's QP.
+# --------------------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def executable():
+    """EXECUTABLE_PUSH planned from the unrandomized reset with the 5 kg box riding the deck; a gripping env, and
+    the box's pose on the deck."""
+    env = tracking_env("G1Trolley-v0", handle_grip="prehensile").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False})
+    trolley = next(o for o in env.scenario.objects if o.name == "trolley")
+    box = env.scenario.object(env.scenario.manipulated_box)
+    deck = env.data.xpos[env.model.body("trolley").id].copy()
+    deck[2] = trolley.platform_height + trolley.platform_size[2] / 2 + 1e-3
+    load = (box.mass, tuple(deck[:2]), box.mass * (box.size[0] ** 2 + box.size[1] ** 2) / 12)
+    model = G1Symbolic()
+    plan = TrajectoryOptimizer(model).solve(push_from_scenario(env, model, distance=1.0, load=load, **EXECUTABLE_PUSH))
+    return env, plan, np.concatenate([deck, [1.0, 0.0, 0.0, 0.0]])
+
+
+def _at_plan_start(env, plan, box_pose):
+    env.reset(seed=0, options={"randomize_poses": False})
+    objects = {n: np.concatenate([x[0, :3], rpy_to_quat(x[0, 3:6])]) for n, x in plan.objects.items()}
+    env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[0])[0], {**objects, "box": box_pose})
+
+
+def test_handle_grip_engages_holds_and_slips(executable, monkeypatch):
+    """Palms on the bar grip it at the first step; the grip holds the trolley to the palms (a 60 N pull on the
+    trolley moves it by millimetres), slips beyond its strength (here lowered to 20 N) and does not grip again while
+    the palm stays on the bar; the grip is part of the env's saved state."""
+    env, plan, box = executable
+    _at_plan_start(env, plan, box)
+    hold = np.zeros(c.NUM_JOINTS, np.float32)
+    _, _, _, _, info = env.step(hold)
+    assert info["handle_grip"] == [True, True] and info["grip_releases"] == 0
+    saved = env.get_state()
+    b = env.model.body("trolley").id
+    palm = env.model.geom(c.HAND_GEOMS[0]).id
+    offset = env.data.xpos[b] - env.data.geom_xpos[palm]
+    env.data.xfrc_applied[b, :3] = [-60.0, 0.0, 0.0]
+    for _ in range(25):
+        env.step(hold)
+    assert np.linalg.norm(env.data.xpos[b] - env.data.geom_xpos[palm] - offset) <= 0.01
+    monkeypatch.setattr(handle_grip, "MAX_FORCE", 20.0)  # a grip this weak slips under the 60 N pull
+    _, _, _, _, info = env.step(hold)
+    assert info["handle_grip"] == [False, False] and info["grip_releases"] == 2
+    env.data.xfrc_applied[b] = 0.0
+    monkeypatch.undo()
+    _, _, _, _, info = env.step(hold)
+    assert info["handle_grip"] == [False, False]  # a slipped palm must leave the bar before it grips again
+    env.set_state(saved)
+    assert env.handle_held == (True, True) and env._grip.releases == 0
+    with pytest.raises(ValueError, match="handle_grip"):
+        gymnasium.make("G1Trolley-v0", handle_grip="magnet")
+
+
+def test_executable_push_is_tracked_in_physics(executable):
+    """The push with the grip and the gripped trolley in the QP, tracked with the default gains to its end and 1 s
+    after: no fall, no grip slips, the trolley pushed >= 0.98 m along its heading (the plan: 1 m), within 5 cm of its
+    planned path and 0.1 rad of its planned heading, the box still on the deck."""
+    env, plan, box = executable
+    assert plan.solver.status == "Solve_Succeeded", plan.solver
+    _at_plan_start(env, plan, box)
+    tracker = PlanTracker(env, plan, TrackingGains())
+    b, X = env.model.body("trolley").id, plan.objects["trolley"]
+    err, yaw_err = [], []
+    for t in np.arange(0.0, plan.t[-1] + 1.0, env.config.ctrl_dt):
+        _, _, _, _, info = env.step((tracker.torques(min(t, plan.t[-1])) / env.torque_limit).astype(np.float32))
+        assert not info["fallen"], t
+        te = min(t + env.config.ctrl_dt, plan.t[-1])
+        ref = np.array([np.interp(te, plan.t, X[:, i]) for i in (0, 1, 5)])
+        R = env.data.xmat[b].reshape(3, 3)
+        err.append(np.linalg.norm(env.data.xpos[b][:2] - ref[:2]))
+        yaw_err.append(abs(wrap_angle(np.arctan2(R[1, 0], R[0, 0]) - ref[2])))
+    assert info["grip_releases"] == 0 and info["handle_grip"] == [True, True]
+    heading = np.array([np.cos(X[0, 5]), np.sin(X[0, 5])])
+    assert (env.data.xpos[b][:2] - X[0, :2]) @ heading >= 0.98
+    assert max(err) <= 0.05 and max(yaw_err) <= 0.1, (max(err), max(yaw_err))
+    assert env.evaluate()["flags"]["box_on_trolley"]

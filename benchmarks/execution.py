@@ -159,6 +159,7 @@ CASES = (
     "trolley_push",
     "trolley_grip",
     "s2_grip",
+    "s2_replan",
     "s2_handhold_point",
 )
 # carry_point: the palms as point contacts that do not spin on the box (POINT_GRIP), the wrists' static torques
@@ -238,6 +239,7 @@ HANDHOLD_POINT_CARRY = HANDHOLD_CARRY | {"push_contact": "point"}
 # s2_grip: s2_handhold with the push made for execution (AgentConfig.push_contact="executable"), in the env whose
 # palms grip the handle (handle_grip="prehensile"), the push tracked with tracking.gripped_push's gains.
 GRIP_CARRY = HANDHOLD_CARRY | {"push_contact": "executable"}
+REPLAN_CARRY = GRIP_CARRY | {"replan_push": True}  # s2_replan: and the push re-planned where the trolley is
 GRIP_GAINS_S2 = gripped_push(HANDHOLD_GAINS)
 HANDHOLD_POINT_GAINS = dataclasses.replace(
     HANDHOLD_GAINS,
@@ -346,11 +348,13 @@ def _scenario_episode(
     box_mass: float = 5.0,
     yaw: float = 0.6,
     handle_grip: str = "none",
+    to_the_end: bool = False,
     **settings,
 ) -> dict:
     """One S2 episode (the cell of ``box_mass`` [kg] and robot ``yaw`` [rad]); ``deck``: the trolley's deck height [m]
-    (None: the scenario's); ``handle_grip``: the env's; ``settings``: further :class:`AgentConfig` fields
-    (``grasp_height``, ``carry_momentum``)."""
+    (None: the scenario's); ``handle_grip``: the env's; ``to_the_end``: run until the env ends the episode
+    (success, a failure, its step limit) rather than for the plan's duration (a re-planned push runs longer);
+    ``settings``: further :class:`AgentConfig` fields (``grasp_height``, ``carry_momentum``)."""
     # The registered 60 s episode is shorter than the S2 plans (91 s): room for the whole plan.
     steps = round(S2_EPISODE_S / (EnvConfig().sim_dt if mode == "tracked" else EnvConfig().ctrl_dt))
     env = make_env("G1Trolley-v0", mode, platform_height=deck, max_episode_steps=steps, handle_grip=handle_grip)
@@ -359,7 +363,7 @@ def _scenario_episode(
     obs, _ = env.reset(seed=0, options={"box_mass": box_mass, "robot_yaw": yaw})
     plan = agent.reset(env)
     monitor = _GripMonitor(env.unwrapped, plan)
-    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + SETTLE_S, on_step=monitor)
+    ep = run_episode(env, agent, obs, max_s=None if to_the_end else float(plan.t[-1]) + SETTLE_S, on_step=monitor)
     return {
         "mode": mode,
         "until": until,
@@ -384,6 +388,7 @@ def _scenario_episode(
         "trolley_pushed_m": float(ep.info["flags"]["trolley_pushed"]),  # at the end, before a push: rolled away
         "act_ms": 1000 * ep.act_s,
         "real_time_factor": ep.real_time_factor,
+        **({"replans": agent.replans} if agent.replans else {}),
         **monitor.summary(),
     }
 
@@ -391,6 +396,7 @@ def _scenario_episode(
 # trolley_push: the push primitive's two handle contacts.
 TROLLEY_PUSHES = ("prehensile", "point")
 PUSH_SETTLE_S = 2.0  # [s] held after the push plan's end
+PUSH_BOX_MASS = 5.0  # [kg] the box on the deck
 
 
 def _push_setup(seed: int, handle_grip: str = "none"):
@@ -398,13 +404,13 @@ def _push_setup(seed: int, handle_grip: str = "none"):
     the trolley's deck at its centre: (env, reset options, trolley spec, box spec, the box's deck position, the load
     of :func:`primitives.push_from_scenario`)."""
     env = tracking_env("G1Trolley-v0", handle_grip=handle_grip).unwrapped
-    reset = {"randomize_poses": seed > 0}
+    reset = {"randomize_poses": seed > 0, "box_mass": PUSH_BOX_MASS}
     env.reset(seed=seed, options=reset)
     trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
     box = next(o for o in env.scenario.objects if o.name == env.scenario.manipulated_box)
     deck = env.data.xpos[env.model.body(trolley.name).id].copy()
     deck[2] = trolley.platform_height + trolley.platform_size[2] / 2 + 1e-3  # the deck's top, the box's origin
-    load = (box.mass, tuple(deck[:2]), box.mass * (box.size[0] ** 2 + box.size[1] ** 2) / 12)
+    load = (PUSH_BOX_MASS, tuple(deck[:2]), PUSH_BOX_MASS * (box.size[0] ** 2 + box.size[1] ** 2) / 12)
     return env, reset, trolley, box, deck, load
 
 
@@ -785,6 +791,18 @@ def main(argv: list[str] | None = None) -> dict:
         "s2_grip": lambda: [
             _scenario_episode(
                 "tracked", "push", args.cache, UPRIGHT_GRIP, GRIP_GAINS_S2, handle_grip="prehensile", **GRIP_CARRY
+            )
+        ],
+        "s2_replan": lambda: [
+            _scenario_episode(
+                "tracked",
+                "push",
+                args.cache,
+                UPRIGHT_GRIP,
+                GRIP_GAINS_S2,
+                handle_grip="prehensile",
+                to_the_end=True,
+                **REPLAN_CARRY,
             )
         ],
         "s2_handhold_point": lambda: [

@@ -169,6 +169,9 @@ class AgentConfig:
     contacts on the handle; ``"executable"``: the push made for execution with the env's grip, tracked with
     ``tracking.gripped_push``'s gains, in an env made with ``handle_grip="prehensile"``;
     ``trolley_scenario.PUSH_CONTACTS``);
+    replan_push: tracked, at the push's start (its first phase), if the trolley is more than
+    :data:`REPLAN_TOLERANCE` off its planned pose, the walk to the handle and the push are planned again from the
+    measured state (``trolley_scenario.replan_push``) and tracked from there (``PlannerAgent.replans`` records it);
     max_iter: IPOPT iterations per problem at most;
     problem: further ``primitives.walk_problem`` settings of the walk task, as (name, value) pairs.
     """
@@ -197,6 +200,7 @@ class AgentConfig:
     place_ramp: bool = False
     place_own_com: float = 0.0
     push_contact: str = "prehensile"
+    replan_push: bool = False
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
 
@@ -205,6 +209,8 @@ class AgentConfig:
         """The walk settings (``primitives.walk_to`` keywords) of every task's walks."""
         return {"step_duration": self.step_duration, "max_step": self.max_step, "cop_margin": self.cop_margin}
 
+
+REPLAN_TOLERANCE = (0.03, 0.05)  # [m], [rad]: the trolley's offset from its planned pose that re-plans the push
 
 # AgentConfig fields passed to plan_trolley_scenario under the same names (0 and False: its defaults).
 _TROLLEY_OPTIONS = (
@@ -261,6 +267,8 @@ class PlannerAgent:
         self.plan_cached = False
         self._env = None
         self._step = 0
+        self._replan_at: float | None = None
+        self.replans: list[dict] = []  # per check at the push's start: time, trolley offset, whether re-planned, status
 
     @property
     def _executable_push(self) -> bool:
@@ -305,8 +313,54 @@ class PlannerAgent:
             default = WALKING_GAINS if self.task == "walk" else FIXED_FOOTSTEP_GAINS
             if self._executable_push:
                 default = gripped_push(default)
-            self._tracker = PlanTracker(u, self.plan, self.gains or default)
+            self._base_gains = self.gains or default
+            self._tracker = PlanTracker(u, self.plan, self._base_gains)
+            starts = [self.plan.t[a] for name, a, _ in self.plan.phases if name.startswith("push/")]
+            self._replan_at = (
+                float(starts[0]) if self.config.replan_push and self.task == "trolley" and starts else None
+            )
+        self.replans = []
         return self.plan
+
+    def _replan_push(self) -> None:
+        """``AgentConfig.replan_push`` at the push's start: the trolley's measured pose against the plan's; beyond
+        :data:`REPLAN_TOLERANCE`, the walk to the handle and the push planned again from here and tracked."""
+        from locoman.planner_agent.model import G1Symbolic
+        from locoman.planner_agent.problem import TrajectoryOptimizer
+        from locoman.planner_agent.tracking import PlanTracker
+        from locoman.planner_agent.trolley_scenario import chain, replan_push
+
+        u, t = self._env, self.time
+        from locoman.tasks.spec import TrolleyObject
+
+        name = next(o.name for o in u.scenario.objects if isinstance(o, TrolleyObject))
+        X, b = self.plan.objects[name], u.model.body(name).id
+        ref = [np.interp(t, self.plan.t, X[:, i]) for i in (0, 1, 5)]
+        R = u.data.xmat[b].reshape(3, 3)
+        dp = float(np.hypot(u.data.xpos[b][0] - ref[0], u.data.xpos[b][1] - ref[1]))
+        dyaw = abs(wrap_angle(float(np.arctan2(R[1, 0], R[0, 0])) - ref[2]))
+        record = {"t_s": t, "trolley_offset_m": dp, "trolley_offset_rad": dyaw, "replanned": False}
+        self.replans.append(record)
+        if dp <= REPLAN_TOLERANCE[0] and dyaw <= REPLAN_TOLERANCE[1]:
+            return
+        if self.optimizer is None:
+            self.optimizer = TrajectoryOptimizer(G1Symbolic())
+        cfg = self.config
+        results = replan_push(u, self.optimizer, cfg.walking, cfg.push_contact, cfg.max_iter)
+        plan = chain(results)
+        plan.t = plan.t + t
+        plan.scenario = u.scenario.name
+        record |= {
+            "replanned": True,
+            "subtasks": [(r.name, r.plan.solver.status, r.plan.solver.iterations) for r in results],
+            "wall_s": float(sum(r.plan.solver.wall_s for r in results)),
+        }
+        if not plan.solver.success:
+            warnings.warn(f"the re-planned push did not converge ({plan.solver.status}): executing it", stacklevel=3)
+        names = {n for n, *_ in plan.phases} | {n.split("/")[0] for n, *_ in plan.phases}
+        gains = dataclasses.replace(self._base_gains, phases=tuple(p for p in self._base_gains.phases if p[0] in names))
+        self.plan = plan
+        self._tracker = PlanTracker(u, plan, gains)
 
     def _check_start(self, env, tolerance: tuple[float, float] = (0.05, 0.1)) -> None:
         """A given plan must start where the env is (pelvis within ``tolerance`` = (m, rad)): the agent does not
@@ -426,6 +480,9 @@ class PlannerAgent:
         if self.mode == "open_loop":
             action = self._actions[min(self._step, len(self._actions) - 1)]
         else:
+            if self._replan_at is not None and self.time >= self._replan_at:
+                self._replan_at = None
+                self._replan_push()
             tau = self._tracker.torques(min(self.time, float(self.plan.t[-1])))
             action = (tau / self._env.torque_limit).astype(np.float32)
         self._step += 1

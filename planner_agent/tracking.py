@@ -478,7 +478,7 @@ class PlanTracker:
         self._robot_root = m.body_rootid[1]
         trolleys = [o for o in env.scenario.objects if isinstance(o, TrolleyObject) and o.name in plan.objects]
         self._trolley = (m.body(trolleys[0].name).id, plan.objects[trolleys[0].name]) if trolleys else None
-        self._trolley_model = None  # the planar model of the gripped trolley, its load counted in (at the grip)
+        self._trolley_model = None  # (the gripped trolley's planar model, whether the box on the deck is in it)
 
     @staticmethod
     def _phase_gains(plan: Plan, gains: TrackingGains) -> list[TrackingGains]:
@@ -813,13 +813,11 @@ class PlanTracker:
             J_h qdd + Jdot_h qd = (a(r_h), 0),  J_r,h qdd + Jdot_r,h qd = (0, 0, alpha)      (the weld, damped by K_c)
 
         the wheels kept on the floor, and the trolley's task (below)."""
-        from locoman.planner_agent.trolley import TrolleyModel, state_from_data
+        from locoman.planner_agent.trolley import state_from_data
 
         g, m, d = self.g, self.env.model, self.env.data
         bid, planned = self._trolley
-        if self._trolley_model is None:
-            self._trolley_model = self._loaded_trolley(TrolleyModel.from_env(self.env, m.body(bid).name))
-        tm = self._trolley_model
+        tm = self._trolley_model_now()
         x = state_from_data(tm, m, d)
         yaw, v, w = x[2], x[3:5], x[5]
         Rz = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
@@ -918,26 +916,29 @@ class PlanTracker:
         r[al] -= g.w_trolley * a_yaw
         H[fl, fl] += g.w_reg
 
-    def _loaded_trolley(self, model):
-        """The trolley's planar model with the manipulated box counted in when it rides on the deck (within the
-        deck's footprint, its bottom at the deck's height within 3 cm)."""
-        if self._box is None:
-            return model
+    def _trolley_model_now(self):
+        """The gripped trolley's planar model: the chassis', with the manipulated box counted in once it rests on
+        the deck (a contact between them; then kept)."""
+        from locoman.planner_agent.trolley import TrolleyModel
+
         m, d = self.env.model, self.env.data
-        bid, tid = self._box[0], self._trolley[0]
-        spec = next(o for o in self.env.scenario.objects if isinstance(o, TrolleyObject))
-        R = d.xmat[tid].reshape(3, 3)
-        local = R.T @ (d.xpos[bid] - d.xpos[tid])
-        half = m.geom_size[m.body_geomadr[bid]]
-        deck = spec.platform_height + spec.platform_size[2] / 2
-        on_deck = (
-            np.all(np.abs(local[:2]) <= np.asarray(spec.platform_size[:2]) / 2)
-            and abs(local[2] - half[2] - deck) <= 0.03
-        )
-        if not on_deck:
+        tid = self._trolley[0]
+        if self._trolley_model is None:
+            self._trolley_model = (TrolleyModel.from_env(self.env, m.body(tid).name), False)
+        model, loaded = self._trolley_model
+        if loaded:
             return model
-        centre = (float(local[0]), float(local[1]))
-        return model.with_load(float(m.body_mass[bid]), centre, float(m.body_inertia[bid][2]))
+        bid = m.body(self.env.scenario.manipulated_box).id
+        gb = m.geom_bodyid
+        for con in d.contact[: d.ncon]:
+            b1, b2 = gb[con.geom1], gb[con.geom2]
+            if bid in (b1, b2) and m.body_rootid[b2 if b1 == bid else b1] == m.body_rootid[tid]:
+                local = d.xmat[tid].reshape(3, 3).T @ (d.xipos[bid] - d.xpos[tid])  # its CoM, chassis frame
+                centre = (float(local[0]), float(local[1]))
+                model = model.with_load(float(m.body_mass[bid]), centre, float(m.body_inertia[bid][2]))
+                self._trolley_model = (model, True)
+                break
+        return model
 
     @staticmethod
     def _arm_turn(hand: str, Jp: np.ndarray, Jr: np.ndarray, turn: np.ndarray) -> np.ndarray:

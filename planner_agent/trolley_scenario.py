@@ -522,11 +522,7 @@ def plan_trolley_scenario(
         )
         if not solve("to_handle", problem):
             return out
-    handle = {
-        "prehensile": {},
-        "point": {k: v for k, v in POINT_PUSH.items() if k != "standoff"},
-        "executable": dict(EXECUTABLE_PUSH),
-    }[push_contact]
+    handle = _push_settings(push_contact)
     if "trolley_grasped" in guides:  # the keyframe's contacts, along the bar
         points = guides["trolley_grasped"].contacts  # on the handle (checked by _keyframe_guides)
         ys = [float(np.clip(points[h][1], -trolley.handle_width / 2, trolley.handle_width / 2)) for h in HANDS]
@@ -542,6 +538,80 @@ def plan_trolley_scenario(
     ):
         out[-1].plan.parameters["riders"] = {box.name: trolley.name}
     return out
+
+
+def replan_push(
+    env,
+    optimizer: TrajectoryOptimizer | None = None,
+    walking: dict | None = None,
+    push_contact: str = "prehensile",
+    max_iter: int = 300,
+) -> list[SubtaskResult]:
+    """S2's end re-planned from ``env``'s current state (the robot standing near the trolley after the walk to the
+    handle, the box on the deck, the trolley wherever it rolled): ``to_handle``, a walk straight to the standing
+    pose behind the handle where the trolley is now (the same obstacles and standoff as the chain's), then the
+    ``push`` with the box's measured pose as the load, far enough along the trolley's present heading that its
+    displacement along its heading at reset reaches the env's ``push_distance`` plus :data:`PUSH_MARGIN`. A walk that
+    does not converge ends the list. What the agent's re-planning (``AgentConfig.replan_push``) executes when the
+    trolley is off the plan at the push's start: set rolling by the set-down (its wheels roll almost freely), the
+    S2 trolley stood 0.36 m and 0.7 rad from its planned pose there (``benchmarks/execution.py --cases s2_grip``)."""
+    if push_contact not in PUSH_CONTACTS:
+        raise ValueError(f"push_contact must be one of {list(PUSH_CONTACTS)}, got {push_contact!r}")
+    opt = optimizer or TrajectoryOptimizer()
+    model: G1Symbolic = opt.model
+    trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
+    spec = env.scenario.object(env.scenario.manipulated_box)
+    t_pos = env.data.xpos[env.model.body(trolley.name).id][:2].copy()
+    t_yaw = _yaw(env, trolley.name)
+    R_t = np.array([[math.cos(t_yaw), -math.sin(t_yaw)], [math.sin(t_yaw), math.cos(t_yaw)]])
+    b = env.model.body(spec.name).id
+    box = ObjectSpec(
+        spec.name, float(env.model.body_mass[b]), tuple(env.data.xpos[b]), 0.0, spec.size, _yaw(env, spec.name)
+    )
+    snap = env.snapshot()
+    start = snap.initial_object_rot[trolley.name][:2, 0]  # the heading at reset, along which the env measures
+    done = float((t_pos - snap.initial_object_pos[trolley.name][:2]) @ start)
+    goal = float(env.scenario.extras["push_distance"]) + PUSH_MARGIN
+    distance = max(goal - done, 0.0) / max(float(R_t[:, 0] @ start), 0.5)
+    q = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
+    handle = -trolley.platform_size[0] / 2 - trolley.handle_offset - trolley.handle_radius - c.HAND_SPHERE_RADIUS
+    behind = t_pos + R_t @ [handle - 0.30, 0.0]
+    obstacles = (
+        *_platform_obstacles(trolley, t_pos, t_yaw, False),
+        Obstacle(
+            box.name, box.centre, tuple(np.asarray(box.size) / 2 + 0.02), ("feet", "shins", "thighs"), yaw=box.yaw
+        ),
+        _handle_obstacle(trolley, t_pos, t_yaw),
+    )
+    results: list[SubtaskResult] = []
+
+    def solve(name: str, problem: WholeBodyProblem) -> bool:
+        plan = opt.solve(problem, max_iter=max_iter)
+        plan.scenario = env.scenario.name
+        results.append(SubtaskResult(name, problem, plan))
+        return plan.solver.success
+
+    walk = walk_to(model, q, Pose2D(*behind, t_yaw), obstacles=obstacles, name="to_handle", **(walking or {}))
+    if not solve("to_handle", walk):
+        return results
+    load = (box.mass, box.centre[:2], box.yaw_inertia)
+    q_walked = results[-1].plan.q[-1]
+    settings = _push_settings(push_contact)
+    push = push_from_scenario(
+        env, model, distance=distance, q_start=q_walked, arm_torque_ratio=PUSH_ARM_TORQUE, load=load, **settings
+    )
+    if solve("push", push):
+        results[-1].plan.parameters["riders"] = {box.name: trolley.name}
+    return results
+
+
+def _push_settings(push_contact: str) -> dict:
+    """``push_from_scenario``'s settings of a :data:`PUSH_CONTACTS` name."""
+    return {
+        "prehensile": {},
+        "point": {k: v for k, v in POINT_PUSH.items() if k != "standoff"},
+        "executable": dict(EXECUTABLE_PUSH),
+    }[push_contact]
 
 
 # Perception's S2 keyframes on the chain: subtask -> (the planner subtask and its phase and node for eq. (9) and the

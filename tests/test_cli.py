@@ -216,9 +216,13 @@ def test_grip_option_and_bad_grip_settings(capsys):
         plan_trolley_scenario(env, place_release_s=0.2)
     with pytest.raises(ValueError, match=r"place_own_com must be in \(0, 1\] \(of the sole's half length\), got 1.5"):
         plan_trolley_scenario(env, place_own_com=1.5)
-    with pytest.raises(ValueError, match=r"push_contact must be one of \['prehensile', 'point'\], got 'hook'"):
+    with pytest.raises(
+        ValueError, match=r"push_contact must be one of \['prehensile', 'point', 'executable'\], got 'hook'"
+    ):
         plan_trolley_scenario(env, push_contact="hook")
-    with pytest.raises(ValueError, match=r"unknown push_contact 'hook'; valid: \['prehensile', 'point'\]"):
+    with pytest.raises(
+        ValueError, match=r"unknown push_contact 'hook'; valid: \['prehensile', 'point', 'executable'\]"
+    ):
         PlannerAgent("trolley", "tracked", config=AgentConfig(push_contact="hook"))
     with pytest.raises(ValueError, match=r"place_tilt_margin needs place_upright and a margin in \[0, 1.0\) rad"):
         plan_trolley_scenario(env, place_tilt_margin=0.25)  # without place_upright

@@ -205,19 +205,19 @@ def executable():
     """EXECUTABLE_PUSH planned from the unrandomized reset with the 5 kg box riding the deck; a gripping env, and
     the box's pose on the deck."""
     env = tracking_env("G1Trolley-v0", handle_grip="prehensile").unwrapped
-    env.reset(seed=0, options={"randomize_poses": False})
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
     trolley = next(o for o in env.scenario.objects if o.name == "trolley")
     box = env.scenario.object(env.scenario.manipulated_box)
     deck = env.data.xpos[env.model.body("trolley").id].copy()
     deck[2] = trolley.platform_height + trolley.platform_size[2] / 2 + 1e-3
-    load = (box.mass, tuple(deck[:2]), box.mass * (box.size[0] ** 2 + box.size[1] ** 2) / 12)
+    load = (5.0, tuple(deck[:2]), 5.0 * (box.size[0] ** 2 + box.size[1] ** 2) / 12)
     model = G1Symbolic()
     plan = TrajectoryOptimizer(model).solve(push_from_scenario(env, model, distance=1.0, load=load, **EXECUTABLE_PUSH))
     return env, plan, np.concatenate([deck, [1.0, 0.0, 0.0, 0.0]])
 
 
 def _at_plan_start(env, plan, box_pose):
-    env.reset(seed=0, options={"randomize_poses": False})
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
     objects = {n: np.concatenate([x[0, :3], rpy_to_quat(x[0, 3:6])]) for n, x in plan.objects.items()}
     env.set_robot_configuration(G1Symbolic.to_mujoco(plan.q[0])[0], {**objects, "box": box_pose})
 
@@ -275,3 +275,34 @@ def test_executable_push_is_tracked_in_physics(executable):
     assert (env.data.xpos[b][:2] - X[0, :2]) @ heading >= 0.98
     assert max(err) <= 0.05 and max(yaw_err) <= 0.1, (max(err), max(yaw_err))
     assert env.evaluate()["flags"]["box_on_trolley"]
+
+
+def test_push_is_replanned_where_the_trolley_rolled():
+    """``trolley_scenario.replan_push`` from a trolley 15 cm and 0.4 rad off where it stood (the robot standing
+    behind where the handle was, the box on the deck): the walk to the handle and the push converge, the robot ends
+    behind the handle where the trolley is, and the push's end moves the trolley by the env's push distance along
+    its heading at reset (the env's ``trolley_pushed``)."""
+    from locoman.planner_agent.primitives import standing_q0
+    from locoman.planner_agent.trolley_scenario import PUSH_MARGIN, replan_push
+
+    env = gymnasium.make("G1Trolley-v0").unwrapped
+    env.reset(seed=0, options={"randomize_poses": False, "box_mass": 5.0})
+    b = env.model.body("trolley").id
+    x0, yaw0 = env.data.xpos[b][:2].copy(), 0.0
+    yaw = yaw0 + 0.4
+    moved = np.r_[x0 + [0.05, 0.14], 0.0]
+    trolley = env.scenario.object("trolley")
+    deck = moved + [0.0, 0.0, trolley.platform_height + trolley.platform_size[2] / 2 + 1e-3]
+    model = G1Symbolic()
+    stand = standing_q0(model, x0[0] - 0.85, x0[1], yaw0)
+    env.set_robot_configuration(
+        G1Symbolic.to_mujoco(stand)[0],
+        {"trolley": np.r_[moved, rpy_to_quat((0.0, 0.0, yaw))], "box": np.r_[deck, rpy_to_quat((0.0, 0.0, yaw))]},
+    )
+    results = replan_push(env, TrajectoryOptimizer(model))
+    assert [r.name for r in results] == ["to_handle", "push"]
+    assert all(r.plan.solver.status == "Solve_Succeeded" for r in results), [r.plan.solver for r in results]
+    X = results[-1].plan.objects["trolley"]
+    assert abs(X[0, 5] - yaw) <= 1e-6  # planned from where the trolley is
+    pushed = (X[-1, :2] - x0) @ np.array([np.cos(yaw0), np.sin(yaw0)])
+    assert pushed >= env.scenario.extras["push_distance"] + PUSH_MARGIN - 1e-4

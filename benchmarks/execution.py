@@ -71,6 +71,10 @@ the agent's cache):
   gains in ``G1Trolley-v0(handle_grip="prehensile")`` (the palms grip the handle, ``envs.handle_grip``; the trolley
   in the tracker's QP) from ``--grip-seeds`` resets, and its ablation (``GRIP_ABLATION``): the same figures and the
   grips that slipped.
+* ``s2_grip``: ``s2_handhold`` with the push made for execution (``AgentConfig.push_contact="executable"``) in
+  ``G1Trolley-v0(handle_grip="prehensile")``, the push tracked with ``tracking.gripped_push``'s gains;
+  ``s2_replan``: and the walk to the handle and the push re-planned at the push's start where the trolley is
+  (``AgentConfig.replan_push``), run until the env ends the episode, in the cells ``--cells MASS:YAW ...``.
 
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
@@ -79,7 +83,8 @@ of the control loop; planning excluded) on this machine. Writes JSON.
         carry_grip carry_point carry_stepping carry_short carry_brisk carry_turn s2 s2_brisk
         s2_turn s2_place s2_upright s2_lowered s2_squat
         s2_thighs s2_squat_box s2_deck s2_deck_torso s2_squat_light s2_handhold s2_handhold_light
-        s2_squat_handhold s2_handhold_yaw trolley_push trolley_grip s2_handhold_point] [--seeds 3] [--grip-seeds 4]
+        s2_squat_handhold s2_handhold_yaw trolley_push trolley_grip s2_grip s2_replan s2_handhold_point] [--seeds 3]
+        [--grip-seeds 4] [--cells 5.0:0.6 ...]
         [--out FILE.json]
 """
 
@@ -694,11 +699,28 @@ def run_scenario(until: str, cache: Path, grip: dict | None = None) -> list[dict
     return [_scenario_episode(mode, until, cache, grip) for mode in ("open_loop", "tracked")]
 
 
+def _cell(text: str) -> tuple[float, float]:
+    """``"MASS:YAW"`` -> (box mass [kg], robot yaw [rad])."""
+    try:
+        mass, yaw = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a cell is MASS:YAW, e.g. 5.0:-0.6; got {text!r}") from None
+    return mass, yaw
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--seeds", type=int, default=4, help="walk: resets per mode (headings WALK_YAWS in turn)")
     ap.add_argument("--grip-seeds", type=int, default=4, help="trolley_grip: resets of the executable push")
+    ap.add_argument(
+        "--cells",
+        nargs="+",
+        type=_cell,
+        default=[(5.0, 0.6)],
+        metavar="MASS:YAW",
+        help="s2_replan: the S2 cells, box mass [kg] : robot yaw [rad] (default: 5.0:0.6)",
+    )
     ap.add_argument("--forces", type=float, nargs="+", default=[20.0, 40.0, 60.0, 80.0, 120.0], help="push: [N]")
     ap.add_argument("--cache", type=Path, default=default_cache_dir(), help="plan cache (default: %(default)s)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "execution.json")
@@ -800,10 +822,13 @@ def main(argv: list[str] | None = None) -> dict:
                 args.cache,
                 UPRIGHT_GRIP,
                 GRIP_GAINS_S2,
+                box_mass=mass,
+                yaw=yaw,
                 handle_grip="prehensile",
                 to_the_end=True,
                 **REPLAN_CARRY,
             )
+            for mass, yaw in args.cells
         ],
         "s2_handhold_point": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_POINT_GAINS, **HANDHOLD_POINT_CARRY)

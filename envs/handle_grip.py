@@ -14,9 +14,11 @@ no friction cone), as a hand with fingers does. ``handle_grip="prehensile"`` sta
   engages again only once the palm has been :data:`REGRASP_CLEARANCE` [m] clear of the bar: a palm that lost its
   grip must let go and come back, it does not re-weld while sliding.
 
-The strength figures are those of a modest power grasp round a 3 cm bar (a human's is several times more); the
-planner's prehensile push asks at most about 75 N and 3.5 N m per palm (``benchmarks/execution.py --cases
-trolley_push``). ``"none"`` (the default) leaves the palms as spheres, with their friction only.
+The strength is a choice, that of a modest power grasp round a 3 cm bar (a human's is several times more), above
+what the planner's prehensile push may ask of a palm (moments within 2 N m per axis,
+``WholeBodyProblem.hand_moment_max``, 3.5 N m in all) and what the tracker's QP may (``TrackingGains.handle_force_max``
+80 N and ``handle_moment_max`` 3 N m per axis). ``"none"`` (the default) leaves the palms as spheres, with their
+friction only.
 """
 
 from __future__ import annotations
@@ -123,6 +125,15 @@ class HandleGrip:
         row[6:10] = rel_q
         row[10] = 1.0  # torquescale
         data.eq_active[self.eq[i]] = 1
+
+    @property
+    def armed(self) -> np.ndarray:
+        """(2,) bool: each palm may grip (false after a slip until it has left the bar)."""
+        return self._armed.copy()
+
+    @armed.setter
+    def armed(self, value) -> None:
+        self._armed[:] = np.asarray(value, bool)
 
     def poses(self) -> np.ndarray:
         """(2, 11) the welds' data (saved with the env's state: a restored grip holds where it was made)."""

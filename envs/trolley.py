@@ -51,12 +51,13 @@ class G1TrolleyEnv(G1LocoManipEnv):
     def _task_state(self) -> dict[str, Any]:
         if self._grip is None:
             return {}
-        return {"grip_poses": self._grip.poses(), "grip_releases": self._grip.releases}
+        return {"grip_poses": self._grip.poses(), "grip_releases": self._grip.releases, "grip_armed": self._grip.armed}
 
     def _set_task_state(self, state: dict[str, Any]) -> None:
         if self._grip is not None and state:
             self._grip.set_poses(state["grip_poses"])
             self._grip.releases = int(state["grip_releases"])
+            self._grip.armed = state["grip_armed"]
 
     @property
     def handle_held(self) -> tuple[bool, bool]:
@@ -104,6 +105,9 @@ G1TrolleyEnv.__doc__ = (
     heading [m]; achieved at 1 m). ``info['success']``: box on the trolley and trolley pushed >= 1 m.
     ``gymnasium.make("G1Trolley-v0", platform_height=0.45)`` raises the deck (the box's target with it): a variant
     for the planner's execution in physics (``benchmarks/execution.py --cases s2_deck``), not the paper's scene.
+    ``gymnasium.make("G1Trolley-v0", handle_grip="prehensile")`` lets the fingerless hands grip the handle (a palm
+    that touches the bar is welded to it up to the grip's strength, :mod:`envs.handle_grip`; ``info["handle_grip"]``
+    and ``info["grip_releases"]`` report it): the paper's prehensile handle grasp, for the planner's gripped push.
 
     ## Rewards
     The sum of named terms, each in ``info['reward_terms']``: ``alive``, ``upright``, ``progress``,

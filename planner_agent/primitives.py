@@ -515,8 +515,8 @@ POINT_PUSH = {
 #: handle penalized (``WholeBodyWeights.handle_force``: without it the plan's handle forces swing by +-50 N from node
 #: to node, lean and pull, which the tracked wrists cannot follow), the agent's walking settings (the CoP within 30 %
 #: of the sole, 0.5 s steps) and time steps within 20 % of nominal (with the default 50 % its single supports stretch
-#: to 0.9 s). Tracked, the push planned without the handle-force term, with the CoP on the full sole or with the
-#: time steps within 50 % falls; with 0.6 s steps it is executed too.
+#: to 0.9 s). Tracked, the push planned without the handle-force term or with the CoP on the full sole falls; with
+#: 0.6 s steps, or with the time steps within 50 %, it is executed too.
 EXECUTABLE_PUSH = {
     "handle_contact": "prehensile",
     "weights": WholeBodyWeights(handle_force=1e-2),

@@ -181,6 +181,15 @@ class SubtaskResult(NamedTuple):
     plan: Plan
 
 
+def _trolley_pose(env) -> tuple[TrolleyObject, np.ndarray, float, np.ndarray]:
+    """The S2 trolley's spec, its body origin's position (2,) [m] and yaw [rad] in ``env``, and that yaw's rotation
+    (2, 2)."""
+    trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
+    t_yaw = _yaw(env, trolley.name)
+    R_t = np.array([[math.cos(t_yaw), -math.sin(t_yaw)], [math.sin(t_yaw), math.cos(t_yaw)]])
+    return trolley, env.data.xpos[env.model.body(trolley.name).id][:2].copy(), t_yaw, R_t
+
+
 def _yaw(env, body: str) -> float:
     R = env.data.xmat[env.model.body(body).id].reshape(3, 3)
     return float(math.atan2(R[1, 0], R[0, 0]))
@@ -335,11 +344,8 @@ def plan_trolley_scenario(
         raise ValueError(f"subtasks must be a prefix of {list(SUBTASKS)}, got {list(subtasks)}")
     opt = optimizer or TrajectoryOptimizer()
     model: G1Symbolic = opt.model
-    trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
+    trolley, t_pos, t_yaw, R_t = _trolley_pose(env)
     box_body = env.scenario.object(env.scenario.manipulated_box)
-    t_pos = env.data.xpos[env.model.body(trolley.name).id][:2].copy()
-    t_yaw = _yaw(env, trolley.name)
-    R_t = np.array([[math.cos(t_yaw), -math.sin(t_yaw)], [math.sin(t_yaw), math.cos(t_yaw)]])
     box_pos = env.data.xpos[env.model.body(box_body.name).id]
     out: list[SubtaskResult] = []
     q = G1Symbolic.from_mujoco(env.data.qpos[: c.NQ_ROBOT].copy())
@@ -559,14 +565,13 @@ def replan_push(
         raise ValueError(f"push_contact must be one of {list(PUSH_CONTACTS)}, got {push_contact!r}")
     opt = optimizer or TrajectoryOptimizer()
     model: G1Symbolic = opt.model
-    trolley = next(o for o in env.scenario.objects if isinstance(o, TrolleyObject))
+    trolley, t_pos, t_yaw, R_t = _trolley_pose(env)
     spec = env.scenario.object(env.scenario.manipulated_box)
-    t_pos = env.data.xpos[env.model.body(trolley.name).id][:2].copy()
-    t_yaw = _yaw(env, trolley.name)
-    R_t = np.array([[math.cos(t_yaw), -math.sin(t_yaw)], [math.sin(t_yaw), math.cos(t_yaw)]])
     b = env.model.body(spec.name).id
+    centre = env.data.xpos[b] + env.data.xmat[b].reshape(3, 3) @ np.array([0.0, 0.0, spec.size[2] / 2])
+    # (the box body's origin is its bottom face's centre: its geometric centre half its height above)
     box = ObjectSpec(
-        spec.name, float(env.model.body_mass[b]), tuple(env.data.xpos[b]), 0.0, spec.size, _yaw(env, spec.name)
+        spec.name, float(env.model.body_mass[b]), tuple(centre), spec.size[2] / 2, spec.size, _yaw(env, spec.name)
     )
     snap = env.snapshot()
     start = snap.initial_object_rot[trolley.name][:2, 0]  # the heading at reset, along which the env measures

@@ -231,6 +231,17 @@ _TROLLEY_OPTIONS = (
 )
 
 
+def _gains_for(plan: Plan, gains, warn: bool = True):
+    """``gains`` without the per-phase gains (``TrackingGains.phases``) of phases ``plan`` lacks: a chain that
+    stopped at a subtask that did not converge, or a re-planned remainder. ``warn``: say which were dropped."""
+    names = {n for n, *_ in plan.phases} | {n.split("/")[0] for n, *_ in plan.phases}
+    kept = tuple(p for p in gains.phases if p[0] in names)
+    if warn and len(kept) < len(gains.phases):
+        dropped = [p[0] for p in gains.phases if p[0] not in names]
+        warnings.warn(f"the plan has no phase {dropped}: tracking without their gains", stacklevel=3)
+    return dataclasses.replace(gains, phases=kept)
+
+
 class PlannerAgent:
     """The keyframe-guided TO planner as an agent (see the module docstring)."""
 
@@ -314,7 +325,7 @@ class PlannerAgent:
             if self._executable_push:
                 default = gripped_push(default)
             self._base_gains = self.gains or default
-            self._tracker = PlanTracker(u, self.plan, self._base_gains)
+            self._tracker = PlanTracker(u, self.plan, _gains_for(self.plan, self._base_gains))
             starts = [self.plan.t[a] for name, a, _ in self.plan.phases if name.startswith("push/")]
             self._replan_at = (
                 float(starts[0]) if self.config.replan_push and self.task == "trolley" and starts else None
@@ -357,10 +368,8 @@ class PlannerAgent:
         }
         if not plan.solver.success:
             warnings.warn(f"the re-planned push did not converge ({plan.solver.status}): executing it", stacklevel=3)
-        names = {n for n, *_ in plan.phases} | {n.split("/")[0] for n, *_ in plan.phases}
-        gains = dataclasses.replace(self._base_gains, phases=tuple(p for p in self._base_gains.phases if p[0] in names))
         self.plan = plan
-        self._tracker = PlanTracker(u, plan, gains)
+        self._tracker = PlanTracker(u, plan, _gains_for(plan, self._base_gains, warn=False))
 
     def _check_start(self, env, tolerance: tuple[float, float] = (0.05, 0.1)) -> None:
         """A given plan must start where the env is (pelvis within ``tolerance`` = (m, rad)): the agent does not

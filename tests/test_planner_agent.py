@@ -42,6 +42,9 @@ def test_bad_arguments_raise(cache):
         PlannerAgent("trolley", "open_loop", cache_dir=cache).reset(make_env(ENV, "open_loop"))
     with pytest.raises(RuntimeError, match="reset"):
         PlannerAgent("walk").act(None)
+    executable = PlannerAgent("trolley", "tracked", AgentConfig(push_contact="executable"), cache_dir=cache)
+    with pytest.raises(ValueError, match="handle_grip='prehensile'"):  # checked before planning
+        executable.reset(make_env("G1Trolley-v0", "tracked"))
 
 
 def test_open_loop_episode_plans_from_the_reset_and_ends_by_the_envs_termination(cache):

@@ -78,7 +78,7 @@ and falls 3-4 s in (``tests/test_planner_push.py``, ``benchmarks/execution.py --
 The gripped trolley (``TrackingGains.trolley_in_qp``): once both palms grip the handle in an env whose fingerless
 hands grip it (``gymnasium.make("G1Trolley-v0", handle_grip="prehensile")``, :mod:`envs.handle_grip`: each palm
 welded to the chassis), robot and trolley are one closed chain, and palm tasks or fixed palm wrenches fight the weld
-(in diagnostic runs its moments tore the grips within 0.5 s). The QP then holds the trolley as it holds a box: the
+(in diagnostic runs its moments tore the grips). The QP then holds the trolley as it holds a box: the
 trolley's planar accelerations, the rear axle's lateral force and each palm's wrench are variables, with the
 planner's planar trolley dynamics (:class:`trolley.TrolleyModel`, the box on the deck counted in), eq. (7a), the
 weld's kinematics (each palm moves with its point on the chassis and turns with its yaw) and the wheels kept on the
@@ -292,8 +292,8 @@ FIXED_FOOTSTEP_GAINS = dataclasses.replace(WALKING_GAINS, com_spline=False, step
 def gripped_push(gains: TrackingGains, phase: str = "push") -> TrackingGains:
     """``gains`` with the push (the plan's ``phase``, a subtask or phase name) tracked as the gripped push is
     (``benchmarks/execution.py --cases trolley_grip``): the stiff CoM law (no DCM gains) and the swing soles on
-    their node interpolation. With the DCM gains and the swing splines of the walks, the gripped push fell 2.7-3.8 s
-    in (diagnostic runs). The trolley in the QP (``trolley_in_qp``) is ``gains``'."""
+    their node interpolation: with the walking gains (``WALKING_GAINS``) the gripped push falls (that benchmark's
+    ablation). The trolley in the QP (``trolley_in_qp``) is ``gains``'."""
     if gains.step_adjust is not None:
         raise ValueError("gripped_push: the footstep adaptation needs the swing splines in every phase")
     push = dataclasses.replace(gains, com_dcm_k=None, swing_spline=False, phases=())

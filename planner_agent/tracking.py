@@ -901,8 +901,8 @@ class PlanTracker:
         eq_A.append(row)
         eq_b.append([ey @ (w**2 * axle) + w * (ex @ v_axle) - g.contact_kd * (ey @ v_axle)])
         # The trolley's task, in its own frame (it cannot move sideways): along its heading, the planned position;
-        # its yaw, the planned heading turned towards the planned path by ``trolley_steer`` [rad/m] of the rear
-        # axle's lateral offset from it (a pursuit law: the axle's lateral error closes as the trolley rolls on).
+        # its yaw, the planned heading turned towards the planned path by ``trolley_steer`` [rad/m] of the chassis
+        # origin's lateral offset from it (a pursuit law: the lateral error closes as the trolley rolls on).
         ref = self.ref
         p_ref = np.array([ref.lerp(planned[:, i], t) for i in (0, 1, 5)])
         v_ref = np.array([ref.rate(planned[:, i], t) for i in (0, 1, 5)])

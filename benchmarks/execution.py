@@ -92,6 +92,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import fcntl
 import json
 import os
 import platform
@@ -104,6 +105,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import casadi  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
 import locoman  # noqa: E402
 from locoman.envs import constants as c  # noqa: E402
@@ -112,7 +114,13 @@ from locoman.envs.disturbances import PelvisPush  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
 from locoman.evaluation.episode import run_episode  # noqa: E402
 from locoman.io import atomic_write  # noqa: E402
-from locoman.planner_agent.agent import AgentConfig, PlannerAgent, default_cache_dir, make_env  # noqa: E402
+from locoman.planner_agent.agent import (  # noqa: E402
+    AgentConfig,
+    PlannerAgent,
+    default_cache_dir,
+    episode_fingerprint,
+    make_env,
+)
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
 from locoman.planner_agent.primitives import EXECUTABLE_PUSH, POINT_PUSH, push_from_scenario  # noqa: E402
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
@@ -699,6 +707,47 @@ def run_scenario(until: str, cache: Path, grip: dict | None = None) -> list[dict
     return [_scenario_episode(mode, until, cache, grip) for mode in ("open_loop", "tracked")]
 
 
+def _s2_replan(mass: float, yaw: float, cache: Path) -> dict:
+    return _scenario_episode(
+        "tracked",
+        "push",
+        cache,
+        UPRIGHT_GRIP,
+        GRIP_GAINS_S2,
+        box_mass=mass,
+        yaw=yaw,
+        handle_grip="prehensile",
+        to_the_end=True,
+        **REPLAN_CARRY,
+    )
+
+
+# The cases run per S2 cell (``--cells``): each cell's row replaces that cell's in the results file as soon as it
+# ends, under a lock (runs over different cells may share the file), keyed on the code an episode depends on.
+CELL_CASES = {"s2_replan": _s2_replan}
+
+
+def run_cells(case: str, cells, header: dict, path: Path, cache: Path) -> None:
+    """Run ``case`` in ``cells`` [(box mass, robot yaw)], skipping those ``path`` already holds a row of made by
+    this code (``agent.episode_fingerprint``), merging each new row into ``path`` as it ends."""
+    code = episode_fingerprint()
+    done = json.loads(path.read_text()).get(case, []) if path.exists() else []
+    for mass, yaw in tqdm(cells, desc=case, unit="cell"):
+        if any((r["box_mass"], r["robot_yaw"], r.get("code")) == (mass, yaw, code) for r in done):
+            print(f"  {case}: {mass} kg, {yaw} rad: done (this code), kept", flush=True)
+            continue
+        row = CELL_CASES[case](mass, yaw, cache) | {"code": code}
+        print(f"  {case}: " + ", ".join(f"{k}={v}" for k, v in row.items() if not isinstance(v, (dict, list))))
+        with open(path.with_suffix(".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            out = json.loads(path.read_text()) if path.exists() else {"header": header}
+            rows = [r for r in out.get(case, []) if (r["box_mass"], r["robot_yaw"]) != (mass, yaw)]
+            out[case] = sorted([*rows, row], key=lambda r: (r["box_mass"], r["robot_yaw"]))
+            out.setdefault("case_headers", {})[case] = header
+            text = json.dumps(out, indent=2)
+            atomic_write(path, lambda tmp, text=text: Path(tmp).write_text(text))
+
+
 def _cell(text: str) -> tuple[float, float]:
     """``"MASS:YAW"`` -> (box mass [kg], robot yaw [rad])."""
     try:
@@ -815,21 +864,6 @@ def main(argv: list[str] | None = None) -> dict:
                 "tracked", "push", args.cache, UPRIGHT_GRIP, GRIP_GAINS_S2, handle_grip="prehensile", **GRIP_CARRY
             )
         ],
-        "s2_replan": lambda: [
-            _scenario_episode(
-                "tracked",
-                "push",
-                args.cache,
-                UPRIGHT_GRIP,
-                GRIP_GAINS_S2,
-                box_mass=mass,
-                yaw=yaw,
-                handle_grip="prehensile",
-                to_the_end=True,
-                **REPLAN_CARRY,
-            )
-            for mass, yaw in args.cells
-        ],
         "s2_handhold_point": lambda: [
             _scenario_episode("tracked", "push", args.cache, UPRIGHT_GRIP, HANDHOLD_POINT_GAINS, **HANDHOLD_POINT_CARRY)
         ],
@@ -854,6 +888,10 @@ def main(argv: list[str] | None = None) -> dict:
         ],
     }
     for case in args.cases:
+        if case in CELL_CASES:  # one row per cell, merged into the file as each ends
+            run_cells(case, args.cells, header, path, args.cache)
+            out[case] = json.loads(path.read_text())[case]  # with the rows of other runs (a later save keeps them)
+            continue
         out[case] = runs[case]()
         out.setdefault("case_headers", {})[case] = header  # a resumed file mixes runs: each case's own versions
         for r in out[case]:

@@ -363,7 +363,9 @@ class PlannerAgent:
         plan.scenario = u.scenario.name
         record |= {
             "replanned": True,
-            "subtasks": [(r.name, r.plan.solver.status, r.plan.solver.iterations) for r in results],
+            "subtasks": [
+                (r.name, r.plan.solver.status, r.plan.solver.iterations, r.plan.solver.restarts) for r in results
+            ],
             "wall_s": float(sum(r.plan.solver.wall_s for r in results)),
         }
         if not plan.solver.success:

@@ -42,7 +42,7 @@ from locoman.planner_agent.primitives import (
     step_up_problem,
     walk_to,
 )
-from locoman.planner_agent.problem import ARMS, TrajectoryOptimizer, WholeBodyProblem
+from locoman.planner_agent.problem import ARMS, SCENARIO_RESTARTS, TrajectoryOptimizer, WholeBodyProblem
 from locoman.planner_agent.trolley_scenario import (
     CARRY,
     CARRY_WEIGHTS,
@@ -145,11 +145,13 @@ def plan_basket_scenario(
     walking: dict | None = None,
     keyframes=None,
     terms: KeyframeTerms | None = None,
+    restarts: int = SCENARIO_RESTARTS,
 ) -> list[SubtaskResult]:
     """Plan S1 from ``env``'s current (reset) state (a ``G1BasketRetrieval-v0`` env): the subtasks ``subtasks``, a
     prefix of :data:`SUBTASKS`, each solved from where the previous one ended; ``progress(name, plan)`` is called
     after each subtask. A subtask that does not converge ends the chain (its plan, with the solver's status, is the
-    last one returned). ``walking``: ``primitives.walk_to`` settings for the approach (e.g. ``step_duration``).
+    last one returned), after ``restarts`` restarts from its last iterate (``TrajectoryOptimizer.solve``).
+    ``walking``: ``primitives.walk_to`` settings for the approach (e.g. ``step_duration``).
 
     ``keyframes`` (``perception.keyframes.KeyframeSet`` of S1; None: the IK keyframes only) guide the subtasks as
     :data:`S1_KEYFRAMES` maps them (:func:`_s1_guides`): their contacts always (the paper's naive baseline keeps
@@ -188,7 +190,7 @@ def plan_basket_scenario(
         nonlocal q
         guided = dataclasses.replace(terms, warm_start=False) if name in NO_KEYFRAME_WARM_START else terms
         problem = apply_guides(problem, name, guides, guided)
-        plan = opt.solve(problem, max_iter=limit)
+        plan = opt.solve(problem, max_iter=limit, restarts=restarts)
         plan.scenario = env.scenario.name
         out.append(SubtaskResult(name, problem, plan))
         if progress is not None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,20 @@ class SolverStats:
     build_s: float = 0.0  # building the NLP and its derivatives [s]
     solve_s: float = 0.0  # IPOPT itself [s]
     eval_s: float = 0.0  # of solve_s, evaluating the NLP's functions and derivatives (casadi's timers; 0: untimed) [s]
+    restarts: int = 0  # solves started again from the last iterate (``TrajectoryOptimizer.solve``'s ``restarts``)
+
+    def after(self, before: SolverStats) -> SolverStats:
+        """This solve's outcome as a restart of ``before``: its status, objective and violation; the counts and
+        times of both added up."""
+        return replace(
+            self,
+            iterations=before.iterations + self.iterations,
+            wall_s=before.wall_s + self.wall_s,
+            build_s=before.build_s + self.build_s,
+            solve_s=before.solve_s + self.solve_s,
+            eval_s=before.eval_s + self.eval_s,
+            restarts=before.restarts + self.restarts + 1,
+        )
 
 
 @dataclass(frozen=True)

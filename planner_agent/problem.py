@@ -631,6 +631,10 @@ def _rot_z(yaw):
 #: joint range breaks the dynamics rows there) and starts the barrier at 1e-5 instead of 0.1. On the S2 cell of
 #: 5 kg, +0.6 rad: 25 IPOPT iterations against 36 with IPOPT's defaults over the approach and pick-up, to the same
 #: optimum; 68 against 126 over the whole scenario, to an optimum 1.1 % lower (``benchmarks/holistic_start.py``).
+# Restarts from the last iterate of a subtask that did not converge, in the scenario planners
+# (``trolley_scenario.plan_trolley_scenario``, ``basket_scenario.plan_basket_scenario``; see
+# :meth:`TrajectoryOptimizer.solve`).
+SCENARIO_RESTARTS = 1
 HOLISTIC_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-5}
 _WARM_PUSHES = ("bound_push", "bound_frac", "mult_bound_push", "slack_bound_push", "slack_bound_frac")
 
@@ -1093,11 +1097,29 @@ class TrajectoryOptimizer:
         warm_start: Plan | None = None,
         threads: int = 2,
         progress: Callable[[Iteration], None] | None = None,
+        restarts: int = 0,
     ) -> Plan:
         """Solve ``prob``; returns the plan (IPOPT's last iterate, with its status, if it did not converge).
         ``warm_start``: a plan of the same problem (node count and contact frames) whose trajectories are the
         initial guess instead of the problem's; ``progress``: called after each IPOPT iteration with a
-        :class:`transcription.Iteration` (problem name, iteration, objective, violation)."""
+        :class:`transcription.Iteration` (problem name, iteration, objective, violation); ``restarts``: a solve that
+        does not converge is started again from its last iterate (a fresh barrier and bound multipliers, up to
+        ``max_iter`` iterations each) up to this many times; the plan's stats then add up the tries
+        (``SolverStats.restarts``). Measured on the S2 place, which stops at 300 iterations in three of four cells
+        with its constraint violation stalled at 0.03-0.2 (the barrier parameter driven down while infeasible): one
+        restart converges each in 24-111 more iterations (:data:`SCENARIO_RESTARTS`)."""
+        if restarts < 0:
+            raise ValueError(f"restarts must be a count >= 0, got {restarts}")
+        plan = self._solve_once(prob, max_iter, verbose, warm_start, threads, progress)
+        for _ in range(restarts):
+            if plan.solver.success:
+                break
+            again = self._solve_once(prob, max_iter, verbose, plan, threads, progress)
+            again.solver = again.solver.after(plan.solver)
+            plan = again
+        return plan
+
+    def _solve_once(self, prob, max_iter, verbose, warm_start, threads, progress) -> Plan:
         t0 = time.perf_counter()
         st = _Structure.of(prob)
         stages = self.stage_functions(st)

@@ -56,7 +56,14 @@ from locoman.planner_agent.primitives import (
     table_obstacles,
     walk_to,
 )
-from locoman.planner_agent.problem import HANDS, ObjectSpec, TrajectoryOptimizer, WholeBodyProblem, WholeBodyWeights
+from locoman.planner_agent.problem import (
+    HANDS,
+    SCENARIO_RESTARTS,
+    ObjectSpec,
+    TrajectoryOptimizer,
+    WholeBodyProblem,
+    WholeBodyWeights,
+)
 from locoman.planner_agent.transcription import Iteration
 from locoman.tasks.spec import TrolleyObject
 
@@ -233,12 +240,14 @@ def plan_trolley_scenario(
     place_ramp: bool = False,
     place_own_com: float | None = None,
     push_contact: str = "prehensile",
+    restarts: int = SCENARIO_RESTARTS,
 ) -> list[SubtaskResult]:
     """Plan S2 from ``env``'s current (reset) state: the subtasks ``subtasks`` (a prefix of :data:`SUBTASKS`),
     each solved from where the previous one ended; ``distance`` [m] the trolley is pushed (None: the env's
     ``push_distance`` plus :data:`PUSH_MARGIN`); ``progress(name,
     plan)`` is called after each subtask, ``on_iteration`` after each IPOPT iteration. A subtask that does not
-    converge ends the chain (its plan, with the solver's status, is the last one returned). ``walking``: settings
+    converge, after ``restarts`` restarts from its last iterate (``TrajectoryOptimizer.solve``), ends the chain (its
+    plan, with the solver's status, is the last one returned). ``walking``: settings
     of ``primitives.walk_to`` (e.g. ``step_duration``, ``max_step``, ``cop_margin``) for the empty-handed walks
     (approach, to_handle); its ``cop_margin`` also for the carry (whose steps are :data:`CARRY`'s).
 
@@ -358,7 +367,7 @@ def plan_trolley_scenario(
         problem = apply_guides(problem, name, guides, terms)
         if collisions == "paper":
             problem = _paper_collisions(problem, box_body.name, platform.name)
-        plan = opt.solve(problem, max_iter=max_iter, progress=on_iteration)
+        plan = opt.solve(problem, max_iter=max_iter, progress=on_iteration, restarts=restarts)
         plan.scenario = env.scenario.name
         out.append(SubtaskResult(name, problem, plan))
         if progress is not None:
@@ -552,15 +561,17 @@ def replan_push(
     walking: dict | None = None,
     push_contact: str = "prehensile",
     max_iter: int = 300,
+    restarts: int = SCENARIO_RESTARTS,
 ) -> list[SubtaskResult]:
     """S2's end re-planned from ``env``'s current state (the robot standing near the trolley after the walk to the
-    handle, the box on the deck, the trolley wherever it rolled): ``to_handle``, a walk straight to the standing
-    pose behind the handle where the trolley is now (the same obstacles and standoff as the chain's), then the
-    ``push`` with the box's measured pose as the load, far enough along the trolley's present heading that its
-    displacement along its heading at reset reaches the env's ``push_distance`` plus :data:`PUSH_MARGIN`. A walk that
-    does not converge ends the list. What the agent's re-planning (``AgentConfig.replan_push``) executes when the
-    trolley is off the plan at the push's start: set rolling by the set-down (its wheels roll almost freely), the
-    S2 trolley stood 0.36 m and 0.7 rad from its planned pose there (``benchmarks/execution.py --cases s2_grip``)."""
+    handle, the box on the deck, the trolley wherever it rolled): ``to_handle``, a walk straight to the standing pose
+    behind the handle where the trolley is now (the same obstacles and standoff as the chain's), then the ``push`` with
+    the box's measured pose as the load, far enough along the trolley's present heading that its displacement along its
+    heading at reset reaches the env's ``push_distance`` plus :data:`PUSH_MARGIN`. A walk that does not converge (after
+    ``restarts`` restarts from its last iterate) ends the list. What the agent's re-planning
+    (``AgentConfig.replan_push``) executes when the trolley is off the plan at the push's start: set rolling by the
+    set-down (its wheels roll almost freely), the S2 trolley stood 0.36 m and 0.7 rad from its planned pose there
+    (``benchmarks/execution.py --cases s2_grip``)."""
     if push_contact not in PUSH_CONTACTS:
         raise ValueError(f"push_contact must be one of {list(PUSH_CONTACTS)}, got {push_contact!r}")
     opt = optimizer or TrajectoryOptimizer()
@@ -591,7 +602,7 @@ def replan_push(
     results: list[SubtaskResult] = []
 
     def solve(name: str, problem: WholeBodyProblem) -> bool:
-        plan = opt.solve(problem, max_iter=max_iter)
+        plan = opt.solve(problem, max_iter=max_iter, restarts=restarts)
         plan.scenario = env.scenario.name
         results.append(SubtaskResult(name, problem, plan))
         return plan.solver.success
@@ -849,9 +860,12 @@ def chain(results: list[SubtaskResult]) -> Plan:
             once(r.plan.solver.build_s for r in results),
             once(r.plan.solver.solve_s for r in results),
             once(r.plan.solver.eval_s for r in results),
+            sum(r.plan.solver.restarts for r in results),
         ),
         parameters={
-            "subtasks": [[r.name, r.plan.solver.status, r.plan.solver.iterations] for r in results],
+            "subtasks": [
+                [r.name, r.plan.solver.status, r.plan.solver.iterations, r.plan.solver.restarts] for r in results
+            ],
             "holistic": holistic,
             "in_contact": {
                 f: [

@@ -115,6 +115,22 @@ def test_walk_to_target_pose(model, optimizer):
     assert_penetration_within(kinematic_replay(env, plan), plan)
 
 
+def test_unconverged_solve_restarts_from_its_last_iterate(model, optimizer):
+    """``restarts``: a walk cut off at 8 iterations starts again from its last iterate until it converges, to the
+    optimum of one uninterrupted solve; the stats add the tries up. A negative count is refused."""
+    prob = walk_problem(model, distance=0.5, turn=0.0)
+    cut = optimizer.solve(prob, max_iter=8)
+    assert cut.solver.status == "Maximum_Iterations_Exceeded" and cut.solver.restarts == 0
+    plan = optimizer.solve(prob, max_iter=8, restarts=10)
+    assert plan.solver.success, plan.solver.status
+    assert 1 <= plan.solver.restarts <= 10
+    assert plan.solver.iterations > 8 * plan.solver.restarts
+    whole = optimizer.solve(prob)
+    assert abs(plan.solver.objective - whole.solver.objective) <= 1e-3 * abs(whole.solver.objective)
+    with pytest.raises(ValueError, match="restarts"):
+        optimizer.solve(prob, restarts=-1)
+
+
 def _sole_heights(env) -> list[float]:
     """Heights of the two sole frames in the physics [m]."""
     out = []

@@ -126,10 +126,12 @@ from locoman.planner_agent.primitives import EXECUTABLE_PUSH, POINT_PUSH, push_f
 from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.tracking import (  # noqa: E402
     FIXED_FOOTSTEP_GAINS,
+    S2_CARRY_GAINS,
+    S2_GAINS,
+    S2_PLACE_GAINS,
     WALKING_GAINS,
     PlanTracker,
     TrackingGains,
-    gripped_push,
     tracking_env,
 )
 from locoman.planner_agent.trolley_scenario import PATCH_GRIP, POINT_GRIP  # noqa: E402
@@ -186,7 +188,7 @@ SHORT_CARRY = POINT_CARRY | {"carry_max_step": 0.15}  # carry_short: carry_point
 BRISK_CARRY = SHORT_CARRY | {"carry_step_duration": 0.5}  # carry_brisk: and 0.5 s steps, as the agent's walks
 TURN_CARRY = BRISK_CARRY | {"carry_turn": True}  # carry_turn: and the box turning with the robot (CARRY_TURN)
 # The palms spin with the box about the grasp line in the QP (TrackingGains.w_grip_spin), as torsional friction does.
-SPIN_CARRY_GAINS = dataclasses.replace(POINT_CARRY_GAINS, w_grip_spin=1000.0)
+SPIN_CARRY_GAINS = S2_CARRY_GAINS  # POINT_CARRY_GAINS with w_grip_spin 1000
 # s2_place: the place's waist bound lowered (its bow saturated the waist pitch motor), and the palms' friction and
 # torsion as one budget in the QP (TrackingGains.grip_cone_coupled).
 PLACE_CARRY = TURN_CARRY | {"place_waist_torque": 35.0}
@@ -234,17 +236,7 @@ TORSO_GAINS = dataclasses.replace(SPIN_CARRY_GAINS, w_torso=100.0)
 # torso's attitude in the set-down and the release (with it in the lowering too, the torso leans beyond the fall tilt
 # there; without it, the tracked waist bends back to its range as the robot stands up, and the robot falls back).
 HANDHOLD_CARRY = SQUAT_CARRY | {"place_own_com": 0.5, "place_release_s": 1.6}
-_PLACE_QP = dataclasses.replace(
-    SPIN_CARRY_GAINS, box_support_in_qp=True, joint_torque_margin=1.0, joint_limit_horizon=0.1
-)
-HANDHOLD_GAINS = dataclasses.replace(
-    SPIN_CARRY_GAINS,
-    phases=(
-        ("place", _PLACE_QP),
-        ("place/set_down", dataclasses.replace(_PLACE_QP, w_torso=100.0)),
-        ("place/release", dataclasses.replace(_PLACE_QP, w_torso=100.0)),
-    ),
-)
+HANDHOLD_GAINS = S2_PLACE_GAINS
 
 # s2_handhold_point: s2_handhold with the push planned on the palm spheres' point contacts (``push_contact``), the
 # push's palm wrenches applied only while the palms touch.
@@ -253,7 +245,7 @@ HANDHOLD_POINT_CARRY = HANDHOLD_CARRY | {"push_contact": "point"}
 # palms grip the handle (handle_grip="prehensile"), the push tracked with tracking.gripped_push's gains.
 GRIP_CARRY = HANDHOLD_CARRY | {"push_contact": "executable"}
 REPLAN_CARRY = GRIP_CARRY | {"replan_push": True}  # s2_replan: and the push re-planned where the trolley is
-GRIP_GAINS_S2 = gripped_push(HANDHOLD_GAINS)
+GRIP_GAINS_S2 = S2_GAINS  # gripped_push(HANDHOLD_GAINS)
 HANDHOLD_POINT_GAINS = dataclasses.replace(
     HANDHOLD_GAINS,
     phases=(*HANDHOLD_GAINS.phases, ("push", dataclasses.replace(SPIN_CARRY_GAINS, felt_hand_wrenches=True))),

@@ -56,7 +56,7 @@ COMMON_SECTIONS = """
     placement target, or tipped over by more than 0.5 rad), ``"trolley_tipped"`` (S2: tilted more than 0.5 rad),
     ``"trolley_stuck"`` (S2: grasped but not advanced 1 cm in ``EnvConfig.stuck_s`` = 5 s before the push is
     done); or the task succeeded (``EnvConfig.terminate_on_success``, default True).
-    *truncated*: the time limit, 3000 steps (60 s) via ``max_episode_steps``.
+    *truncated*: the time limit via ``max_episode_steps``: S1 3000 steps (60 s), S2 6000 (120 s).
 
     ## Rendering
     ``render_mode`` in ``rgb_array``, ``depth_array`` (metric z-depth, float32) and ``rgbd_tuple``;

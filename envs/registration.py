@@ -10,7 +10,9 @@ ENV_IDS = {
     "G1BasketRetrieval-v0": "locoman.envs.basket_retrieval:G1BasketRetrievalEnv",
     "G1Trolley-v0": "locoman.envs.trolley:G1TrolleyEnv",
 }
-MAX_EPISODE_STEPS = {"G1BasketRetrieval-v0": 3000, "G1Trolley-v0": 3000}  # 60 s at 50 Hz
+# At 50 Hz: S1 60 s; S2 120 s (the planner agent's S2 takes 91-96 s: fetching the box, setting it down and walking
+# round the trolley to its handle before the push).
+MAX_EPISODE_STEPS = {"G1BasketRetrieval-v0": 3000, "G1Trolley-v0": 6000}
 
 
 def register_envs() -> None:

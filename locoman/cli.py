@@ -447,9 +447,18 @@ def _agent(args: argparse.Namespace) -> int:
     from locoman.evaluation.episode import run_episode
     from locoman.planner_agent.agent import AgentConfig, PlannerAgent, make_env
 
-    grip = {"handle_grip": "prehensile"} if args.push_contact == "executable" and args.task == "trolley" else {}
+    if args.settings == "executable":
+        chosen = {"--grip": args.grip != "shipped", "--push-contact": args.push_contact != "prehensile"}
+        if any(chosen.values()):
+            given = ", ".join(k for k, v in chosen.items() if v)
+            print(f"{given}: with --settings planner only (--settings executable sets the grip and the push)")
+            return 2
+        config = AgentConfig.executable(until=args.until) if args.task == "trolley" else AgentConfig()
+    else:
+        config = AgentConfig(until=args.until, grip=tuple(_grip(args.grip).items()), push_contact=args.push_contact)
+    gripped = args.task == "trolley" and config.push_contact == "executable"
+    grip = {"handle_grip": "prehensile"} if gripped else {}
     env = make_env(args.env, args.mode, width=args.width, height=args.height, **grip)
-    config = AgentConfig(until=args.until, grip=tuple(_grip(args.grip).items()), push_contact=args.push_contact)
     agent = PlannerAgent(args.task, args.mode, config=config, cache_dir=args.cache)
     obs, _ = env.reset(seed=args.seed, options={"box_mass": args.box_mass, "robot_yaw": args.yaw})
     print(f"planning {args.task} from the reset state of {args.env} (seed {args.seed}, yaw {args.yaw} rad) ...")
@@ -756,12 +765,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--until", default="push", choices=S2_SUBTASKS, help="trolley: the last subtask planned")
     p.add_argument(
+        "--settings",
+        default="executable",
+        choices=("executable", "planner"),
+        help="trolley: executable, the settings S2 executes with (planner_agent.agent.AgentConfig.executable: the "
+        "point grip on the box, short brisk carry steps, an upright place, the push made for the env's handle grip "
+        "and re-planned where the trolley stands); planner, the planner's defaults with --grip and --push-contact",
+    )
+    p.add_argument(
         "--grip",
         default="shipped",
         choices=GRIPS,
-        help="trolley: " + GRIP_HELP,
+        help="trolley, --settings planner: " + GRIP_HELP,
     )
-    p.add_argument("--push-contact", default="prehensile", choices=PUSH_CONTACTS, help="trolley: " + PUSH_CONTACT_HELP)
+    p.add_argument(
+        "--push-contact",
+        default="prehensile",
+        choices=PUSH_CONTACTS,
+        help="trolley, --settings planner: " + PUSH_CONTACT_HELP,
+    )
     p.add_argument("--box-mass", type=float, default=5.0, help="reset option box_mass [kg]")
     p.add_argument("--yaw", type=float, default=0.0, help="reset option robot_yaw [rad]")
     p.add_argument("--seed", type=int, default=0, help="reset seed (the pose noise)")

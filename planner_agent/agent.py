@@ -127,7 +127,7 @@ def episode_fingerprint() -> str:
 def make_env(env_id: str, mode: str = "tracked", **kwargs):
     """``gymnasium.make(env_id, ...)`` with the control mode and rate that ``mode`` needs: ``open_loop`` the
     ``pd_ff`` mode at the env's 50 Hz; ``tracked`` the ``torque`` mode at the physics rate (``EnvConfig.ctrl_dt =
-    sim_dt``, 500 Hz), with the episode's step limit scaled to keep the registered duration (60 s)."""
+    sim_dt``, 500 Hz), with the episode's step limit scaled to keep the registered duration."""
     import gymnasium
 
     from locoman.envs.base_env import EnvConfig
@@ -168,7 +168,8 @@ class AgentConfig:
     settings of those names (0 and False: the shipped plans; ``"point"``: the push with the palm spheres' point
     contacts on the handle; ``"executable"``: the push made for execution with the env's grip, tracked with
     ``tracking.gripped_push``'s gains, in an env made with ``handle_grip="prehensile"``;
-    ``trolley_scenario.PUSH_CONTACTS``);
+    ``trolley_scenario.PUSH_CONTACTS``); :meth:`executable` gives the trolley task's settings that execute (the
+    agent's default for it), the fields' own defaults are the planner's (``plan_trolley_scenario``'s);
     replan_push: tracked, at the push's start (its first phase), if the trolley is more than
     :data:`REPLAN_TOLERANCE` off its planned pose, the walk to the handle and the push are planned again from the
     measured state (``trolley_scenario.replan_push``) and tracked from there (``PlannerAgent.replans`` records it);
@@ -203,6 +204,43 @@ class AgentConfig:
     replan_push: bool = False
     max_iter: int = 300
     problem: tuple[tuple[str, object], ...] = ()
+
+    @classmethod
+    def executable(cls, **changes) -> AgentConfig:
+        """The trolley task's settings that execute in physics, the agent's default for it (``changes``: other fields,
+        e.g. ``until``). Each was added where a tracked S2 episode failed without it (``benchmarks/execution.py``, the
+        case in brackets): the palms as point contacts that do not spin on the box (``trolley_scenario.POINT_GRIP``),
+        the wrists' static torques within 2.5 N m, the grasp 5 cm above the box's centre and the carry's
+        angular-momentum terms [carry_point]; carry steps of 15 cm at most [carry_short] over 0.5 s [carry_brisk], the
+        box turning with the robot [carry_turn]; the palms' whole attitude on the box and the holding arms within
+        75 % of their motors [s2_upright]; the place out of the fall predicate [s2_upright], the toes under the
+        deck's edge, the stance 0.27 m from the box, the box lowered over 3 s along a minimum-jerk height
+        [s2_lowered], the torso 0.25 rad within the fall tilt and the waist within 40 N m [s2_squat], the robot's own
+        CoM over its soles in a 1.6 s release [s2_handhold]; the push planned for the env's handle grip
+        [trolley_grip, s2_grip] and re-planned where the trolley stands at its start [s2_replan]."""
+        from locoman.planner_agent.trolley_scenario import POINT_GRIP
+
+        grip = POINT_GRIP | {"wrist_torque_max": 2.5, "grip_roll": True, "arm_torque_ratio": 0.75}
+        settings = {
+            "grip": tuple(grip.items()),
+            "grasp_height": 0.05,
+            "carry_momentum": True,
+            "carry_max_step": 0.15,
+            "carry_step_duration": 0.5,
+            "carry_turn": True,
+            "place_upright": True,
+            "legs_under_deck": True,
+            "place_standoff": 0.27,
+            "place_lower_s": 3.0,
+            "place_ramp": True,
+            "place_tilt_margin": 0.25,
+            "place_waist_torque": 40.0,
+            "place_own_com": 0.5,
+            "place_release_s": 1.6,
+            "push_contact": "executable",
+            "replan_push": True,
+        }
+        return cls(**(settings | changes))
 
     @property
     def walking(self) -> dict:
@@ -259,11 +297,13 @@ class PlannerAgent:
         ``cache_dir``: the plan cache (``None``: :func:`default_cache_dir`; ``False``: no cache); ``optimizer``: a
         ``problem.TrajectoryOptimizer`` to reuse (its NLPs stay built across cells); ``gains``: the tracker's
         ``tracking.TrackingGains`` (default: the walk task ``tracking.WALKING_GAINS``, with the footstep adaptation;
-        the trolley task ``tracking.FIXED_FOOTSTEP_GAINS``, its planned footsteps)."""
+        the trolley task ``tracking.S2_PLACE_GAINS``, its planned footsteps, with ``tracking.gripped_push`` for an
+        executable push: ``tracking.S2_GAINS``). ``config``: None, the walk task's :class:`AgentConfig` defaults, the
+        trolley task's :meth:`AgentConfig.executable`."""
         _check("task", task, TASKS)
         _check("mode", mode, MODES)
         self.task, self.mode = task, mode
-        self.config = config or AgentConfig()
+        self.config = config or (AgentConfig.executable() if task == "trolley" else AgentConfig())
         if task == "trolley":
             from locoman.planner_agent.trolley_scenario import PUSH_CONTACTS, SUBTASKS
 
@@ -319,9 +359,9 @@ class PlannerAgent:
 
             self._actions = plan_to_actions(self.plan, u.config.ctrl_dt)[1].astype(np.float32)
         else:
-            from locoman.planner_agent.tracking import FIXED_FOOTSTEP_GAINS, WALKING_GAINS, PlanTracker, gripped_push
+            from locoman.planner_agent.tracking import S2_PLACE_GAINS, WALKING_GAINS, PlanTracker, gripped_push
 
-            default = WALKING_GAINS if self.task == "walk" else FIXED_FOOTSTEP_GAINS
+            default = WALKING_GAINS if self.task == "walk" else S2_PLACE_GAINS
             if self._executable_push:
                 default = gripped_push(default)
             self._base_gains = self.gains or default

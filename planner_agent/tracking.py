@@ -300,6 +300,31 @@ def gripped_push(gains: TrackingGains, phase: str = "push") -> TrackingGains:
     return dataclasses.replace(gains, phases=(*gains.phases, (phase, push)))
 
 
+# S2 as it executes, the trolley task's default (``agent.AgentConfig.executable``'s plans; ``benchmarks/execution.py
+# --cases s2_replan``): the planned footsteps (:data:`FIXED_FOOTSTEP_GAINS`), the held box in the QP with the palm
+# spheres' torsional friction (``constants.HAND_FRICTION``) and the palms spinning with the box about the grasp line
+# (``w_grip_spin``, as torsional friction does); in the place the gripped box's support on the deck in the QP, every
+# motor within its limit and the joints stopping within their ranges 0.1 s ahead (clipped after the QP instead, the
+# waist pitch collapsed to its range at 50 N m), and the torso's attitude in the set-down and the release (in the
+# lowering too, the torso leans beyond the fall tilt; without it, the waist bends back to its range as the robot
+# stands up and the robot falls back).
+S2_CARRY_GAINS = dataclasses.replace(
+    FIXED_FOOTSTEP_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1], w_grip_spin=1000.0
+)
+_S2_PLACE = dataclasses.replace(
+    S2_CARRY_GAINS, box_support_in_qp=True, joint_torque_margin=1.0, joint_limit_horizon=0.1
+)
+S2_PLACE_GAINS = dataclasses.replace(
+    S2_CARRY_GAINS,
+    phases=(
+        ("place", _S2_PLACE),
+        ("place/set_down", dataclasses.replace(_S2_PLACE, w_torso=100.0)),
+        ("place/release", dataclasses.replace(_S2_PLACE, w_torso=100.0)),
+    ),
+)
+S2_GAINS = gripped_push(S2_PLACE_GAINS)  # and the push gripped (``push_contact="executable"``)
+
+
 class TrackingRollout(NamedTuple):
     t: np.ndarray  # (T,) [s]
     base_error: np.ndarray  # (T,) pelvis position error against the plan [m]

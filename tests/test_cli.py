@@ -190,6 +190,9 @@ def test_grip_option_and_bad_grip_settings(capsys):
     with pytest.raises(SystemExit):
         main(["agent", "--task", "trolley", "--grip", "firm"])
     assert "invalid choice: 'firm'" in capsys.readouterr().err
+    # the executable settings choose the grip and the push themselves (before any planning)
+    assert main(["agent", "--task", "trolley", "--grip", "patch"]) == 2
+    assert "--grip: with --settings planner only" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main(["plan", "--primitive", "push", "--push-contact", "hook", "--out", "x.npz"])
     err = capsys.readouterr().err

@@ -43,6 +43,9 @@ def test_grids_span_every_mass_yaw_and_seed():
 def test_agent_specs_parse_and_reject_bad_input():
     assert AgentSpec.parse("planner:trolley:carry").planner_task("G1Trolley-v0") == ("trolley", "carry")
     assert AgentSpec.parse("planner").planner_task("G1Trolley-v0") == ("trolley", None)
+    # the planner acts in S2 with the palms gripping the handle (AgentConfig.executable's push); the others do not
+    assert AgentSpec.parse("planner").make_env("G1Trolley-v0").unwrapped.handle_grip == "prehensile"
+    assert AgentSpec.parse("zero").make_env("G1Trolley-v0").unwrapped.handle_grip == "none"
     with pytest.raises(ValueError, match="no task for G1BasketRetrieval-v0"):
         AgentSpec.parse("planner").planner_task("G1BasketRetrieval-v0")
     with pytest.raises(ValueError, match="valid: planner"):

@@ -23,7 +23,7 @@ def test_gymnasium_imports_locoman_by_module_prefix(tmp_path):
     out = _run(
         "import gymnasium; e = gymnasium.make('locoman:G1Trolley-v0'); print(e.spec.max_episode_steps)", tmp_path
     )
-    assert out.strip() == "3000"
+    assert out.strip() == "6000"  # 120 s at 50 Hz
 
 
 @pytest.fixture(scope="module")

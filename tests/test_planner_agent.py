@@ -47,6 +47,28 @@ def test_bad_arguments_raise(cache):
         executable.reset(make_env("G1Trolley-v0", "tracked"))
 
 
+def test_trolley_task_defaults_to_the_settings_s2_executes_with():
+    """The trolley task's default config is ``AgentConfig.executable`` (what ``benchmarks/execution.py --cases
+    s2_replan`` tracks), tracked with ``tracking.S2_GAINS``; explicit fields still win; the walk task keeps the
+    field defaults (the planner's)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    from execution import REPLAN_CARRY, UPRIGHT_GRIP
+
+    from locoman.planner_agent.tracking import S2_GAINS
+
+    executable = AgentConfig.executable()
+    assert executable == AgentConfig(grip=tuple(UPRIGHT_GRIP.items()), **REPLAN_CARRY)
+    assert PlannerAgent("trolley").config == executable and PlannerAgent("walk").config == AgentConfig()
+    assert AgentConfig.executable(until="carry").until == "carry" and executable.push_contact == "executable"
+    assert executable.place_upright and not AgentConfig().place_upright
+    phases = dict(S2_GAINS.phases)  # the place leans on the box on the deck; the gripped push, stiff, on its nodes
+    assert phases["place/release"].box_support_in_qp and phases["place/release"].w_torso > 0
+    assert phases["push"].com_dcm_k is None and not phases["push"].swing_spline and phases["push"].trolley_in_qp
+
+
 def test_open_loop_episode_plans_from_the_reset_and_ends_by_the_envs_termination(cache):
     env = make_env(ENV, "open_loop")
     obs, _ = env.reset(seed=1, options=RESET)

@@ -167,7 +167,9 @@ class AgentSpec:
 
         from locoman.planner_agent.agent import make_env
 
-        if self.kind == "planner":
+        if self.kind == "planner":  # S2 with the palms gripping the handle, as AgentConfig.executable's push needs
+            if self.planner_task(env_id)[0] == "trolley":
+                kwargs.setdefault("handle_grip", "prehensile")
             return make_env(env_id, "tracked", **kwargs)
         if self.kind in LEARNED:
             _, run = read_run(self.arg)
@@ -194,5 +196,6 @@ class AgentSpec:
         from locoman.planner_agent.agent import AgentConfig, PlannerAgent
 
         task, until = self.planner_task(env.spec.id if env.spec else "")
-        config = AgentConfig(until=until) if until else AgentConfig()
+        executable = AgentConfig.executable if task == "trolley" else AgentConfig
+        config = executable(until=until) if until else executable()
         return PlannerAgent(task, "tracked", config=config, cache_dir=cache_dir, optimizer=optimizer)

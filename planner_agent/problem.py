@@ -1105,9 +1105,12 @@ class TrajectoryOptimizer:
         :class:`transcription.Iteration` (problem name, iteration, objective, violation); ``restarts``: a solve that
         does not converge is started again from its last iterate (a fresh barrier and bound multipliers, up to
         ``max_iter`` iterations each) up to this many times; the plan's stats then add up the tries
-        (``SolverStats.restarts``). Measured on the S2 place, which stops at 300 iterations in three of four cells
-        with its constraint violation stalled at 0.03-0.2 (the barrier parameter driven down while infeasible): one
-        restart converges each in 24-111 more iterations (:data:`SCENARIO_RESTARTS`)."""
+        (``SolverStats.restarts``). Why: the S2 place stopped at 300 iterations in three of the four cells of
+        ``benchmarks/execution.py --cases s2_replan`` run in session 36, two with the constraint violation stalled
+        at 0.03-0.2 (the barrier parameter driven down while infeasible); restarted once from there, those converged
+        in 68 and 111 more iterations, and the third (violation 3e-7, the dual still above tolerance) converges
+        within 312 iterations of one solve (diagnostic runs; :data:`SCENARIO_RESTARTS`; the grid's rows record the
+        restarts)."""
         if restarts < 0:
             raise ValueError(f"restarts must be a count >= 0, got {restarts}")
         plan = self._solve_once(prob, max_iter, verbose, warm_start, threads, progress)

@@ -74,7 +74,10 @@ the agent's cache):
 * ``s2_grip``: ``s2_handhold`` with the push made for execution (``AgentConfig.push_contact="executable"``) in
   ``G1Trolley-v0(handle_grip="prehensile")``, the push tracked with ``tracking.gripped_push``'s gains;
   ``s2_replan``: and the walk to the handle and the push re-planned at the push's start where the trolley is
-  (``AgentConfig.replan_push``), run until the env ends the episode, in the cells ``--cells MASS:YAW ...``.
+  (``AgentConfig.replan_push``; together ``AgentConfig.executable``, the agent's default), run until the env ends the
+  episode, in the cells ``--cells MASS:YAW ...``: one row per cell, merged into ``--out`` as each cell ends (under a
+  lock: runs over other cells may share the file) with the code's fingerprint (``agent.episode_fingerprint``); a
+  rerun skips the cells the file holds a row of made by the same code.
 
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.

@@ -470,8 +470,11 @@ def _agent(args: argparse.Namespace) -> int:
         if args.video and agent.time >= len(frames) / 25.0:
             frames.append(u.render_camera(args.camera))
 
-    ep = run_episode(env, agent, obs, max_s=float(plan.t[-1]) + args.settle, on_step=record)
-    err = np.hypot(ep.base[0] - plan.q[-1, 0], ep.base[1] - plan.q[-1, 1])
+    # A push re-planned at its start runs past the first plan's end: then until the env ends the episode.
+    max_s = None if config.replan_push and args.task == "trolley" else float(plan.t[-1]) + args.settle
+    ep = run_episode(env, agent, obs, max_s=max_s, on_step=record)
+    end = agent.plan.q[-1]  # the plan executed last (a re-planned push's)
+    err = np.hypot(ep.base[0] - end[0], ep.base[1] - end[1])
     print(
         f"{ep.failure or 'no failure'} after {ep.sim_s:.2f} s; success {ep.success}; "
         f"subtasks done {ep.subtasks_reached}; "
@@ -750,7 +753,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="run one episode of a registered env with the planner agent (plans from the reset state, cached)",
         description="The planner agent in a registered env: it plans --task from the env's reset state (or loads "
         "the cached plan of that state) and acts through gymnasium's loop until the env terminates (a failure: "
-        "fallen, box_dropped, trolley_tipped, trolley_stuck) or the plan plus --settle seconds have passed. "
+        "fallen, box_dropped, trolley_tipped, trolley_stuck) or the plan plus --settle seconds have passed (the "
+        "trolley task with the executable settings, whose push is re-planned at its start: until the env ends the "
+        "episode, on success, a failure or its 120 s limit). "
         "Exit code 1 on a failure.",
     )
     p.add_argument("--task", default="walk", choices=TASKS, help="walk: 1.5 m + 0.6 rad; trolley: S2 up to --until")

@@ -95,7 +95,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import fcntl
 import json
 import os
 import platform
@@ -116,7 +115,7 @@ from locoman.envs.base_env import EnvConfig  # noqa: E402
 from locoman.envs.disturbances import PelvisPush  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
 from locoman.evaluation.episode import run_episode  # noqa: E402
-from locoman.io import atomic_write  # noqa: E402
+from locoman.io import atomic_write, update_json  # noqa: E402
 from locoman.planner_agent.agent import (  # noqa: E402
     AgentConfig,
     PlannerAgent,
@@ -733,14 +732,15 @@ def run_cells(case: str, cells, header: dict, path: Path, cache: Path) -> None:
             continue
         row = CELL_CASES[case](mass, yaw, cache) | {"code": code}
         print(f"  {case}: " + ", ".join(f"{k}={v}" for k, v in row.items() if not isinstance(v, (dict, list))))
-        with open(path.with_suffix(".lock"), "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            out = json.loads(path.read_text()) if path.exists() else {"header": header}
-            rows = [r for r in out.get(case, []) if (r["box_mass"], r["robot_yaw"]) != (mass, yaw)]
-            out[case] = sorted([*rows, row], key=lambda r: (r["box_mass"], r["robot_yaw"]))
-            out.setdefault("case_headers", {})[case] = header
-            text = json.dumps(out, indent=2)
-            atomic_write(path, lambda tmp, text=text: Path(tmp).write_text(text))
+        update_json(path, lambda out, row=row: _with_cell(out, case, row, header))
+
+
+def _with_cell(out: dict, case: str, row: dict, header: dict) -> dict:
+    """``out`` (the results file's object) with ``row`` in place of its cell's row of ``case``."""
+    rows = [r for r in out.get(case, []) if (r["box_mass"], r["robot_yaw"]) != (row["box_mass"], row["robot_yaw"])]
+    out = {"header": header, **out, case: sorted([*rows, row], key=lambda r: (r["box_mass"], r["robot_yaw"]))}
+    out.setdefault("case_headers", {})[case] = header
+    return out
 
 
 def _cell(text: str) -> tuple[float, float]:

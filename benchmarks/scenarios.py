@@ -37,7 +37,7 @@ from tqdm import tqdm  # noqa: E402
 import locoman  # noqa: E402
 from locoman.envs import constants as c  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
-from locoman.io import atomic_write  # noqa: E402
+from locoman.io import update_json  # noqa: E402
 from locoman.perception.keyframes import (  # noqa: E402
     CONTACT_SOURCES,
     KeyframeSet,
@@ -348,13 +348,10 @@ def _record(path: Path, header: dict, row: dict, same_cell) -> list[dict]:
     """Add ``row`` to the JSON at ``path`` in place of the rows ``same_cell`` matches, under a file lock and
     atomically: runs side by side (e.g. one per box mass, on a machine with cores to spare) each add their cells to
     the file as they finish. Returns the file's rows."""
-    import filelock
-
-    with filelock.FileLock(str(path.with_suffix(".lock"))):
-        rows = [r for r in _rows(path) if not same_cell(r)] + [row]
-        out = {"header": header, "rows": rows}
-        atomic_write(path, lambda p: Path(p).write_text(json.dumps(out, indent=2)))
-    return rows
+    out = update_json(
+        path, lambda old: {"header": header, "rows": [r for r in old.get("rows", []) if not same_cell(r)] + [row]}
+    )
+    return out["rows"]
 
 
 def markdown_rows(rows: list[dict]) -> list[str]:

@@ -8,6 +8,8 @@ import multiprocessing as mp
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import scenarios  # noqa: E402
@@ -88,3 +90,31 @@ def test_a_holistic_cell_whose_chain_stopped_renders_no_holistic_row():
     chain = next(r for r in shipped if "holistic_solve" not in r and r.get("converged"))
     rows = scenarios.markdown_rows([{**chain, "holistic": True}])
     assert len(rows) == 1 and "**holistic**" not in rows[0] and "(holistic)" not in rows[0]
+
+
+def test_execution_cells_merge_into_the_file_and_resume(tmp_path, monkeypatch):
+    """``benchmarks/execution.py``'s per-cell cases: each cell's row replaces that cell's in the file (the other
+    cases kept), tagged with the code's fingerprint; a rerun redoes rows of other code and skips this code's."""
+    pytest.importorskip("casadi")
+    import execution
+
+    from locoman.planner_agent.agent import episode_fingerprint
+
+    calls = []
+
+    def episode(mass, yaw, cache):
+        calls.append((mass, yaw))
+        return {"box_mass": mass, "robot_yaw": yaw, "success": mass < 5}
+
+    monkeypatch.setitem(execution.CELL_CASES, "cells", episode)
+    path = tmp_path / "execution.json"
+    old = {"box_mass": 5.0, "robot_yaw": 0.6, "code": "older"}
+    path.write_text(json.dumps({"header": {}, "walk": [{"kept": True}], "cells": [old]}))
+    execution.run_cells("cells", [(5.0, 0.6), (2.5, 0.0)], {"run": 1}, path, tmp_path)
+    out = json.loads(path.read_text())
+    assert calls == [(5.0, 0.6), (2.5, 0.0)] and out["walk"] == [{"kept": True}]
+    cells = [(r["box_mass"], r["robot_yaw"], r["success"]) for r in out["cells"]]
+    assert cells == [(2.5, 0.0, True), (5.0, 0.6, False)]
+    assert {r["code"] for r in out["cells"]} == {episode_fingerprint()} and out["case_headers"]["cells"] == {"run": 1}
+    execution.run_cells("cells", [(5.0, 0.6), (7.5, 1.2)], {"run": 2}, path, tmp_path)
+    assert calls[2:] == [(7.5, 1.2)] and len(json.loads(path.read_text())["cells"]) == 3

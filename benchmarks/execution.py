@@ -115,7 +115,7 @@ from locoman.envs.base_env import EnvConfig  # noqa: E402
 from locoman.envs.disturbances import PelvisPush  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
 from locoman.evaluation.episode import run_episode  # noqa: E402
-from locoman.io import atomic_write, update_json  # noqa: E402
+from locoman.io import update_json  # noqa: E402
 from locoman.planner_agent.agent import (  # noqa: E402
     AgentConfig,
     PlannerAgent,
@@ -779,13 +779,20 @@ def main(argv: list[str] | None = None) -> dict:
         "settle_s": SETTLE_S,
     }
     print("# execution  " + "  ".join(f"{k}={v}" for k, v in header.items()), flush=True)
-    out: dict = {"header": header}
     path = args.out
-    if path.exists():  # resume: keep the cases this run does not redo
-        out = {**json.loads(path.read_text()), "header": header}
 
-    def save():
-        atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2)))
+    def save(case: str, rows: list[dict]) -> dict:
+        """``case``'s ``rows`` into the file under its lock, with this run's versions (a resumed file mixes runs);
+        the other cases there (a resumed file's, or those of a run beside this one) are kept."""
+        return update_json(
+            path,
+            lambda old: {
+                **old,
+                "header": header,
+                case: rows,
+                "case_headers": {**old.get("case_headers", {}), case: header},
+            },
+        )
 
     runs = {
         "trolley_grip": lambda: run_trolley_grip(args.grip_seeds),
@@ -882,17 +889,17 @@ def main(argv: list[str] | None = None) -> dict:
             for mode in ("open_loop", "tracked")
         ],
     }
+    out: dict = {}
     for case in args.cases:
         if case in CELL_CASES:  # one row per cell, merged into the file as each ends
             run_cells(case, args.cells, header, path, args.cache)
-            out[case] = json.loads(path.read_text())[case]  # with the rows of other runs (a later save keeps them)
+            out = json.loads(path.read_text())
             continue
-        out[case] = runs[case]()
-        out.setdefault("case_headers", {})[case] = header  # a resumed file mixes runs: each case's own versions
-        for r in out[case]:
+        rows = runs[case]()
+        for r in rows:
             shown = (f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in r.items())
             print(f"  {case}: " + ", ".join(shown), flush=True)
-        save()
+        out = save(case, rows)
     print(f"wrote {path}")
     return out
 

@@ -471,7 +471,8 @@ def _agent(args: argparse.Namespace) -> int:
             frames.append(u.render_camera(args.camera))
 
     # A push re-planned at its start runs past the first plan's end: then until the env ends the episode.
-    max_s = None if config.replan_push and args.task == "trolley" else float(plan.t[-1]) + args.settle
+    replans = args.task == "trolley" and config.replan_push and config.until == "push"
+    max_s = None if replans else float(plan.t[-1]) + args.settle
     ep = run_episode(env, agent, obs, max_s=max_s, on_step=record)
     end = agent.plan.q[-1]  # the plan executed last (a re-planned push's)
     err = np.hypot(ep.base[0] - end[0], ep.base[1] - end[1])

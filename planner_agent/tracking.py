@@ -162,7 +162,8 @@ class TrackingGains:
     # 0.6 / sqrt(2) = 0.42 at its corners; 0.40 leaves a margin (step-up CoM error 2.9 cm, at 0.45: 3.5 cm).
     mu: float = 0.4
     f_min: float = 5.0  # [N]
-    cop_margin: float = 0.6  # CoP limits as this fraction of the patch (the physical foot is four spheres)
+    # CoP limits as this fraction of the patch (the physical foot is four spheres); may differ between phases.
+    cop_margin: float = 0.6
     contact_force: float = 1.0  # planned normal force above which a sole is in stance [N]
     touchdown_force: float = 20.0  # measured normal force that confirms a planned touchdown [N]
     touchdown_speed: float = 0.1  # a late foot keeps descending at this speed until it touches [m/s]
@@ -264,7 +265,7 @@ class TrackingGains:
 
 
 # The TrackingGains a PlanTracker reads once, when it starts: equal in every phase's gains (TrackingGains.phases).
-FIXED_AT_START = ("com_spline", "step_adjust", "box_in_qp", "mu", "cop_margin", "contact_force")
+FIXED_AT_START = ("com_spline", "step_adjust", "box_in_qp", "mu", "contact_force")
 
 
 # Dynamic walks: the DCM gains and the spline swings. The quasi-static plans (the step-up, the pick-up) keep the
@@ -305,14 +306,17 @@ def gripped_push(gains: TrackingGains, phase: str = "push") -> TrackingGains:
 # spheres' torsional friction (``constants.HAND_FRICTION``) and the palms spinning with the box about the grasp line
 # (``w_grip_spin``, as torsional friction does); in the place the gripped box's support on the deck in the QP, every
 # motor within its limit and the joints stopping within their ranges 0.1 s ahead (clipped after the QP instead, the
-# waist pitch collapsed to its range at 50 N m), and the torso's attitude in the set-down and the release (in the
-# lowering too, the torso leans beyond the fall tilt; without it, the waist bends back to its range as the robot
-# stands up and the robot falls back).
+# waist pitch collapsed to its range at 50 N m), the soles' CoP within 80 % of the patch instead of the carry's 60 %
+# (the place plans hold their CoP at the heel edge of their own 60 % through the lowering: with the tracker's CoP
+# there too, a centimetre of CoM error behind the plan had no CoP left to correct it, and the 5 kg -0.6 rad cell fell
+# in the lowering, its waist saturated; traced per 20 ms), and the torso's attitude in the set-down and the release
+# (in the lowering too, the torso leans beyond the fall tilt; without it, the waist bends back to its range as the
+# robot stands up and the robot falls back).
 S2_CARRY_GAINS = dataclasses.replace(
     FIXED_FOOTSTEP_GAINS, box_in_qp=True, grip_torsion=c.HAND_FRICTION[1], w_grip_spin=1000.0
 )
 _S2_PLACE = dataclasses.replace(
-    S2_CARRY_GAINS, box_support_in_qp=True, joint_torque_margin=1.0, joint_limit_horizon=0.1
+    S2_CARRY_GAINS, box_support_in_qp=True, joint_torque_margin=1.0, joint_limit_horizon=0.1, cop_margin=0.8
 )
 S2_PLACE_GAINS = dataclasses.replace(
     S2_CARRY_GAINS,
@@ -477,9 +481,7 @@ class PlanTracker:
         self._frictionloss = m.dof_frictionloss[6:NV_ROBOT].copy()
         self._joint_range = np.array([m.jnt_range[m.joint(j).id] for j in c.JOINT_NAMES])  # (29, 2) [rad]
         self._palm_geom = {h: m.geom(g).id for h, g in zip(HANDS, c.HAND_GEOMS, strict=True)}
-        # Eq. (3) on a stance sole as rows C w_local <= h: f_z >= f_min, friction pyramid, CoP within the margin,
-        # torsional friction, and the touchdown cap on f_z (its bound is set per step).
-        self._cone = np.vstack([_patch_cone(self.g.mu, *(self.g.cop_margin * SOLE_HALF_SIZE)), [0, 0, 1, 0, 0, 0]])
+        self._cones: dict[float, np.ndarray] = {}  # cop_margin -> self._cone(cop_margin)
         self.nv = m.nv
         self._M = np.zeros((m.nv, m.nv))
         self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
@@ -504,6 +506,14 @@ class PlanTracker:
         trolleys = [o for o in env.scenario.objects if isinstance(o, TrolleyObject) and o.name in plan.objects]
         self._trolley = (m.body(trolleys[0].name).id, plan.objects[trolleys[0].name]) if trolleys else None
         self._trolley_model = None  # (the gripped trolley's planar model, whether the box on the deck is in it)
+
+    def _cone(self, cop_margin: float) -> np.ndarray:
+        """Eq. (3) on a stance sole as rows C w_local <= h: f_z >= f_min, friction pyramid, CoP within ``cop_margin``
+        of the patch, torsional friction, and the touchdown cap on f_z (its bound is set per step)."""
+        if cop_margin not in self._cones:
+            cone = _patch_cone(self.g.mu, *(cop_margin * SOLE_HALF_SIZE))
+            self._cones[cop_margin] = np.vstack([cone, [0, 0, 1, 0, 0, 0]])
+        return self._cones[cop_margin]
 
     @staticmethod
     def _phase_gains(plan: Plan, gains: TrackingGains) -> list[TrackingGains]:
@@ -1174,7 +1184,7 @@ class PlanTracker:
             T = np.zeros((6, 6))  # world wrench -> sole-frame wrench
             T[:3, :3], T[3:, 3:] = R.T, R.T
             Gi = np.zeros((12, nx))
-            Gi[:, sl] = self._cone @ T
+            Gi[:, sl] = self._cone(g.cop_margin) @ T
             hi = np.zeros(12)
             hi[0] = -g.f_min
             # A sole that just touched down takes up load gradually: a full share at impact makes it bounce and slide.

@@ -84,7 +84,9 @@ class ObjectSupport:
     moves from where the object was at the phase's start (the previous phase's ``target_z``, or its start pose) to
     ``target_z`` over the phase by a minimum-jerk profile (:func:`min_jerk`) instead of being ``target_z`` at every
     node: with the fixed reference the S2 place dropped the box 0.2 m in the lowering's first 0.25 s interval, faster
-    than the tracker follows (its waist then saturated)."""
+    than the tracker follows (its waist then saturated). ``drag`` [N]: a resting object's support holds it
+    horizontally with at most this force along each world axis (None: unbounded, a fixed support such as a table;
+    a box on a trolley's deck, which rolls under a push, takes hardly any: the robot cannot lean on it)."""
 
     obj: str
     mode: SupportMode = "resting"
@@ -93,10 +95,13 @@ class ObjectSupport:
     pos: tuple[float, float, float] | None = None
     yaw: float | None = None
     ramp: bool = False
+    drag: float | None = None
 
     def __post_init__(self):
         if self.mode not in SUPPORT_MODES:
             raise ValueError(f"object {self.obj!r}: unknown support mode {self.mode!r}; valid: {list(SUPPORT_MODES)}")
+        if self.drag is not None and (self.mode != "resting" or self.drag < 0):
+            raise ValueError(f"object {self.obj!r}: drag is a resting support's bound >= 0 [N], got {self.drag!r}")
 
 
 @dataclass(frozen=True)

@@ -28,9 +28,10 @@ phase). Rows of node ``k`` (nonlinear in node k, linear in node k-1):
   ``I_o (w_k - w_k-1) = dt_k (tau_o + r_b x f_o + sum (r_h - p_o) x (-f_h) - tau_h)_z`` (``f_o``, ``tau_o``: the
   support's wrench at the bottom face's centre, ``r_b`` from the centre to it), positions and yaw integrated with the
   new velocities, the hands' and the support's horizontal moments balancing about the centre; resting (at the
-  phase's pose): no motion, an upward support force and a yaw moment at the centre, or with ``support_mu`` the
-  support's wrench at the bottom face's centre within eq. (3)'s patch cone (friction pyramid, CoP within
-  ``support_cop_margin`` of the face, torsional friction); carried: no support;
+  phase's pose): no motion, an upward support force (its horizontal part within ``ObjectSupport.drag``, where set)
+  and a yaw moment at the centre, or with ``support_mu`` the support's wrench at the bottom face's centre within
+  eq. (3)'s patch cone (friction pyramid, CoP within ``support_cop_margin`` of the face, torsional friction);
+  carried: no support;
 * trolleys (:mod:`trolley`): planar pose and velocity, momentum ``h_t`` and the rear axle's lateral force as node
   variables; rolling: eq. (1) for the chassis under the palm forces and eq. (7a) (no lateral velocity of the rear
   axle); parked: at rest; a handle contact puts each palm at its grasp point (eq. 4): ``"prehensile"`` (the
@@ -1428,6 +1429,8 @@ class TrajectoryOptimizer:
                     lbw[ri, k] = ubw[ri, k] = [rest_yaw, 0.0]
                     lbw[vi_, k] = ubw[vi_, k] = 0.0
                     lbw[fi.start + 2, k] = 0.0
+                    if sup.drag is not None:  # a support that rolls away under a horizontal push (a trolley's deck)
+                        lbw[fi.start : fi.start + 2, k], ubw[fi.start : fi.start + 2, k] = -sup.drag, sup.drag
                     if prob.support_mu is not None:
                         rows.append(groups[f"support_{o.name}"])  # eq. (3) on the support
                     else:  # an upward force and a yaw moment only (the support's tilting moments zero)

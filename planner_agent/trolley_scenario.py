@@ -165,6 +165,13 @@ PLACE_LEG_TORQUE_PHASES = ("lower", "set_down")
 PLACE_RELEASE_S = 0.8
 # [m] the shins' keep-out around where the box comes to rest, beyond its faces.
 PLACE_SHIN_CLEARANCE = 0.02
+# The deck's horizontal hold on the box set down on it [N per world axis] (ObjectSupport.drag): the trolley rolls
+# almost freely, so the robot cannot lean on the box there (the tracker's deck holds the box by 0.05 of its load:
+# tracking.TrackingGains.box_support_mu). Unbounded (as a table holds it), the 2.5 kg +0.6 rad cell's plan pulled
+# itself forward on the box by 10 N through the set-down (its palm forces' sum), its own CoM 2.8 cm behind its soles'
+# CoP bound, and tracked it drifted back and fell as it stood up (traced per 20 ms); with 2 N the same cell's place
+# converges and is tracked through the release.
+DECK_DRAG = 2.0
 # The phases whose nodes ``place_own_com`` holds.
 PLACE_OWN_COM_PHASES = ("release",)
 # Letting go of the box, the palms leave its faces and slide at most this far along them over the first interval
@@ -436,7 +443,7 @@ def plan_trolley_scenario(
         return out
     left, right = sole_footsteps(model, q)
     deck = (float(place_xy[0]), float(place_xy[1]), trolley.platform_height + box.size[2] / 2 - REST_DEPTH)
-    on_deck = ObjectSupport(box.name, "resting", pos=deck, yaw=box.yaw)
+    on_deck = ObjectSupport(box.name, "resting", pos=deck, yaw=box.yaw, drag=DECK_DRAG)
     # The thighs too: the squat that lowers the box brought a hip 6 cm into it (the 100 Hz replay).
     box_obstacle = Obstacle(
         box.name,

@@ -22,6 +22,7 @@ from locoman.planner_agent.consistency import (  # noqa: E402
     support_report,
 )
 from locoman.planner_agent.model import G1Symbolic, rpy_matrix  # noqa: E402
+from locoman.planner_agent.phases import ObjectSupport  # noqa: E402
 from locoman.planner_agent.primitives import pickup_from_scenario, with_object_mass  # noqa: E402
 from locoman.planner_agent.problem import ARM_TORQUE_JOINTS, LEG_TORQUE_JOINTS, TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.tracking import TrackingGains, track, tracking_env  # noqa: E402
@@ -104,6 +105,35 @@ def test_the_box_rests_on_the_table_within_eq3s_patch_and_its_moments_balance(so
             r = np.array(model.frame_position(h)(plan.q[k])).ravel()
             moment -= np.cross(r - centre, plan.forces[h][k]) + plan.moments[h][k]
         assert np.abs(moment[:2]).max() < 1e-4 * box.mass * 9.81, (k, moment)
+
+
+def test_a_support_that_rolls_away_holds_the_resting_box_within_its_drag(solved):
+    """``ObjectSupport.drag`` (the trolley's deck under the S2 place's box): the pick-up with the table's hold on the
+    resting box bounded at 2 N per horizontal axis converges, and at every resting node the support's horizontal
+    force is within it, where the default (unbounded) plan's table takes more while the palms grip the box; a drag on
+    a carried box, or a negative one, is refused."""
+    env, default, model, default_plan, optimizer = solved
+    drag = 2.0
+
+    def horizontal(plan):
+        wrench = np.asarray(plan.parameters["support_force"][default.objects[0].name])
+        resting = np.asarray(plan.parameters["object_resting"][default.objects[0].name])
+        return np.abs(wrench[resting, :2]).max()
+
+    phases = tuple(
+        dataclasses.replace(ph, objects=tuple(dataclasses.replace(s, drag=drag) for s in ph.objects))
+        if all(s.mode == "resting" for s in ph.objects)
+        else ph
+        for ph in default.schedule.phases
+    )
+    plan = optimizer.solve(dataclasses.replace(default, schedule=dataclasses.replace(default.schedule, phases=phases)))
+    assert plan.solver.success and dynamics_residual(plan, model) <= 1e-6
+    assert horizontal(plan) <= drag + 1e-6, horizontal(plan)
+    assert horizontal(default_plan) > drag + 1.0, horizontal(default_plan)
+    with pytest.raises(ValueError, match="drag is a resting support's bound"):
+        ObjectSupport("box", "carried", drag=1.0)
+    with pytest.raises(ValueError, match="drag is a resting support's bound"):
+        ObjectSupport("box", drag=-1.0)
 
 
 def _lift_impulse_balance(plan, problem):

@@ -31,7 +31,8 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
 
 def update_json(path: str | os.PathLike, update: Callable[[dict], dict]) -> dict:
     """Replace the JSON object at ``path`` ({} if there is none) by ``update(it)``, under a file lock (``path`` with
-    the suffix ``.lock``) and atomically; returns what was written."""
+    the suffix ``.lock``; ``filelock`` comes with the ``[planner]`` extra, which the benchmarks that use this need)
+    and atomically; returns what was written."""
     import filelock
 
     path = Path(path)

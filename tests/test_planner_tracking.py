@@ -150,3 +150,45 @@ def test_joint_rows_keep_the_motors_within_their_margin_and_the_waist_in_its_ran
     assert out["free"][0] > 0.2, out  # the rows below bind
     assert out["rows"][0] <= 0.18 + 1e-6 and out["rows"][2] == 0, out
     assert out["rows"][1] < out["free"][1] and out["rows"][1] < 0.0025, out
+
+
+def test_a_phases_cop_margin_bounds_the_soles_cop_in_that_phase():
+    """``TrackingGains.cop_margin`` per phase (the S2 place tracks 80 % of the sole, the carry 60 %): a standing plan
+    whose waist bows 0.5 rad in its second phase moves the CoM, and so the CoP, forward of the soles' centre; with
+    that phase's margin at 0.05 the measured CoP (MuJoCo's contact forces) stays near 0.05 of the half sole ahead of
+    the centre, with 0.9 it goes where the bowed CoM is, further forward."""
+    import mujoco
+
+    from locoman.envs import constants as c
+    from locoman.planner_agent.model import SOLE_CENTRE, SOLE_HALF_SIZE
+    from locoman.planner_agent.tracking import TrackingGains
+
+    plan = _standing_plan(G1Symbolic(), seconds=3.0, n=16)
+    plan.q[:, 6 + c.JOINT_NAMES.index("waist_pitch_joint")] = np.clip(np.linspace(-0.5, 1.5, 16), 0, 1) * 0.5
+    plan.phases = [("stand", 0, 6), ("bow", 6, 16)]
+    env = tracking_env("G1BasketRetrieval-v0")
+    m, d = env.model, env.data
+    feet = [m.body(b).id for b in c.FOOT_BODIES]
+    late = {}
+    for margin in (0.05, 0.9):
+        env.reset(seed=0, options={"randomize_poses": False})
+        cop = []
+
+        def on_step(tracker, tau, cop=cop):
+            f6, fz, fx = np.zeros(6), 0.0, 0.0
+            for i in range(d.ncon):
+                con = d.contact[i]
+                if {m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2]} & set(feet):
+                    mujoco.mj_contactForce(m, d, i, f6)
+                    fz, fx = fz + f6[0], fx + f6[0] * con.pos[0]
+            if d.time > 2.5:  # the bow held (the robot faces +x)
+                cop.append(fx / fz - np.mean([d.xpos[b][0] for b in feet]) - SOLE_CENTRE[0])
+
+        fell, tracker = _track_steps(
+            env, plan, TrackingGains(phases=(("bow", TrackingGains(cop_margin=margin)),)), on_step
+        )
+        assert not fell and tracker.failures == 0, margin
+        late[margin] = np.percentile(cop, [50, 95])
+    bound = 0.05 * SOLE_HALF_SIZE[0]
+    assert late[0.05][1] <= bound + 0.004, late  # MuJoCo's soft contact a few millimetres past the QP's bound
+    assert late[0.9][0] >= late[0.05][1] + 0.002, late

@@ -89,6 +89,7 @@ of the control loop; planning excluded) on this machine. Writes JSON.
         s2_squat_handhold s2_handhold_yaw trolley_push trolley_grip s2_grip s2_replan s2_handhold_point] [--seeds 3]
         [--grip-seeds 4] [--cells 5.0:0.6 ...]
         [--out FILE.json]
+    python benchmarks/execution.py --table s2_replan --out FILE.json   # the README's table of those rows
 """
 
 from __future__ import annotations
@@ -743,6 +744,54 @@ def _with_cell(out: dict, case: str, row: dict, header: dict) -> dict:
     return out
 
 
+def _subtask(name: str, status: str, iters: int) -> str:
+    return f"{name} `{status}` ({iters} it)"
+
+
+def cell_table(rows: list[dict]) -> str:
+    """The README's Markdown table of a per-cell case's ``rows`` (``s2_replan``): the plan from the reset (a
+    restarted subtask's iterations counted over both solves), the re-planning at the push's start, the episode's
+    end, the subtasks the env latched, its success, the lowering's largest torso-tilt and waist-pitch errors
+    against the plan (tracked minus planned) and the agent's time per ``act`` and real-time factor."""
+    counts = {4: "four", 5: "five", 6: "six"}
+    lines = [
+        "| cell | plan (from the reset; iterations of a restarted subtask counted over both solves) "
+        '| re-planned at the push\'s start | episode | subtasks latched | `info["success"]` '
+        "| lowering: torso tilt / waist pitch error [rad] | per `act` [ms] / real-time factor |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        subs = r["plan_subtasks"]
+        failed = next((s for s in subs if s[1] != "Solve_Succeeded"), None)
+        plan = (
+            f"{_subtask(*failed[:3])}: the chain stops there"
+            if failed
+            else f"all {counts.get(len(subs), len(subs))} converge"
+        )
+        restarted = [f"{s[0]} ({s[2]} it in all)" for s in subs if s[3]]
+        plan += (f"; restarted: {', '.join(restarted)}" if restarted else "") + f", {r['plan_s']:.1f} s"
+        replans = []
+        for rp in r.get("replans", []):
+            off = f"at {rp['t_s']:.1f} s, {rp['trolley_offset_m']:.2f} m / {rp['trolley_offset_rad']:.2f} rad off"
+            done = ", ".join(_subtask(*s[:3]) for s in rp["subtasks"]) if rp["replanned"] else "kept"
+            replans.append(f"{off}: {done}")
+        if r["success"]:
+            end = f"success at {r['end_s']:.1f} s"
+        elif r["failure"]:
+            end = f"`{r['failure']}` at {r['end_s']:.1f} s"
+        else:
+            end = f"truncated (the time limit) at {r['end_s']:.1f} s"
+        tilt, waist = r["lowering_torso_tilt_error_max_rad"], r["lowering_waist_pitch_error_max_rad"]
+        lowering = "-" if tilt is None else f"{tilt:+.2f} / {waist:+.2f}"
+        lines.append(
+            f"| {r['box_mass']} kg, {r['robot_yaw']:+.1f} rad | {plan} | {'; '.join(replans) or '-'} | {end} "
+            f"| {', '.join(f'`{s}`' for s in r['subtasks_reached']) or '-'} "
+            f"| {'**True**' if r['success'] else 'False'} | {lowering} "
+            f"| {r['act_ms']:.2f} / {r['real_time_factor']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
 def _cell(text: str) -> tuple[float, float]:
     """``"MASS:YAW"`` -> (box mass [kg], robot yaw [rad])."""
     try:
@@ -768,7 +817,20 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--forces", type=float, nargs="+", default=[20.0, 40.0, 60.0, 80.0, 120.0], help="push: [N]")
     ap.add_argument("--cache", type=Path, default=default_cache_dir(), help="plan cache (default: %(default)s)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "execution.json")
+    ap.add_argument(
+        "--table",
+        choices=list(CELL_CASES),
+        help="print the README's Markdown table of this per-cell case from --out and exit (runs nothing)",
+    )
     args = ap.parse_args(argv)
+    if args.table:
+        if not args.out.exists():
+            ap.error(f"--table reads --out, which does not exist: {args.out}")
+        rows = json.loads(args.out.read_text()).get(args.table)
+        if not rows:
+            ap.error(f"{args.out} holds no {args.table!r} rows; run --cases {args.table} --cells ... first")
+        print(cell_table(rows))
+        return {}
     header = {
         "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
         "python": sys.version.split()[0],

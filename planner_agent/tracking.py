@@ -260,7 +260,7 @@ class TrackingGains:
     # Gains for some of the plan's phases: (name, gains) pairs, a name either a phase's (``"place/lower"``) or a
     # subtask's (``"place"``: all its phases), whose gains replace these over the intervals into that phase's nodes.
     # Their settings that the tracker fixes when it starts (the CoM spline, the footstep adaptation, the held box in the
-    # QP, the sole cone, the contact threshold: :data:`FIXED_AT_START`) must be these.
+    # QP, the soles' friction coefficient, the contact threshold: :data:`FIXED_AT_START`) must be these.
     phases: tuple[tuple[str, TrackingGains], ...] = ()
 
 

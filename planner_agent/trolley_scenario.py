@@ -477,7 +477,10 @@ def plan_trolley_scenario(
         sched,
         q,
         objects=(box,),
-        obstacles=(box_obstacle, deck_box, *platform_legs),
+        # The handle frame too, which the walk to the handle keeps the arms and palms out of from its first node on:
+        # without it here, places ended with an arm in its keep-out and that walk was infeasible from their stance
+        # (five of session 38's ten cells; each converged in 33-34 iterations with the handle left out of it).
+        obstacles=(box_obstacle, deck_box, *platform_legs, _handle_obstacle(trolley, t_pos, t_yaw)),
         q_guess=np.tile(q, (sched.n_nodes, 1)),
         keep_out_midpoints=3,  # at the quarters of each interval: a palm leaving the box sweeps fast
         release_slip=RELEASE_SLIP,

@@ -12,10 +12,12 @@ pytest.importorskip("casadi")
 pytest.importorskip("adam")
 pytest.importorskip("mink")
 
+from locoman.envs.constants import HAND_SPHERE_RADIUS  # noqa: E402
 from locoman.envs.rotations import rpy_to_quat  # noqa: E402
+from locoman.planner_agent.collision import ARM_SPHERES, COLLISION_SPHERES  # noqa: E402
 from locoman.planner_agent.consistency import contact_report, dynamics_residual, kinematic_replay  # noqa: E402
 from locoman.planner_agent.model import G1Symbolic  # noqa: E402
-from locoman.planner_agent.problem import TrajectoryOptimizer  # noqa: E402
+from locoman.planner_agent.problem import HANDS, TrajectoryOptimizer  # noqa: E402
 from locoman.planner_agent.trolley import TrolleyModel, rear_axle_lateral_speed, rider_friction_use  # noqa: E402
 from locoman.planner_agent.trolley_scenario import RELEASE_SLIP, SUBTASKS, chain, plan_trolley_scenario  # noqa: E402
 
@@ -85,6 +87,33 @@ def test_the_palms_let_go_away_from_the_faces(solved):
         step, n = palm[1] - palm[0], R @ (pos / np.linalg.norm(pos))
         assert step @ n >= -1e-6, hand
         assert np.linalg.norm(step - (step @ n) * n) <= RELEASE_SLIP + 1e-6, hand
+
+
+def test_the_place_ends_where_the_walk_to_the_handle_may_start(solved):
+    """The place's last node is the walk to the handle's first, which keeps the arms, palms and torso out of the
+    handle frame and the box from there on: every such sphere of the robot is outside each of that walk's fixed
+    obstacles there (the scaled penetration of eq. 11 >= 0), so that walk can start feasible."""
+    env, model, results, plan = solved
+    place, walk = (next(r for r in results if r.name == name) for name in ("place", "to_handle"))
+    q = place.plan.q[-1]
+    np.testing.assert_allclose(walk.plan.q[0], q, atol=1e-9)
+
+    def world(body, offset):
+        R, r = (np.array(f(q)) for f in (model.frame_rotation(body), model.frame_position(body)))
+        return r.ravel() + R @ np.asarray(offset)
+
+    spheres = {
+        "upper_body": [(world(b, o), r) for b, o, r in COLLISION_SPHERES],
+        "arms": [(world(b, o), r) for b, o, r in ARM_SPHERES],
+        "palms": [(np.array(model.frame_position(f)(q)).ravel(), HAND_SPHERE_RADIUS) for f in HANDS],
+    }
+    checked = [ob.name for ob in walk.problem.obstacles if not ob.attached_to and set(ob.parts) & set(spheres)]
+    assert "trolley_handle" in checked and "box" in checked, checked
+    for ob in walk.problem.obstacles:
+        for part in set(ob.parts) & set(spheres):
+            for point, radius in spheres[part]:
+                local, centre = ob.local(point)
+                assert float(ob.penetration(local, centre, radius)) >= -1e-6, (ob.name, part, point)
 
 
 def test_env_predicates_at_the_end(solved):

@@ -118,3 +118,63 @@ def test_execution_cells_merge_into_the_file_and_resume(tmp_path, monkeypatch):
     assert {r["code"] for r in out["cells"]} == {episode_fingerprint()} and out["case_headers"]["cells"] == {"run": 1}
     execution.run_cells("cells", [(5.0, 0.6), (7.5, 1.2)], {"run": 2}, path, tmp_path)
     assert calls[2:] == [(7.5, 1.2)] and len(json.loads(path.read_text())["cells"]) == 3
+
+
+def test_execution_cell_table_renders_each_rows_outcome(tmp_path, capsys):
+    """``benchmarks/execution.py --table s2_replan``: one Markdown row per cell from the file alone, naming the
+    subtask the chain stopped at, the restarted subtasks, the push's re-planning and how the episode ended; a file
+    without such rows is an error naming the case to run."""
+    pytest.importorskip("casadi")
+    import execution
+
+    base = {
+        "plan_s": 73.5,
+        "subtasks_reached": ["box_picked"],
+        "lowering_torso_tilt_error_max_rad": 0.06,
+        "lowering_waist_pitch_error_max_rad": -0.13,
+        "act_ms": 2.5,
+        "real_time_factor": 0.3,
+    }
+    stopped = base | {
+        "box_mass": 2.5,
+        "robot_yaw": -1.2,
+        "plan_subtasks": [["place", "Solve_Succeeded", 342, 1], ["to_handle", "Infeasible_Problem_Detected", 136, 1]],
+        "success": False,
+        "failure": "",
+        "end_s": 120.0,
+    }
+    pushed = base | {
+        "box_mass": 5.0,
+        "robot_yaw": 0.6,
+        "plan_subtasks": [[s, "Solve_Succeeded", 20, 0] for s in ("a", "b", "c", "d", "e", "f")],
+        "replans": [
+            {
+                "t_s": 82.8,
+                "trolley_offset_m": 0.43,
+                "trolley_offset_rad": 0.36,
+                "replanned": True,
+                "subtasks": [["to_handle", "Solve_Succeeded", 25, 0]],
+            }
+        ],
+        "success": False,
+        "failure": "fallen",
+        "end_s": 89.0,
+    }
+    path = tmp_path / "execution.json"
+    path.write_text(json.dumps({"s2_replan": [stopped, pushed]}))
+    execution.main(["--table", "s2_replan", "--out", str(path)])
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| ")]
+    assert len(lines) == 3  # the header and two cells
+    assert lines[1].startswith(
+        "| 2.5 kg, -1.2 rad | to_handle `Infeasible_Problem_Detected` (136 it): the chain stops there; restarted: "
+        "place (342 it in all), to_handle (136 it in all), 73.5 s | - | truncated (the time limit) at 120.0 s |"
+    )
+    assert (
+        "| all six converge, 73.5 s | at 82.8 s, 0.43 m / 0.36 rad off: to_handle `Solve_Succeeded` (25 it) |"
+        in (lines[2])
+    )
+    assert "| `fallen` at 89.0 s | `box_picked` | False | +0.06 / -0.13 | 2.50 / 0.30 |" in lines[2]
+    path.write_text(json.dumps({"walk": []}))
+    with pytest.raises(SystemExit):
+        execution.main(["--table", "s2_replan", "--out", str(path)])
+    assert "run --cases s2_replan --cells" in capsys.readouterr().err

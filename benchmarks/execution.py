@@ -77,7 +77,9 @@ the agent's cache):
   (``AgentConfig.replan_push``; together ``AgentConfig.executable``, the agent's default), run until the env ends the
   episode, in the cells ``--cells MASS:YAW ...``: one row per cell, merged into ``--out`` as each cell ends (under a
   lock: runs over other cells may share the file) with the code's fingerprint (``agent.episode_fingerprint``); a
-  rerun skips the cells the file holds a row of made by the same code.
+  rerun skips the cells the file holds a row of made by the same code. The S2 rows also give the trolley's offset
+  from its reset pose (distance, heading change) when the place ends and at the end, and the first time the robot
+  touched it other than with its palms (``_TrolleyMonitor``).
 
 Also the agent's median wall time per ``predict`` and the episode's real-time factor (simulated / wall seconds
 of the control loop; planning excluded) on this machine. Writes JSON.
@@ -370,8 +372,13 @@ def _scenario_episode(
     agent = PlannerAgent("trolley", mode, config=config, cache_dir=cache, gains=gains)
     obs, _ = env.reset(seed=0, options={"box_mass": box_mass, "robot_yaw": yaw})
     plan = agent.reset(env)
-    monitor = _GripMonitor(env.unwrapped, plan)
-    ep = run_episode(env, agent, obs, max_s=None if to_the_end else float(plan.t[-1]) + SETTLE_S, on_step=monitor)
+    monitor, trolley = _GripMonitor(env.unwrapped, plan), _TrolleyMonitor(env.unwrapped, plan)
+
+    def on_step(e) -> None:
+        monitor(e)
+        trolley(e)
+
+    ep = run_episode(env, agent, obs, max_s=None if to_the_end else float(plan.t[-1]) + SETTLE_S, on_step=on_step)
     return {
         "mode": mode,
         "until": until,
@@ -398,6 +405,7 @@ def _scenario_episode(
         "real_time_factor": ep.real_time_factor,
         **({"replans": agent.replans} if agent.replans else {}),
         **monitor.summary(),
+        **trolley.summary(),
     }
 
 
@@ -600,6 +608,48 @@ def _static_torque(model, plan, k: int, joint: str) -> float:
         mujoco.mj_jacSite(model, d, jp, jr, model.site(site).id)
         tau -= jp.T @ plan.forces[hand][k] + jr.T @ plan.moments[hand][k]
     return float(tau[model.jnt_dofadr[model.joint(joint).id]])
+
+
+class _TrolleyMonitor:
+    """The trolley against its reset pose: its planar offset (distance [m], heading change [rad]) when the plan's
+    place ends and at the episode's end, and the first time a robot body other than the palms touches it [s]
+    (None: never; the palms grip its handle, the rest of the robot is planned clear of it)."""
+
+    def __init__(self, env, plan):
+        m = env.model
+        self.body = m.body(next(o.name for o in env.scenario.objects if isinstance(o, TrolleyObject))).id
+        self.robot = m.body_rootid[m.body("pelvis").id]
+        self.palms = {m.geom(g).id for g in c.HAND_GEOMS}
+        ends = [float(plan.t[b - 1]) for name, _, b in plan.phases if name.startswith("place/")]
+        self.place_end_s = max(ends) if ends else None
+        self.start = self.last = self._pose(env.data)
+        self.at_place_end, self.touched = None, None
+
+    def _pose(self, d) -> tuple[np.ndarray, float]:
+        R = d.xmat[self.body].reshape(3, 3)
+        return d.xpos[self.body][:2].copy(), float(np.arctan2(R[1, 0], R[0, 0]))
+
+    def _offset(self, pose) -> list[float]:
+        return [float(np.linalg.norm(pose[0] - self.start[0])), abs(float(wrap_angle(pose[1] - self.start[1])))]
+
+    def __call__(self, env) -> None:
+        m, d = env.model, env.data
+        self.last = self._pose(d)
+        if self.at_place_end is None and self.place_end_s is not None and d.time >= self.place_end_s:
+            self.at_place_end = self._offset(self.last)
+        if self.touched is None:
+            for con in d.contact[: d.ncon]:
+                for a, b in ((con.geom1, con.geom2), (con.geom2, con.geom1)):
+                    robot = a not in self.palms and m.body_rootid[m.geom_bodyid[a]] == self.robot
+                    if robot and m.body_rootid[m.geom_bodyid[b]] == self.body:
+                        self.touched = float(d.time)
+
+    def summary(self) -> dict:
+        return {
+            "trolley_off_place_end": self.at_place_end,  # [m, rad]; None: the place not reached
+            "trolley_off_end": self._offset(self.last),  # [m, rad]
+            "robot_touched_trolley_s": self.touched,
+        }
 
 
 class _GripMonitor:

@@ -178,3 +178,37 @@ def test_execution_cell_table_renders_each_rows_outcome(tmp_path, capsys):
     with pytest.raises(SystemExit):
         execution.main(["--table", "s2_replan", "--out", str(path)])
     assert "run --cases s2_replan --cells" in capsys.readouterr().err
+
+
+def test_execution_trolley_monitor_measures_the_drift_and_a_touch():
+    """``benchmarks/execution.py``'s trolley figures in MuJoCo: pushed 0.2 s along its heading, the trolley's offset
+    when the plan's place ends (0.1 s) is smaller than at the end, and the first touch by a robot body other than the
+    palms is the step the trolley was moved into the robot."""
+    pytest.importorskip("casadi")
+    import execution
+    import mujoco
+    import numpy as np
+
+    from locoman.planner_agent.plan import Plan
+    from locoman.planner_agent.tracking import tracking_env
+
+    env = tracking_env("G1Trolley-v0").unwrapped
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    zeros = np.zeros((2, 35))
+    plan = Plan(np.array([0.0, 0.1]), zeros, zeros, np.zeros((2, 6)), phases=[("place/release", 0, 2)])
+    monitor = execution._TrolleyMonitor(env, plan)
+    body = m.body("trolley").id
+    for _ in range(round(0.2 / m.opt.timestep)):
+        d.xfrc_applied[body, 0] = 20.0
+        mujoco.mj_step(m, d)
+        monitor(env)
+    d.xfrc_applied[body] = 0.0
+    out = monitor.summary()
+    assert 0.0 < out["trolley_off_place_end"][0] < out["trolley_off_end"][0]  # [m]
+    assert out["trolley_off_end"][1] < 0.05 and out["robot_touched_trolley_s"] is None  # along its heading, untouched
+    adr = m.jnt_qposadr[m.body_jntadr[body]]
+    d.qpos[adr : adr + 2] = d.xpos[m.body("pelvis").id][:2]  # the trolley's frame under the robot
+    mujoco.mj_step(m, d)
+    monitor(env)
+    assert monitor.summary()["robot_touched_trolley_s"] == pytest.approx(d.time)

@@ -618,8 +618,8 @@ class _TrolleyMonitor:
     def __init__(self, env, plan):
         m = env.model
         self.body = m.body(next(o.name for o in env.scenario.objects if isinstance(o, TrolleyObject))).id
-        self.robot = m.body_rootid[m.body("pelvis").id]
-        self.palms = {m.geom(g).id for g in c.HAND_GEOMS}
+        self.robot = m.body_rootid[m.body(c.PELVIS_BODY).id]
+        self.palms = [m.geom(g).id for g in c.HAND_GEOMS]
         ends = [float(plan.t[b - 1]) for name, _, b in plan.phases if name.startswith("place/")]
         self.place_end_s = max(ends) if ends else None
         self.start = self.last = self._pose(env.data)
@@ -637,12 +637,12 @@ class _TrolleyMonitor:
         self.last = self._pose(d)
         if self.at_place_end is None and self.place_end_s is not None and d.time >= self.place_end_s:
             self.at_place_end = self._offset(self.last)
-        if self.touched is None:
-            for con in d.contact[: d.ncon]:
-                for a, b in ((con.geom1, con.geom2), (con.geom2, con.geom1)):
-                    robot = a not in self.palms and m.body_rootid[m.geom_bodyid[a]] == self.robot
-                    if robot and m.body_rootid[m.geom_bodyid[b]] == self.body:
-                        self.touched = float(d.time)
+        if self.touched is None and d.ncon:
+            geoms = d.contact.geom[: d.ncon]  # (ncon, 2)
+            roots = m.body_rootid[m.geom_bodyid[geoms]]
+            robot = (roots == self.robot) & ~np.isin(geoms, self.palms)
+            if np.any(robot[:, ::-1] & (roots == self.body)):  # a robot geom (not a palm) against the trolley
+                self.touched = float(d.time)
 
     def summary(self) -> dict:
         return {
